@@ -1,0 +1,109 @@
+"""The combined map ``xi'``: MO-ES Pareto weights and TOPSIS selection (SPEC 6).
+
+MO-ES (paper Sec. II-A): for every candidate weight vector ``w`` on the simplex, a plain ergodic
+trajectory is optimised on the scalarised map ``sum_i w_i xi_i`` (a team's trajectory for a team
+setup); its objective vector is ``(Phi(c(1), xi_i))_i``. The non-dominated candidates form the
+Pareto set, and TOPSIS (equal criteria weights by default, all criteria costs) picks ``w*``.
+Every setup x candidate pair is one element of a single batch through the engine — no Python loop
+over weights — and each pair starts from its setup's own initial controls.
+
+Strategies (config ``combine.strategy``): ``topsis`` (default), ``equal`` (``w = 1/N``), or
+``given`` (fixed weights from the config).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .metric import ergodic_metric
+from .pareto import dirichlet_weights, simplex_lattice
+from .problem import Problem
+from .solver import SolverSettings, optimise_plain
+from .topsis import select_weights
+
+STRATEGIES = ("topsis", "equal", "given")
+
+
+def candidate_weights(n_objectives: int, *, kind: str = "lattice", step: float = 0.25,
+                      count: int = 15, seed: int = 0) -> np.ndarray:
+    """Candidate weights ``(P, N)``: a simplex ``lattice`` of spacing ``step`` or a seeded
+    ``dirichlet`` sample of ``count`` rows; both include the vertices."""
+    if kind == "lattice":
+        return simplex_lattice(n_objectives, step)
+    if kind == "dirichlet":
+        return dirichlet_weights(n_objectives, count, seed)
+    raise ValueError(f"unknown candidate kind {kind!r}; expected 'lattice' or 'dirichlet'")
+
+
+@dataclass
+class Combination:
+    """MO-ES result per setup.
+
+    Attributes:
+        chosen: ``(S, N)`` the selected weights ``w*``.
+        candidates: ``(P, N)`` candidate weights.
+        costs: ``(S, P, N)`` objective vector of each candidate's trajectory.
+        pareto: ``(S, P)`` bool, candidate on the Pareto front.
+        closeness: ``(S, P)`` TOPSIS closeness (NaN off the front).
+        chosen_index: ``(S,)`` index into ``candidates``.
+    """
+
+    chosen: np.ndarray
+    candidates: np.ndarray
+    costs: np.ndarray
+    pareto: np.ndarray
+    closeness: np.ndarray
+    chosen_index: np.ndarray
+
+
+def objective_vectors(problem: Problem, positions: torch.Tensor) -> np.ndarray:
+    """``Phi(c(1), xi_i)`` for every objective, float64 ``(S, N)``; positions ``(S, M, T, 2)``."""
+    x = positions.detach().to(torch.float64)
+    w = problem.agent_mask.to(torch.float64)[:, :, None, None].expand(-1, -1, x.shape[2], 1)
+    c = problem.basis.trajectory_coefficients(x, w)[:, 0]  # (S, K, K)
+    lam = problem.basis.weights(dtype=torch.float64, device=x.device)
+    return ergodic_metric(c.unsqueeze(1), problem.xi.to(torch.float64), lam).cpu().numpy()
+
+
+def mo_es(problem: Problem, candidates: np.ndarray, settings: SolverSettings, *,
+          criteria_weights=None, progress: bool = False) -> Combination:
+    """Batched MO-ES + TOPSIS over every setup of ``problem`` (module docstring)."""
+    cand = np.asarray(candidates, dtype=np.float64)
+    S, N = problem.n_setups, problem.n_objectives
+    if cand.ndim != 2 or cand.shape[1] != N:
+        raise ValueError(f"candidates must have shape (P, {N}), got {cand.shape}")
+    P = cand.shape[0]
+    expanded = problem.select(np.repeat(np.arange(S), P)).with_combined(np.tile(cand, (S, 1)))
+    positions, _, _ = optimise_plain(expanded, settings, progress=progress)
+    costs = objective_vectors(expanded, positions).reshape(S, P, N)
+    sel = select_weights(cand, costs, criteria_weights=criteria_weights)
+    return Combination(
+        chosen=sel["chosen"], candidates=cand, costs=costs, pareto=sel["pareto"],
+        closeness=sel["closeness"], chosen_index=sel["chosen_index"],
+    )
+
+
+def combine(problem: Problem, strategy: str = "topsis", *, settings: SolverSettings | None = None,
+            candidates: np.ndarray | None = None, weights=None, criteria_weights=None,
+            progress: bool = False) -> tuple[Problem, Combination | None]:
+    """Return ``problem`` with its combined map set by ``strategy``, and the MO-ES record.
+
+    Args:
+        strategy: ``topsis`` (needs ``candidates``, default the 0.25-step lattice), ``equal``, or
+            ``given`` (needs ``weights`` ``(N,)`` or ``(S, N)``).
+    """
+    if strategy == "equal":
+        return problem.with_combined(np.full(problem.n_objectives, 1.0 / problem.n_objectives)), None
+    if strategy == "given":
+        if weights is None:
+            raise ValueError("combine strategy 'given' needs weights")
+        return problem.with_combined(weights), None
+    if strategy != "topsis":
+        raise ValueError(f"unknown combine strategy {strategy!r}; expected one of {list(STRATEGIES)}")
+    cand = candidate_weights(problem.n_objectives) if candidates is None else candidates
+    result = mo_es(problem, cand, settings or SolverSettings(), criteria_weights=criteria_weights,
+                   progress=progress)
+    return problem.with_combined(result.chosen), result

@@ -1,0 +1,78 @@
+"""Agent dynamics and the domain boundary (SPEC 3).
+
+Discrete dynamics ``q_{t+1} = q_t + f(q_t, u_t) dt`` for ``t = 0 .. T-2``; positions ``x_t`` for
+``t = 0 .. T-1`` with ``x_0`` the setup's start. The control bound ``|u_t| <= u_max`` holds exactly,
+by construction: the optimiser works on free parameters ``v`` and
+
+    u = u_max * v / sqrt(1 + |v|^2),    so |u| < u_max for every v.
+
+The dynamics are a replaceable part: anything with ``rollout(start, v, dt, u_max)`` returning
+positions and ``controls(v, u_max)`` can be passed to the solver (see :data:`DYNAMICS`).
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def bounded_controls(v: torch.Tensor, u_max: float) -> torch.Tensor:
+    """``u = u_max v / sqrt(1 + |v|^2)``; ``v`` and ``u`` of shape ``(S, M, T-1, 2)``."""
+    return u_max * v / torch.sqrt(1.0 + (v * v).sum(-1, keepdim=True))
+
+
+class SingleIntegrator:
+    """``f(q, u) = u``: positions are the running sum of bounded velocities.
+
+    ``rollout(start (S, M, 2), v (S, M, T-1, 2)) -> positions (S, M, T, 2)``.
+    """
+
+    name = "single_integrator"
+
+    def controls(self, v: torch.Tensor, u_max: float) -> torch.Tensor:
+        return bounded_controls(v, u_max)
+
+    def rollout(self, start: torch.Tensor, v: torch.Tensor, dt: float, u_max: float):
+        steps = self.controls(v, u_max) * dt
+        return torch.cat([start.unsqueeze(2), start.unsqueeze(2) + steps.cumsum(2)], dim=2)
+
+
+class DoubleIntegrator:
+    """``q = (x, xdot)``, ``f(q, u) = (xdot, u)``: bounded accelerations, starting at rest.
+
+    Semi-implicit Euler: ``xdot_{t+1} = xdot_t + u_t dt``, ``x_{t+1} = x_t + xdot_{t+1} dt``.
+    ``rollout(start (S, M, 2), v (S, M, T-1, 2)) -> positions (S, M, T, 2)``.
+    """
+
+    name = "double_integrator"
+
+    def controls(self, v: torch.Tensor, u_max: float) -> torch.Tensor:
+        return bounded_controls(v, u_max)
+
+    def rollout(self, start: torch.Tensor, v: torch.Tensor, dt: float, u_max: float):
+        vel = (self.controls(v, u_max) * dt).cumsum(2)
+        steps = vel * dt
+        return torch.cat([start.unsqueeze(2), start.unsqueeze(2) + steps.cumsum(2)], dim=2)
+
+
+DYNAMICS = {"single_integrator": SingleIntegrator, "double_integrator": DoubleIntegrator}
+
+
+def excursion(positions: torch.Tensor, lengths: tuple[float, float]) -> torch.Tensor:
+    """Distance outside the box per point, ``|max(0, -x) + max(0, x - L)|``, shape ``(S, M, T)``."""
+    upper = torch.as_tensor(lengths, dtype=positions.dtype, device=positions.device)
+    out = torch.relu(-positions) + torch.relu(positions - upper)
+    return torch.linalg.vector_norm(out, dim=-1)
+
+
+def boundary_penalty(
+    positions: torch.Tensor, lengths: tuple[float, float], agent_mask: torch.Tensor
+) -> torch.Tensor:
+    """Smooth barrier ``sum_{m,t} excursion(x[m,t])^2 / (M_real T)`` per setup, shape ``(S,)``.
+
+    Args:
+        positions: ``(S, M, T, 2)``.
+        agent_mask: ``(S, M)`` bool, padded agents excluded.
+    """
+    e2 = excursion(positions, lengths) ** 2 * agent_mask.unsqueeze(-1)
+    denom = agent_mask.sum(-1).clamp_min(1) * positions.shape[2]
+    return e2.sum(dim=(1, 2)) / denom

@@ -1,0 +1,187 @@
+"""The compared methods (SPEC 7), each a named function of the same batched problem.
+
+- ``uniform``: plain ergodic trajectory on ``xi'``; the ``n`` measurements are evenly spaced over
+  the team's ``M T`` steps (ordered by time, then agent: step ``f`` is agent ``f mod M`` at time
+  ``f div M``; measurement ``j`` at step ``floor((j + 1/2) M T / n)``), and each agent uses its
+  onboard sensors in turn (round robin, starting with its lowest-index sensor).
+- ``heuristic``: the same trajectory; ``n`` (agent, time, sensor) triples drawn without replacement
+  with probability proportional to ``phi_i(x[m, t])`` (the density of map ``i`` at the cell under
+  the agent), onboard sensors only, one sensor per agent and time, seeded per setup. Implemented
+  exactly with Gumbel keys: sequential sampling that removes a drawn (agent, time) slot together
+  with its other sensors keeps each slot's largest key, so the draw is the ``n`` slots with the
+  largest per-slot maximum of ``log p + Gumbel``. Slots of zero probability are taken last (by
+  index) only if fewer than ``n`` positive-probability slots exist.
+- ``mosse_<allocation>``: MO-SS-E joint optimisation (SPEC 5) then projection with the allocation
+  ``free``, ``equal`` or ``weights`` (SPEC 4).
+- ``mosse_<allocation>_polish``: as ``mosse_<allocation>``, then the controls are optimised again
+  for ``polish_iterations`` with the projected binary samples fixed (objective: the sensors'
+  coverage terms plus the combined-map term and the boundary), so the trajectory serves the
+  samples actually taken.
+
+Every method runs on the same problem, starts and optimiser settings.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import torch
+
+from .dynamics import boundary_penalty
+from .objective import coverage_terms
+from .problem import Problem
+from .sensing import ALLOCATIONS, project
+from .solver import (
+    SolveRecord,
+    SolverSettings,
+    _run,
+    _setup_seed,
+    get_dynamics,
+    optimise_mosse,
+    optimise_plain,
+)
+
+
+@dataclass
+class Plan:
+    """A method's plan: ``positions`` ``(S, M, T, 2)``, binary ``samples`` ``(S, M, T, N)``."""
+
+    method: str
+    positions: torch.Tensor
+    samples: torch.Tensor
+    relaxed: torch.Tensor | None = None
+    record: SolveRecord | None = None
+
+
+@dataclass
+class Trajectory:
+    """A plain ergodic trajectory shared by the baselines: positions, control parameters, record."""
+
+    positions: torch.Tensor
+    controls: torch.Tensor
+    record: SolveRecord
+
+
+def plain_trajectory(problem: Problem, settings: SolverSettings, *, progress=False) -> Trajectory:
+    x, v, rec = optimise_plain(problem, settings, progress=progress)
+    return Trajectory(x, v, rec)
+
+
+def uniform_samples(problem: Problem, positions: torch.Tensor) -> torch.Tensor:
+    """Evenly spaced measurements with round-robin sensors (module docstring)."""
+    S, M, T, _ = positions.shape
+    N = problem.n_objectives
+    out = np.zeros((S, M, T, N), dtype=bool)
+    masks = problem.sensor_mask.cpu().numpy()
+    for s in range(S):
+        m_real = int(problem.team_sizes[s])
+        n = int(problem.n_samples[s])
+        steps = np.floor((np.arange(n) + 0.5) * m_real * T / n).astype(np.int64)
+        agent, time = steps % m_real, steps // m_real
+        order = np.zeros(m_real, dtype=np.int64)
+        for a, t in zip(agent, time, strict=True):
+            onboard = np.flatnonzero(masks[s, a])
+            out[s, a, t, onboard[order[a] % onboard.size]] = True
+            order[a] += 1
+    return torch.as_tensor(out, device=positions.device)
+
+
+def density_at(problem: Problem, positions: torch.Tensor) -> torch.Tensor:
+    """``phi_i(x)`` of the cell under each position: ``(S, M, T, N)`` (nearest cell, clamped)."""
+    S, N, G1, G2 = problem.densities.shape
+    L1, L2 = problem.domain.lengths
+    i = (positions[..., 0] / L1 * G1).floor().long().clamp(0, G1 - 1)
+    j = (positions[..., 1] / L2 * G2).floor().long().clamp(0, G2 - 1)
+    flat = problem.densities.reshape(S, N, G1 * G2).transpose(1, 2)  # (S, G, N)
+    idx = (i * G2 + j).reshape(S, -1, 1).expand(-1, -1, N)
+    return torch.gather(flat, 1, idx).reshape(*positions.shape[:3], N)
+
+
+def heuristic_samples(problem: Problem, positions: torch.Tensor, seed: int = 0) -> torch.Tensor:
+    """Probabilistic heuristic samples (module docstring), seeded by ``seed`` and setup seeds."""
+    S, M, T, _ = positions.shape
+    p = density_at(problem, positions.detach()).double().cpu()
+    onboard = (problem.sensor_mask & problem.agent_mask.unsqueeze(-1)).cpu()[:, :, None, :]
+    gumbel = torch.stack([
+        -torch.log(-torch.log(torch.rand(
+            M, T, problem.n_objectives, dtype=torch.float64,
+            generator=torch.Generator().manual_seed(_setup_seed(seed, int(s), 2)),
+        ).clamp(1e-300, 1.0)))
+        for s in problem.seeds.tolist()
+    ])
+    keys = torch.where(onboard & (p > 0), torch.log(p) + gumbel, torch.tensor(-np.inf))
+    # zero-probability onboard slots rank below every positive one but above padding
+    keys = torch.where(onboard & (p <= 0), torch.tensor(-1e300, dtype=torch.float64), keys)
+    # project(..., "free") keeps, per slot, the sensor of largest key and the n best slots
+    return project(keys, problem.sensor_mask, problem.agent_mask, problem.n_samples, "free").to(
+        positions.device
+    )
+
+
+def _polish(problem: Problem, v: torch.Tensor, samples: torch.Tensor, settings: SolverSettings,
+            iterations: int, progress: bool):
+    """Re-optimise controls with the binary samples fixed (see module docstring)."""
+    dyn = get_dynamics(settings.dynamics)
+    v = v.clone().requires_grad_()
+    lam = samples.to(problem.dtype)
+
+    def loss_fn():
+        x = dyn.rollout(problem.starts, v, problem.dt, problem.u_max)
+        per_sensor, combined = coverage_terms(problem, x, lam)
+        boundary = boundary_penalty(x, problem.domain.lengths, problem.agent_mask)
+        loss = per_sensor.sum(-1) + combined + settings.weights.boundary * boundary
+        return loss, {"coverage": per_sensor.sum(-1), "combined": combined, "boundary": boundary}
+
+    polish_settings = replace(settings, iterations=iterations)
+    record = _run([v], [{"params": [v], "lr": settings.lr}], loss_fn, polish_settings, progress,
+                  "polish")
+    with torch.no_grad():
+        x = dyn.rollout(problem.starts, v, problem.dt, problem.u_max)
+    return x, record
+
+
+def method_names() -> list[str]:
+    names = ["uniform", "heuristic"]
+    for alloc in ALLOCATIONS:
+        names += [f"mosse_{alloc}", f"mosse_{alloc}_polish"]
+    return names
+
+
+def solve(
+    problem: Problem,
+    method: str,
+    settings: SolverSettings | None = None,
+    *,
+    trajectory: Trajectory | None = None,
+    polish_iterations: int | None = None,
+    progress: bool = False,
+) -> Plan:
+    """Plan every setup of ``problem`` with ``method`` (one of :func:`method_names`).
+
+    Args:
+        trajectory: a plain ergodic trajectory already optimised on this problem (the baselines
+            reuse it; computed if missing).
+        polish_iterations: Adam steps of the polish pass (default: ``settings.iterations``).
+    """
+    settings = settings or SolverSettings()
+    names = method_names()
+    if method not in names:
+        raise ValueError(f"unknown method {method!r}; expected one of {names}")
+    if method in ("uniform", "heuristic"):
+        traj = trajectory or plain_trajectory(problem, settings, progress=progress)
+        if method == "uniform":
+            samples = uniform_samples(problem, traj.positions)
+        else:
+            samples = heuristic_samples(problem, traj.positions, settings.seed)
+        return Plan(method, traj.positions, samples, record=traj.record)
+    parts = method.split("_")
+    allocation, polish = parts[1], parts[-1] == "polish"
+    x, lam, v, record = optimise_mosse(problem, settings, progress=progress)
+    samples = project(lam, problem.sensor_mask, problem.agent_mask, problem.n_samples, allocation,
+                      problem.combine_weights)
+    if polish:
+        iters = settings.iterations if polish_iterations is None else polish_iterations
+        x, polish_record = _polish(problem, v, samples, settings, iters, progress)
+        record.terms.update({f"polish_{k}": val for k, val in polish_record.terms.items()})
+    return Plan(method, x, samples, relaxed=lam, record=record)

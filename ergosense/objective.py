@@ -1,0 +1,98 @@
+"""Objectives minimised by the solver: plain ergodic and MO-SS-E (SPEC 5, paper eq. 7).
+
+For one setup with objective coefficients ``xi_1 .. xi_N``, combined coefficients ``xi'``, positions
+``x`` ``(M, T, 2)`` and relaxed decisions ``lambda`` ``(M, T, N)``:
+
+    J = sum_i Phi(c(lambda_i), xi_i)                  each sensor's samples cover its own map
+      + beta * sum_{m,i,t} lambda[m,i,t] / (M T)      L1 sparsity (paper's |lambda|, over time)
+      + Phi(c(1), xi')                                whole trajectory covers the combined map
+      + rho * (sum lambda / n - 1)^2                  the sensing budget (see below)
+      + boundary_weight * boundary(x) + control_weight * mean |u|^2
+
+``c(w)`` is the team-pooled statistic of SPEC 2. The L1 term is scaled by ``1 / (M T)`` so that
+``beta`` means the same for every team size and horizon.
+
+The budget term: each ``c(lambda_i)`` is normalised by ``sum lambda_i``, so the coverage terms do
+not see the scale of ``lambda``; with the L1 term alone every ``lambda`` shrinks together instead of
+becoming sparse, and the number of measurements is undetermined. ergosense therefore adds a
+quadratic penalty that pulls the relaxed sample count ``sum lambda`` towards the budget's
+``n = round(b M T)``; the projection then keeps exactly ``n``. The plain objective is
+``Phi(c(1), xi') + boundary + control``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from .dynamics import boundary_penalty
+from .metric import ergodic_metric
+from .problem import Problem
+
+
+@dataclass(frozen=True)
+class ObjectiveWeights:
+    """Weights of the terms of J (module docstring)."""
+
+    beta: float = 1e-3
+    budget: float = 10.0
+    boundary: float = 1e3
+    control: float = 0.0
+
+
+def coverage_terms(problem: Problem, positions: torch.Tensor, lam: torch.Tensor | None):
+    """Metrics of the sensors' samples and of the whole trajectory, in one contraction.
+
+    Args:
+        positions: ``(S, M, T, 2)``.
+        lam: ``(S, M, T, N)`` decisions, or ``None`` for the plain trajectory only.
+    Returns:
+        ``(per_sensor (S, N) or None, combined (S,))``.
+    """
+    ones = problem.agent_mask.to(positions.dtype)[:, :, None, None].expand(
+        -1, -1, positions.shape[2], 1
+    )
+    w = ones if lam is None else torch.cat([lam, ones], dim=-1)
+    c = problem.basis.trajectory_coefficients(positions, w)  # (S, C, K, K)
+    lam_k = problem.basis.weights(dtype=positions.dtype, device=positions.device)
+    combined = ergodic_metric(c[:, -1], problem.xi_combined, lam_k)
+    if lam is None:
+        return None, combined
+    return ergodic_metric(c[:, :-1], problem.xi, lam_k), combined
+
+
+def plain_objective(problem, positions, controls, weights: ObjectiveWeights):
+    """Plain ergodic objective per setup; returns ``(loss (S,), terms dict of (S,))``."""
+    _, combined = coverage_terms(problem, positions, None)
+    boundary = boundary_penalty(positions, problem.domain.lengths, problem.agent_mask)
+    control = _control_effort(controls, problem)
+    loss = combined + weights.boundary * boundary + weights.control * control
+    return loss, {"combined": combined, "boundary": boundary, "control": control}
+
+
+def mosse_objective(problem, positions, controls, lam, weights: ObjectiveWeights):
+    """MO-SS-E objective J per setup (module docstring); returns ``(loss (S,), terms)``."""
+    per_sensor, combined = coverage_terms(problem, positions, lam)
+    coverage = per_sensor.sum(-1)
+    steps = problem.team_sizes.to(lam.dtype) * problem.T
+    total = lam.sum(dim=(1, 2, 3))
+    sparsity = total / steps
+    budget = (total / problem.n_samples.to(lam.dtype) - 1.0) ** 2
+    boundary = boundary_penalty(positions, problem.domain.lengths, problem.agent_mask)
+    control = _control_effort(controls, problem)
+    loss = (
+        coverage + weights.beta * sparsity + combined + weights.budget * budget
+        + weights.boundary * boundary + weights.control * control
+    )
+    terms = {
+        "coverage": coverage, "sparsity": sparsity, "combined": combined, "budget": budget,
+        "boundary": boundary, "control": control, "relaxed_samples": total,
+    }
+    return loss, terms
+
+
+def _control_effort(controls: torch.Tensor, problem: Problem) -> torch.Tensor:
+    """Mean ``|u|^2 / u_max^2`` over real agents and steps, ``(S,)``."""
+    u2 = (controls * controls).sum(-1) / problem.u_max**2 * problem.agent_mask.unsqueeze(-1)
+    return u2.sum(dim=(1, 2)) / (problem.team_sizes.clamp_min(1) * controls.shape[2])

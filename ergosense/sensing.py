@@ -1,0 +1,168 @@
+"""Sensing decisions ``lambda[m, i, t]``: relaxation and projection (SPEC 4).
+
+Relaxed decisions are a softmax, per agent and time, over the agent's onboard sensors plus a
+"no measurement" option,
+
+    lambda[s, m, t, :] = softmax(z[s, m, t, :] masked to onboard sensors + none)[:N],
+
+so ``0 <= lambda <= 1`` and ``sum_i lambda[m, i, t] <= 1`` hold by construction, a sensor an agent
+does not carry has ``lambda = 0`` exactly (its logit is ``-inf``), and a padded agent has only the
+"none" option, hence ``lambda = 0`` everywhere.
+
+Projection to binary decisions keeps exactly ``n`` ones per setup, at most one sensor per agent and
+time, only onboard sensors. How the ``n`` samples split over sensors is the ``allocation``:
+
+- ``free``: for each (agent, time) take its largest onboard ``lambda``; keep the ``n`` (agent,
+  time) slots with the largest such values (ties to the lower index).
+- ``equal``: quotas ``n / N_carried`` per sensor the team carries (largest-remainder rounding).
+- ``weights``: quotas proportional to the combination weights ``w*`` (largest remainder).
+
+With quotas, (agent, time, sensor) triples are accepted greedily in decreasing ``lambda`` while the
+slot is free and the sensor's quota is open; if a quota cannot be met (a heterogeneous team whose
+carrier's slots are taken), the remaining samples go to the best free slots regardless of sensor,
+so the total is always exactly ``n``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+ALLOCATIONS = ("free", "equal", "weights")
+
+
+def option_mask(sensor_mask: torch.Tensor, agent_mask: torch.Tensor) -> torch.Tensor:
+    """``(S, M, N + 1)`` bool: onboard sensors of real agents, plus the always-open "none"."""
+    none = torch.ones_like(sensor_mask[..., :1])
+    return torch.cat([sensor_mask & agent_mask.unsqueeze(-1), none], dim=-1)
+
+
+def relaxed_decisions(
+    logits: torch.Tensor, sensor_mask: torch.Tensor, agent_mask: torch.Tensor,
+    temperature: float = 1.0,
+) -> torch.Tensor:
+    """Relaxed ``lambda`` ``(S, M, T, N)`` from logits ``(S, M, T, N + 1)`` (module docstring)."""
+    opts = option_mask(sensor_mask, agent_mask).unsqueeze(2)
+    z = torch.where(opts, logits / temperature, torch.full_like(logits, -math.inf))
+    return torch.softmax(z, dim=-1)[..., :-1]
+
+
+def initial_logits(
+    budget: torch.Tensor, sensor_mask: torch.Tensor, T: int, generator_seeds, noise: float,
+    dtype=torch.float32, device="cpu",
+) -> torch.Tensor:
+    """Logits whose softmax measures with probability ``b`` split equally over onboard sensors.
+
+    ``z_none = log(1 - b)``, ``z_i = log(b / n_onboard) + noise * N(0, 1)``, the noise drawn
+    from each setup's own seed. Returns ``(S, M, T, N + 1)``.
+    """
+    S, M, N = sensor_mask.shape
+    b = budget.double().clamp(1e-6, 1 - 1e-6).view(S, 1, 1, 1)
+    count = sensor_mask.sum(-1).clamp_min(1).double().view(S, M, 1, 1).cpu()
+    base = torch.log(b.cpu() / count).expand(S, M, T, N)
+    none = torch.log(1 - b.cpu()).expand(S, M, T, 1)
+    eps = torch.stack([
+        torch.randn(M, T, N, generator=torch.Generator().manual_seed(int(seed) * 7919 + 2),
+                    dtype=torch.float64)
+        for seed in generator_seeds
+    ])
+    z = torch.cat([base + noise * eps, none], dim=-1)
+    return z.to(dtype=dtype, device=device)
+
+
+def quotas(n: np.ndarray, sensor_mask: np.ndarray, agent_mask: np.ndarray, allocation: str,
+           weights: np.ndarray | None = None) -> np.ndarray | None:
+    """Samples per sensor ``(S, N)`` for an allocation (``None`` for ``free``).
+
+    Sensors the team does not carry get quota 0; the rest share ``n`` equally (``equal``) or in
+    proportion to ``weights`` ``(S, N)`` (``weights``), by largest-remainder rounding (ties to the
+    lower sensor index).
+    """
+    if allocation == "free":
+        return None
+    carried = (sensor_mask & agent_mask[..., None]).any(axis=1)  # (S, N)
+    if allocation == "equal":
+        share = carried.astype(np.float64)
+    elif allocation == "weights":
+        if weights is None:
+            raise ValueError("allocation 'weights' needs the combination weights")
+        share = np.asarray(weights, dtype=np.float64) * carried
+        share = np.where(share.sum(-1, keepdims=True) > 0, share, carried.astype(np.float64))
+    else:
+        raise ValueError(f"unknown allocation {allocation!r}; expected one of {list(ALLOCATIONS)}")
+    share = share / share.sum(-1, keepdims=True)
+    exact = share * n[:, None]
+    base = np.floor(exact).astype(np.int64)
+    rest = n - base.sum(-1)
+    frac = exact - base
+    out = base.copy()
+    for s in range(len(n)):
+        order = np.argsort(-frac[s], kind="stable")
+        out[s, order[: rest[s]]] += 1
+    return out
+
+
+def project(
+    lam: torch.Tensor, sensor_mask: torch.Tensor, agent_mask: torch.Tensor, n: torch.Tensor,
+    allocation: str = "free", weights: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """Binary decisions ``(S, M, T, N)`` with exactly ``n[s]`` ones (module docstring).
+
+    Args:
+        lam: ``(S, M, T, N)`` relaxed decisions (any non-negative scores).
+        sensor_mask: ``(S, M, N)`` bool; agent_mask: ``(S, M)`` bool; n: ``(S,)`` counts.
+        allocation: ``free``, ``equal`` or ``weights``; weights: ``(S, N)`` for ``weights``.
+    """
+    if allocation not in ALLOCATIONS:
+        raise ValueError(f"unknown allocation {allocation!r}; expected one of {list(ALLOCATIONS)}")
+    S, M, T, N = lam.shape
+    capacity = agent_mask.sum(-1) * T
+    if torch.any(n > capacity) or torch.any(n < 0):
+        raise ValueError("sample counts must lie in [0, team size * T]")
+    score = lam.detach().double().cpu().numpy()
+    onboard = (sensor_mask & agent_mask.unsqueeze(-1)).cpu().numpy()  # (S, M, N)
+    score = np.where(onboard[:, :, None, :], score, -np.inf)
+    counts = n.cpu().numpy()
+    q = quotas(counts, onboard, agent_mask.cpu().numpy(), allocation,
+               None if weights is None else weights.detach().cpu().numpy())
+    out = np.zeros((S, M, T, N), dtype=bool)
+    for s in range(S):
+        out[s] = _project_one(score[s], int(counts[s]), None if q is None else q[s])
+    return torch.as_tensor(out, device=lam.device)
+
+
+def _project_one(score: np.ndarray, n: int, quota: np.ndarray | None) -> np.ndarray:
+    """One setup: ``score`` ``(M, T, N)`` with ``-inf`` off-board; returns bool ``(M, T, N)``."""
+    M, T, N = score.shape
+    out = np.zeros((M, T, N), dtype=bool)
+    best = score.max(-1)  # (M, T); -inf for padded agents
+    which = score.argmax(-1)
+    if quota is None:
+        flat = np.argsort(-best.reshape(-1), kind="stable")[:n]
+        m, t = np.unravel_index(flat, (M, T))
+        out[m, t, which[m, t]] = True
+        return out
+    left = quota.astype(np.int64).copy()
+    free = np.ones((M, T), dtype=bool)
+    taken = 0
+    order = np.argsort(-score.reshape(-1), kind="stable")
+    for f in order:
+        if taken == n:
+            break
+        m, rem = divmod(int(f), T * N)
+        t, i = divmod(rem, N)
+        if not np.isfinite(score[m, t, i]):
+            break
+        if free[m, t] and left[i] > 0:
+            out[m, t, i] = True
+            free[m, t] = False
+            left[i] -= 1
+            taken += 1
+    if taken < n:  # a quota could not be met: fill from the best free slots
+        rest = np.where(free, best, -np.inf).reshape(-1)
+        flat = np.argsort(-rest, kind="stable")[: n - taken]
+        m, t = np.unravel_index(flat, (M, T))
+        out[m, t, which[m, t]] = True
+    return out

@@ -1,0 +1,160 @@
+"""Batched gradient descent over a whole :class:`~ergosense.problem.Problem` (SPEC 5).
+
+One ``torch.optim.Adam`` optimises the control parameters ``v`` ``(S, M, T-1, 2)`` (and, for
+MO-SS-E, the sensing logits ``z`` ``(S, M, T, N+1)``) of every setup at once. The loss that is
+back-propagated is the sum of the per-setup objectives; since Adam is element-wise and setups
+share no parameters, each setup follows exactly the path it would follow alone.
+
+Initial controls are drawn from each setup's own seed (never exactly zero: ``v ~ N(0, s^2)`` with
+``s = init_scale``), per agent in a fixed order, so padding a team with extra agents or batching it
+with other setups does not change its draw.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from .dynamics import DYNAMICS
+from .objective import ObjectiveWeights, mosse_objective, plain_objective
+from .problem import Problem
+from .sensing import initial_logits, relaxed_decisions
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Optimiser settings shared by every method (same iterations for baselines and MO-SS-E).
+
+    Attributes:
+        iterations: Adam steps.
+        lr: learning rate of the control parameters ``v``.
+        lr_sensing: learning rate of the sensing logits.
+        init_scale: std of the initial control parameters.
+        logit_noise: std of the noise on the initial sensing logits.
+        temperature: softmax temperature of the relaxed decisions.
+        weights: weights of the objective terms.
+        dynamics: a key of :data:`ergosense.dynamics.DYNAMICS`.
+        seed: mixed with each setup's seed for the initial draws.
+        log_every: record the per-setup loss every this many iterations (0: never).
+    """
+
+    iterations: int = 300
+    lr: float = 0.05
+    lr_sensing: float = 0.1
+    init_scale: float = 0.5
+    logit_noise: float = 0.1
+    temperature: float = 1.0
+    weights: ObjectiveWeights = field(default_factory=ObjectiveWeights)
+    dynamics: str = "single_integrator"
+    seed: int = 0
+    log_every: int = 0
+
+
+@dataclass
+class SolveRecord:
+    """Per-setup record of a run: final loss terms ``(S,)`` each, and the loss history."""
+
+    terms: dict[str, np.ndarray]
+    history: np.ndarray  # (n_logs, S)
+    iterations: int
+
+
+def _setup_seed(settings_seed: int, setup_seed: int, stream: int) -> int:
+    return int(np.random.SeedSequence([settings_seed, setup_seed, stream]).generate_state(1)[0])
+
+
+def initial_controls(problem: Problem, settings: SolverSettings) -> torch.Tensor:
+    """Seeded control parameters ``(S, M, T-1, 2)`` (module docstring)."""
+    M, T = problem.max_agents, problem.T
+    v = torch.stack([
+        torch.randn(M, T - 1, 2, dtype=torch.float64,
+                    generator=torch.Generator().manual_seed(_setup_seed(settings.seed, int(s), 0)))
+        for s in problem.seeds.tolist()
+    ]) * settings.init_scale
+    return v.to(dtype=problem.dtype, device=problem.device)
+
+
+def get_dynamics(name: str):
+    if name not in DYNAMICS:
+        raise ValueError(f"unknown dynamics {name!r}; expected one of {sorted(DYNAMICS)}")
+    return DYNAMICS[name]()
+
+
+def rollout(problem: Problem, v: torch.Tensor, settings: SolverSettings) -> torch.Tensor:
+    """Positions ``(S, M, T, 2)`` of control parameters ``v``."""
+    return get_dynamics(settings.dynamics).rollout(problem.starts, v, problem.dt, problem.u_max)
+
+
+def _run(params, groups, loss_fn, settings: SolverSettings, progress: bool, desc: str):
+    opt = torch.optim.Adam(groups, foreach=True)
+    history = []
+    for it in tqdm(range(settings.iterations), disable=not progress, desc=desc, leave=False):
+        opt.zero_grad(set_to_none=True)
+        loss, _ = loss_fn()
+        loss.sum().backward()
+        opt.step()
+        if settings.log_every and it % settings.log_every == 0:
+            history.append(loss.detach().cpu().numpy())
+    with torch.no_grad():
+        loss, terms = loss_fn()
+    record = SolveRecord(
+        terms={"loss": loss.cpu().numpy(), **{k: v.cpu().numpy() for k, v in terms.items()}},
+        history=np.array(history) if history else np.zeros((0, len(loss))),
+        iterations=settings.iterations,
+    )
+    return record
+
+
+def optimise_plain(problem: Problem, settings: SolverSettings, *, progress: bool = False,
+                   init: torch.Tensor | None = None):
+    """Plain ergodic trajectories on ``xi'`` for every setup.
+
+    Returns:
+        ``(positions (S, M, T, 2), v (S, M, T-1, 2), SolveRecord)``.
+    """
+    dyn = get_dynamics(settings.dynamics)
+    v = (initial_controls(problem, settings) if init is None else init.clone()).requires_grad_()
+
+    def loss_fn():
+        x = dyn.rollout(problem.starts, v, problem.dt, problem.u_max)
+        return plain_objective(problem, x, dyn.controls(v, problem.u_max), settings.weights)
+
+    record = _run([v], [{"params": [v], "lr": settings.lr}], loss_fn, settings, progress,
+                  "ergodic")
+    with torch.no_grad():
+        x = dyn.rollout(problem.starts, v, problem.dt, problem.u_max)
+    return x, v.detach(), record
+
+
+def optimise_mosse(problem: Problem, settings: SolverSettings, *, progress: bool = False,
+                   init: torch.Tensor | None = None):
+    """Joint trajectories and relaxed sensing decisions minimising J (SPEC 5).
+
+    Returns:
+        ``(positions (S, M, T, 2), lambda (S, M, T, N), v, SolveRecord)``.
+    """
+    dyn = get_dynamics(settings.dynamics)
+    v = (initial_controls(problem, settings) if init is None else init.clone()).requires_grad_()
+    z = initial_logits(
+        problem.budget, problem.sensor_mask, problem.T,
+        [_setup_seed(settings.seed, int(s), 1) for s in problem.seeds.tolist()],
+        settings.logit_noise, dtype=problem.dtype, device=problem.device,
+    ).requires_grad_()
+
+    def decisions():
+        return relaxed_decisions(z, problem.sensor_mask, problem.agent_mask, settings.temperature)
+
+    def loss_fn():
+        x = dyn.rollout(problem.starts, v, problem.dt, problem.u_max)
+        u = dyn.controls(v, problem.u_max)
+        return mosse_objective(problem, x, u, decisions(), settings.weights)
+
+    groups = [{"params": [v], "lr": settings.lr}, {"params": [z], "lr": settings.lr_sensing}]
+    record = _run([v, z], groups, loss_fn, settings, progress, "mo-ss-e")
+    with torch.no_grad():
+        x = dyn.rollout(problem.starts, v, problem.dt, problem.u_max)
+        lam = decisions()
+    return x, lam, v.detach(), record
