@@ -96,13 +96,16 @@ def combine(problem: Problem, strategy: str = "topsis", *, settings: SolverSetti
             ``given`` (needs ``weights`` ``(N,)`` or ``(S, N)``).
     """
     if strategy == "equal":
-        return problem.with_combined(np.full(problem.n_objectives, 1.0 / problem.n_objectives)), None
+        N = problem.n_objectives
+        return problem.with_combined(np.full(N, 1.0 / N)), None
     if strategy == "given":
         if weights is None:
             raise ValueError("combine strategy 'given' needs weights")
         return problem.with_combined(weights), None
     if strategy != "topsis":
-        raise ValueError(f"unknown combine strategy {strategy!r}; expected one of {list(STRATEGIES)}")
+        raise ValueError(
+            f"unknown combine strategy {strategy!r}; expected one of {list(STRATEGIES)}"
+        )
     cand = candidate_weights(problem.n_objectives) if candidates is None else candidates
     result = mo_es(problem, cand, settings or SolverSettings(), criteria_weights=criteria_weights,
                    progress=progress)

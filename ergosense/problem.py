@@ -94,6 +94,18 @@ class Problem:
             agent_mask=sub.agent_mask[:, :m],
         )
 
+    def with_budget(self, budget) -> Problem:
+        """The same problem at budget(s) ``budget`` (scalar or ``(S,)``), ``n`` recomputed."""
+        b = np.broadcast_to(np.asarray(budget, dtype=np.float64), (self.n_setups,))
+        b = np.array([check_budget(x) for x in b])
+        n = [sample_count(x, int(m), self.T) for x, m in zip(b, self.team_sizes.tolist(),
+                                                            strict=True)]
+        return replace(
+            self,
+            budget=torch.as_tensor(b, dtype=self.dtype, device=self.device),
+            n_samples=torch.as_tensor(n, dtype=torch.long, device=self.device),
+        )
+
     def with_combined(self, weights) -> Problem:
         """The same problem with ``xi' = sum_i w_i xi_i``; ``weights`` ``(S, N)`` or ``(N,)``."""
         w = torch.as_tensor(np.asarray(weights, dtype=np.float64), dtype=self.dtype)
@@ -129,13 +141,16 @@ def random_starts(team_sizes: Sequence[int], seeds: Sequence[int], domain: Domai
                   margin: float = 0.1) -> list[np.ndarray]:
     """Seeded start positions, uniform in the domain shrunk by ``margin`` (fraction per side).
 
-    Setup ``s`` draws from ``numpy.random.default_rng([seed_s, 1])`` only.
+    Setup ``s`` draws from ``numpy.random.default_rng([*seed_s, 1])`` only (``seed_s`` an int or
+    a tuple of ints).
     Returns a list of ``(M_s, 2)`` arrays.
     """
     lo = np.array(domain.lengths) * margin
     hi = np.array(domain.lengths) * (1 - margin)
     return [
-        np.random.default_rng([int(seed), 1]).uniform(lo, hi, size=(int(m), 2))
+        np.random.default_rng([*np.atleast_1d(seed).astype(int).tolist(), 1]).uniform(
+            lo, hi, size=(int(m), 2)
+        )
         for m, seed in zip(team_sizes, seeds, strict=True)
     ]
 

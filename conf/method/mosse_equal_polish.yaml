@@ -1,0 +1,2 @@
+name: mosse_equal_polish
+polish_iterations: null   # null: the solver's iterations

@@ -1,0 +1,2 @@
+name: mosse_free_polish
+polish_iterations: null   # null: the solver's iterations

@@ -1,0 +1,27 @@
+"""The ``ergosense`` command: a Hydra app over ``conf/`` (see the README for sweeps)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from .experiment.job import run_job
+from .experiment.schema import register
+
+register()
+CONFIG_PATH = str(Path(__file__).resolve().parent.parent / "conf")
+
+
+@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
+def main(cfg: DictConfig) -> str:
+    output_dir = Path(HydraConfig.get().runtime.output_dir)
+    cache = cfg.cache_dir if cfg.cache_dir is not None else output_dir.parent / "cache"
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    return run_job(plain, output_dir, cache_dir=Path(cache))
+
+
+if __name__ == "__main__":
+    main()

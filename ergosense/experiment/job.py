@@ -1,0 +1,91 @@
+"""One Hydra job: run a cell, write its files atomically, skip it if it already finished.
+
+Files in the job's output directory:
+
+- ``plan.npz``     what was planned (maps, domain, K, starts, sensor suites, dt, u_max,
+  trajectories ``(element, agent, time, xy)``, binary samples ``(element, agent, time, sensor)``),
+- ``moes.npz``     the MO-ES record (candidates, objective vectors, Pareto mask, TOPSIS closeness,
+  chosen weights) when the combined map came from TOPSIS,
+- ``job.json``     the resolved config, its hash and provenance,
+- ``results.csv``, then ``results.parquet``: tidy rows; ``results.parquet`` is written last and
+  marks the job as finished.
+
+A re-run finds ``results.parquet`` with the same config hash and skips the job.
+"""
+
+from __future__ import annotations
+
+import logging
+import platform
+import subprocess
+from pathlib import Path
+
+import pandas as pd
+import torch
+
+from .. import __version__
+from .io import write_json, write_npz, write_table
+from .runner import config_hash, run_cell
+
+log = logging.getLogger("ergosense")
+
+RESULT_KEYS = ("method", "dataset", "scenario", "problem", "solver", "combine", "budget",
+               "setups", "seed", "iterations", "dtype", "device")
+
+
+def code_version() -> str:
+    """Package version plus the git commit of the source tree, when there is one."""
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).parent,
+            capture_output=True, text=True, timeout=5, check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=Path(__file__).parent,
+            capture_output=True, text=True, timeout=5, check=True,
+        ).stdout.strip()
+        return f"{__version__}+{commit}{'.dirty' if dirty else ''}"
+    except (OSError, subprocess.SubprocessError):
+        return __version__
+
+
+def job_hash(cfg: dict) -> str:
+    return config_hash({k: cfg[k] for k in RESULT_KEYS})
+
+
+def finished(output_dir: Path, digest: str) -> bool:
+    """True if ``output_dir`` holds the results of a config with hash ``digest``."""
+    pq = output_dir / "results.parquet"
+    if not pq.exists():
+        return False
+    try:
+        rows = pd.read_parquet(pq, columns=["config_hash"])
+    except Exception:  # noqa: BLE001 - an unreadable file is not a finished job
+        return False
+    return len(rows) > 0 and bool((rows["config_hash"] == digest).all())
+
+
+def run_job(cfg: dict, output_dir: Path, *, cache_dir: Path | None = None) -> str:
+    """Run the cell of ``cfg`` into ``output_dir``; returns ``"done"`` or ``"skipped"``."""
+    output_dir = Path(output_dir)
+    digest = job_hash(cfg)
+    cell = f"{cfg['dataset']['name']}/{cfg['scenario']['name']}/{cfg['method']['name']}"
+    if finished(output_dir, digest):
+        log.info("cell %s already finished in %s: skipped", cell, output_dir)
+        return "skipped"
+    output_dir.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(int(cfg["threads"]))
+    torch.set_flush_denormal(True)
+    provenance = {"config_hash": digest, "code_version": code_version(),
+                  "torch_version": torch.__version__, "host": platform.node()}
+    result = run_cell(cfg, cache_dir=cache_dir, progress=bool(cfg["progress"]),
+                      provenance=provenance)
+    if cfg["save_plans"]:
+        write_npz(output_dir / "plan.npz", result.plan)
+        if result.moes:
+            write_npz(output_dir / "moes.npz", result.moes)
+    write_json(output_dir / "job.json", {"config": cfg, **provenance})
+    write_table(result.rows, output_dir / "results")
+    wall = float(result.rows["wall_time_s"].iloc[0])
+    log.info("cell %s: %d rows in %.1f s -> %s", cell, len(result.rows), wall, output_dir)
+    return "done"

@@ -1,0 +1,1 @@
+"""Reports from result files: paper-layout tables, paired statistics and figures."""

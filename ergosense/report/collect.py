@@ -1,0 +1,111 @@
+"""Gather the jobs of one or more sweeps into one table, tables and figures.
+
+Works on partial sweeps: only finished jobs (``results.parquet`` present) are read; temporary files
+of an interrupted write are never read.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..experiment.io import atomic_write, read_npz, write_table
+from ..maps import plot_maps
+from .figures import plot_metric_vs_budget, plot_pareto, plot_plans
+from .tables import paired_comparisons, render_all
+
+ROW_KEY = ["dataset", "scenario", "method", "budget", "setup", "objective_index"]
+BASELINES = ("uniform", "heuristic")
+
+
+def job_dirs(sweep_dirs) -> list[Path]:
+    """Folders holding a finished job (a ``results.parquet``), sorted."""
+    found = set()
+    for d in sweep_dirs:
+        d = Path(d)
+        if not d.exists():
+            raise FileNotFoundError(f"sweep directory {d} does not exist")
+        found.update(p.parent for p in d.rglob("results.parquet"))
+    return sorted(found)
+
+
+def gather(sweep_dirs) -> pd.DataFrame:
+    """All finished jobs' rows; a cell found twice keeps its newest copy."""
+    dirs = job_dirs(sweep_dirs)
+    if not dirs:
+        raise FileNotFoundError(f"no finished job (results.parquet) under {list(sweep_dirs)}")
+    frames = []
+    for d in dirs:
+        df = pd.read_parquet(d / "results.parquet")
+        df["job_dir"] = str(d)
+        df["_mtime"] = (d / "results.parquet").stat().st_mtime
+        frames.append(df)
+    df = pd.concat(frames, ignore_index=True).sort_values("_mtime")
+    df = df.drop_duplicates(ROW_KEY, keep="last").drop(columns="_mtime")
+    return df.sort_values(ROW_KEY).reset_index(drop=True)
+
+
+def method_pairs(methods) -> list[tuple[str, str]]:
+    return [(a, b) for a in methods if a not in BASELINES for b in BASELINES if b in methods]
+
+
+def collect(sweep_dirs, out_dir, *, figures: bool = True) -> dict[str, Path]:
+    """Write ``results.*``, ``tables.md``, ``tables.tex``, ``comparisons.csv`` and figures."""
+    out = Path(out_dir)
+    df = gather(sweep_dirs)
+    written = {}
+    pq, csv = write_table(df.drop(columns="job_dir"), out / "results")
+    written.update(results_parquet=pq, results_csv=csv)
+    methods = sorted(df["method"].unique(), key=_method_order)
+    md, tex = render_all(df, methods)
+    written["tables_md"] = atomic_write(out / "tables.md", lambda p: p.write_text(md))
+    written["tables_tex"] = atomic_write(out / "tables.tex", lambda p: p.write_text(tex))
+    comp = paired_comparisons(df, method_pairs(methods))
+    written["comparisons"] = atomic_write(out / "comparisons.csv",
+                                          lambda p: comp.to_csv(p, index=False))
+    if figures:
+        written.update(_figures(df, out, methods))
+    return written
+
+
+def _method_order(name: str):
+    return (0 if name == "uniform" else 1 if name == "heuristic" else 2, name)
+
+
+def _figures(df: pd.DataFrame, out: Path, methods) -> dict[str, Path]:
+    written = {}
+    path = out / "metric_vs_budget.png"
+    plot_metric_vs_budget(df, path)
+    written["metric_vs_budget"] = path
+    ranked = df[~df["method"].isin(BASELINES)].groupby("method")["metric"].mean()
+    featured = ranked.idxmin() if len(ranked) else methods[-1]  # the best non-baseline method
+    for dataset, sub in df.groupby("dataset"):
+        plans = {}
+        for scenario in ("single", "homogeneous", "heterogeneous"):
+            jobs = sub[(sub["scenario"] == scenario) & (sub["method"] == featured)]["job_dir"]
+            if len(jobs) and (Path(jobs.iloc[0]) / "plan.npz").exists():
+                plans[scenario] = read_npz(Path(jobs.iloc[0]) / "plan.npz")
+        if plans:
+            budget = float(np.sort(sub["budget"].unique())[len(sub["budget"].unique()) // 2])
+            path = out / f"trajectories_{dataset}_{featured}.png"
+            plot_plans(plans, budget, 0, path)
+            written[f"trajectories_{dataset}"] = path
+            first = next(iter(plans.values()))
+            path = out / f"maps_{dataset}.png"
+            names = [str(n) for n in first["objective_names"]]
+            plot_maps(first["maps"][0], names=names, domain=tuple(first["domain"]), path=path)
+            written[f"maps_{dataset}"] = path
+        moes_files = [Path(j) / "moes.npz" for j in sub["job_dir"].unique()
+                      if (Path(j) / "moes.npz").exists()]
+        if moes_files:
+            moes = read_npz(moes_files[0])
+            path = out / f"pareto_{dataset}.png"
+            names = None
+            if (moes_files[0].parent / "plan.npz").exists():
+                plan = read_npz(moes_files[0].parent / "plan.npz")
+                names = [str(n) for n in plan["objective_names"]]
+            plot_pareto(moes, 0, names, path)
+            written[f"pareto_{dataset}"] = path
+    return written
