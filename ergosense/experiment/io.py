@@ -38,7 +38,7 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
 
 
 def write_table(df: pd.DataFrame, path_stem: str | Path) -> tuple[Path, Path]:
-    """Write ``df`` as ``<stem>.csv`` then ``<stem>.parquet`` (parquet last: it marks completion)."""
+    """Write ``<stem>.csv``, then ``<stem>.parquet``, whose presence marks completion."""
     stem = Path(path_stem)
     csv = atomic_write(stem.with_suffix(".csv"), lambda p: df.to_csv(p, index=False))
     pq = atomic_write(stem.with_suffix(".parquet"), lambda p: df.to_parquet(p, index=False))
