@@ -15,7 +15,8 @@ Scenarios (paper Sec. III-B):
 
 Team sizes: with ``per_size = False`` the ``setups`` setups cycle through ``team_sizes`` (setup
 ``s`` has size ``team_sizes[s mod len]``; 25 setups over sizes 3..10 give every size at least 3
-times); with ``per_size = True`` every size gets ``setups`` setups of its own (ids continue across sizes).
+times); with ``per_size = True`` every size gets ``setups`` setups of its own (ids continue
+across sizes).
 """
 
 from __future__ import annotations
