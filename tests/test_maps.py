@@ -331,6 +331,20 @@ def test_resample_conserves_mean_and_is_nonnegative():
     np.testing.assert_allclose(resample(x, 2), [[2.5, 4.5], [10.5, 12.5]])
 
 
+@pytest.mark.parametrize(("src", "dst"), [((202, 172), (64, 64)), ((13, 40), (64, 7))])
+def test_resample_equals_banded_matrix_product(src, dst):
+    from ergosense.maps.terrain import _resample_matrix
+
+    a = np.random.default_rng(1).random((2, *src))
+    m1, m2 = _resample_matrix(src[0], dst[0]), _resample_matrix(src[1], dst[1])
+    np.testing.assert_allclose(resample(a, dst), m1 @ a @ m2.T, rtol=1e-13, atol=1e-15)
+    # up-sampling is linear interpolation between cell centres: a linear ramp stays linear
+    ramp = np.arange(src[0], dtype=float)[:, None] * np.ones((1, src[1]))
+    up = resample(ramp, (3 * src[0], src[1]))[:, 0]
+    centres = (np.arange(3 * src[0]) + 0.5) / 3 - 0.5
+    np.testing.assert_allclose(up, np.clip(centres, 0, src[0] - 1), atol=1e-12)
+
+
 def test_terrain_shape_order_reproducible_and_batch_independent():
     maps, infos = terrain_maps([0, 1, 2], grid=24, return_info=True, seed=3)
     assert TERRAIN_OBJECTIVES == ("entropy", "shade", "slope")

@@ -1,0 +1,430 @@
+"""Tests for the batched solver, the dynamics, the methods and the evaluation (SPEC 2-5, 7)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from ergosense import SolverSettings, evaluate, make_problem, score_trajectory, solve
+from ergosense.basis import metric_weights
+from ergosense.dynamics import DoubleIntegrator, SingleIntegrator, bounded_controls, excursion
+from ergosense.methods import plain_trajectory
+from ergosense.solver import (
+    _setup_seed,
+    get_dynamics,
+    initial_controls,
+    optimise_mosse,
+    optimise_plain,
+)
+
+RNG = np.random.default_rng(2024)
+MAPS3 = RNG.uniform(0.1, 1.0, size=(3, 10, 8))
+FAST = SolverSettings(iterations=30)
+METHODS = ["uniform", "heuristic", "mosse_free", "mosse_equal"]
+
+# team sizes 1, 3, 2 with heterogeneous sensor suites
+MIXED_TEAMS = [
+    np.array([[1, 1, 1]], bool),
+    np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1]], bool),
+    np.array([[1, 1, 0], [0, 1, 1]], bool),
+]
+
+
+def mixed_problem(**kw):
+    args = dict(K=4, T=20, dtype=torch.float64, seeds=[3, 4, 5])
+    args.update(kw)
+    return make_problem(MAPS3, MIXED_TEAMS, [0.25, 0.5, 0.3], **args)
+
+
+def assert_same_plan(full, one, s, atol=1e-8):
+    m = one.positions.shape[1]
+    torch.testing.assert_close(full.positions[s, :m], one.positions[0], atol=atol, rtol=0)
+    assert torch.equal(full.samples[s, :m], one.samples[0])
+    assert not full.samples[s, m:].any()
+
+
+# ---------------------------------------------------------------------------------------------
+# Determinism and initialisation
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("method", ["heuristic", "mosse_equal"])
+def test_same_seed_same_numbers(method):
+    p = mixed_problem(dtype=torch.float32)
+    a = solve(p, method, FAST)
+    b = solve(p, method, FAST)
+    assert torch.equal(a.positions, b.positions)
+    assert torch.equal(a.samples, b.samples)
+    c = solve(p, method, SolverSettings(iterations=30, seed=1))
+    assert not torch.equal(a.positions, c.positions)
+
+
+def test_settings_seed_changes_initial_controls():
+    p = mixed_problem()
+    v0 = initial_controls(p, SolverSettings(seed=0))
+    assert torch.equal(v0, initial_controls(p, SolverSettings(seed=0)))
+    v1 = initial_controls(p, SolverSettings(seed=1))
+    assert v0.shape == v1.shape == (3, 3, 19, 2)
+    assert not torch.any(v0 == v1)
+    # setups with different seeds draw differently
+    assert not torch.equal(v0[0], v0[1])
+
+
+def test_initial_controls_not_exactly_zero():
+    p = mixed_problem()
+    settings = SolverSettings(init_scale=0.5)
+    v = initial_controls(p, settings)
+    assert torch.all(v != 0)
+    u = bounded_controls(v, p.u_max)
+    assert torch.all(torch.linalg.vector_norm(u, dim=-1) > 0)
+    assert 0.35 < float(v.std()) < 0.65
+    # the initial rollout moves: no agent is parked at its start
+    x = get_dynamics("single_integrator").rollout(p.starts, v, p.dt, p.u_max)
+    assert torch.all((x[:, :, 1:] - x[:, :, :1]).abs().sum(dim=(-1, -2)) > 0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Controls and dynamics
+# ---------------------------------------------------------------------------------------------
+
+
+def test_bounded_controls_extreme_inputs():
+    u_max = 0.7
+    big = torch.tensor([1e-3, 1.0, 10.0, 1e3, 1e6], dtype=torch.float64)
+    dirs = torch.tensor([[1.0, 0.0], [0.0, -1.0], [1.0, 1.0], [-0.3, 0.8], [-1.0, -1.0]],
+                        dtype=torch.float64)
+    v = (big[:, None, None] * dirs[None]).reshape(1, 1, -1, 2)
+    u = bounded_controls(v, u_max)
+    norm = torch.linalg.vector_norm(u, dim=-1)
+    assert torch.all(norm < u_max)  # strictly, in float64, up to |v| = 1e6 * sqrt(2)
+    # direction is preserved
+    cos = (u * v).sum(-1) / (norm * torch.linalg.vector_norm(v, dim=-1))
+    torch.testing.assert_close(cos, torch.ones_like(cos))
+    # still never above the bound for absurd inputs and in float32
+    for dtype in (torch.float64, torch.float32):
+        vv = (torch.tensor([1e6, 1e9, 1e15], dtype=dtype)[:, None, None] * dirs[None].to(dtype))
+        uu = bounded_controls(vv.reshape(1, 1, -1, 2), u_max)
+        assert torch.all(torch.isfinite(uu))
+        assert torch.all(torch.linalg.vector_norm(uu, dim=-1) <= u_max)
+    # near zero, u ~ u_max v
+    small = torch.tensor([[[[1e-4, -2e-4]]]], dtype=torch.float64)
+    torch.testing.assert_close(bounded_controls(small, u_max), u_max * small, rtol=1e-7, atol=0)
+
+
+@pytest.mark.parametrize("method", ["uniform", "mosse_free"])
+def test_solved_steps_are_bounded(method):
+    p = mixed_problem()
+    plan = solve(p, method, SolverSettings(iterations=30, lr=0.5))
+    steps = torch.linalg.vector_norm(plan.positions.diff(dim=2), dim=-1)
+    assert float(steps.max()) <= p.u_max * p.dt * (1 + 1e-12)
+    assert torch.equal(plan.positions[:, :, 0], p.starts)
+
+
+def test_single_integrator_rollout():
+    dyn = SingleIntegrator()
+    start = torch.tensor([[[0.2, 0.3]]], dtype=torch.float64)
+    v = torch.randn(1, 1, 9, 2, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    x = dyn.rollout(start, 10 * v, 0.1, 0.5)
+    u = dyn.controls(10 * v, 0.5)
+    ref = [start[0, 0]]
+    for t in range(9):
+        ref.append(ref[-1] + u[0, 0, t] * 0.1)
+    torch.testing.assert_close(x[0, 0], torch.stack(ref), atol=1e-14, rtol=0)
+
+
+def test_double_integrator_rollout_bounded_and_consistent():
+    dyn = DoubleIntegrator()
+    dt, u_max = 0.1, 0.5
+    start = torch.tensor([[[0.5, 0.5], [0.1, 0.9]]], dtype=torch.float64)
+    v = 1e3 * torch.randn(1, 2, 14, 2, generator=torch.Generator().manual_seed(1),
+                          dtype=torch.float64)
+    x = dyn.rollout(start, v, dt, u_max)
+    assert x.shape == (1, 2, 15, 2)
+    assert torch.equal(x[:, :, 0], start)
+    vel = x.diff(dim=2) / dt  # xdot_{t+1}, t = 0 .. T-2
+    # starts at rest: the first velocity is one bounded acceleration step
+    assert float(torch.linalg.vector_norm(vel[:, :, 0], dim=-1).max()) <= u_max * dt * (1 + 1e-9)
+    dv = torch.linalg.vector_norm(vel.diff(dim=2), dim=-1)
+    assert float(dv.max()) <= u_max * dt * (1 + 1e-9)
+    # explicit semi-implicit Euler loop
+    u = bounded_controls(v, u_max)
+    for m in range(2):
+        pos, velo = start[0, m].clone(), torch.zeros(2, dtype=torch.float64)
+        for t in range(14):
+            velo = velo + u[0, m, t] * dt
+            pos = pos + velo * dt
+            torch.testing.assert_close(x[0, m, t + 1], pos, atol=1e-12, rtol=0)
+
+
+def test_double_integrator_solve_runs():
+    p = make_problem(MAPS3, np.ones((2, 3), bool), 0.3, K=4, T=15, dtype=torch.float64)
+    plan = solve(p, "mosse_free", SolverSettings(iterations=20, dynamics="double_integrator"))
+    vel = plan.positions.diff(dim=2) / p.dt
+    assert float(torch.linalg.vector_norm(vel.diff(dim=2), dim=-1).max()) <= p.u_max * p.dt * (
+        1 + 1e-9
+    )
+    assert int(plan.samples.sum()) == int(p.n_samples[0])
+
+
+def test_excursion():
+    pos = torch.tensor([[[[0.5, 0.5], [1.3, -0.4], [-0.1, 0.2], [2.0, 1.0]]]],
+                       dtype=torch.float64)
+    e = excursion(pos, (2.0, 1.0))
+    torch.testing.assert_close(e, torch.tensor([[[0.0, 0.4, 0.1, 0.0]]], dtype=torch.float64))
+
+
+# ---------------------------------------------------------------------------------------------
+# Batching and padding
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_batched_equals_loop_same_team_size(method):
+    """Setups share no parameters: batching equal-size (heterogeneous) teams changes nothing."""
+    teams = [np.array([[1, 0, 0], [0, 1, 1]], bool), np.array([[1, 1, 1], [0, 1, 0]], bool),
+             np.array([[0, 0, 1], [1, 1, 0]], bool)]
+    p = make_problem(MAPS3, teams, [0.25, 0.5, 0.3], K=4, T=20, dtype=torch.float64,
+                     seeds=[3, 4, 5])
+    full = solve(p, method, FAST)
+    for s in range(3):
+        assert_same_plan(full, solve(p.select([s]), method, FAST), s)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "BUG: solver.initial_controls (solver.py:73) and sensing.initial_logits (sensing.py:67) draw "
+    "torch.randn(M, ...) with M = the batch's largest team; torch's CPU normal sampler "
+    "regenerates the last 16 values when numel % 16 != 0, so a team's draw depends on how much "
+    "padding the batch adds and batched results differ from per-setup results"))
+@pytest.mark.parametrize("method", METHODS)
+def test_batched_equals_loop_mixed_team_sizes(method):
+    p = mixed_problem()
+    full = solve(p, method, FAST)
+    for s in range(3):
+        assert_same_plan(full, solve(p.select([s]), method, FAST), s)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "BUG: padding changes a team's initial draw (see test_batched_equals_loop_mixed_team_sizes)"))
+@pytest.mark.parametrize("method", ["uniform", "mosse_free"])
+def test_padding_changes_nothing(method):
+    two = np.array([[1, 0, 1], [0, 1, 0]], bool)
+    four = np.ones((4, 3), bool)
+    starts2 = np.array([[0.2, 0.3], [0.7, 0.6]])
+    batch = make_problem(MAPS3, [two, four], 0.4, K=4, T=20, dtype=torch.float64, seeds=[9, 1],
+                         starts=[starts2, RNG.uniform(0.1, 0.9, size=(4, 2))])
+    alone = make_problem(MAPS3, [two], 0.4, K=4, T=20, dtype=torch.float64, seeds=[9],
+                         starts=[starts2])
+    assert batch.max_agents == 4 and alone.max_agents == 2
+    assert_same_plan(solve(batch, method, FAST), solve(alone, method, FAST), 0)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "BUG: solver.initial_controls draws depend on the padded team size (solver.py:72-75)"))
+def test_initial_controls_independent_of_padding():
+    two = np.ones((2, 3), bool)
+    batch = make_problem(MAPS3, [two, np.ones((4, 3), bool)], 0.4, K=4, T=20, seeds=[9, 1])
+    alone = make_problem(MAPS3, [two], 0.4, K=4, T=20, seeds=[9])
+    torch.testing.assert_close(initial_controls(batch, FAST)[0, :2],
+                               initial_controls(alone, FAST)[0])
+
+
+def _prefix_consistent_controls(problem, settings):
+    """The suggested fix: one (T-1, 2) draw per agent, in agent order, from the setup's seed."""
+    out = []
+    for s in problem.seeds.tolist():
+        g = torch.Generator().manual_seed(_setup_seed(settings.seed, int(s), 0))
+        out.append(torch.stack([
+            torch.randn(problem.T - 1, 2, dtype=torch.float64, generator=g)
+            for _ in range(problem.max_agents)
+        ]))
+    v = torch.stack(out) * settings.init_scale
+    return v.to(dtype=problem.dtype, device=problem.device)
+
+
+def _prefix_consistent_logits(budget, sensor_mask, T, generator_seeds, noise, dtype=torch.float32,
+                              device="cpu"):
+    S, M, N = sensor_mask.shape
+    b = budget.double().clamp(1e-6, 1 - 1e-6).view(S, 1, 1, 1).cpu()
+    count = sensor_mask.sum(-1).clamp_min(1).double().view(S, M, 1, 1).cpu()
+    base = torch.log(b / count).expand(S, M, T, N)
+    none = torch.log(1 - b).expand(S, M, T, 1)
+    eps = []
+    for seed in generator_seeds:
+        g = torch.Generator().manual_seed(int(seed) * 7919 + 2)
+        eps.append(torch.stack([torch.randn(T, N, generator=g, dtype=torch.float64)
+                                for _ in range(M)]))
+    z = torch.cat([base + noise * torch.stack(eps), none], dim=-1)
+    return z.to(dtype=dtype, device=device)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_batched_equals_loop_given_padding_independent_draws(method, monkeypatch):
+    """With prefix-consistent initial draws, the rest of the engine is batch/padding invariant."""
+    monkeypatch.setattr("ergosense.solver.initial_controls", _prefix_consistent_controls)
+    monkeypatch.setattr("ergosense.solver.initial_logits", _prefix_consistent_logits)
+    p = mixed_problem()
+    full = solve(p, method, FAST)
+    for s in range(3):
+        assert_same_plan(full, solve(p.select([s]), method, FAST), s)
+    # a 2-agent team padded to 4 agents
+    two = np.array([[1, 0, 1], [0, 1, 0]], bool)
+    starts2 = np.array([[0.2, 0.3], [0.7, 0.6]])
+    batch = make_problem(MAPS3, [two, np.ones((4, 3), bool)], 0.4, K=4, T=20,
+                         dtype=torch.float64, seeds=[9, 1],
+                         starts=[starts2, np.full((4, 2), 0.5)])
+    alone = make_problem(MAPS3, [two], 0.4, K=4, T=20, dtype=torch.float64, seeds=[9],
+                         starts=[starts2])
+    assert_same_plan(solve(batch, method, FAST), solve(alone, method, FAST), 0)
+
+
+def test_plain_padding_given_same_init():
+    """optimise_plain with an explicit init: padded agents do not affect real ones."""
+    two = np.ones((2, 3), bool)
+    starts2 = np.array([[0.2, 0.3], [0.7, 0.6]])
+    batch = make_problem(MAPS3, [two, np.ones((4, 3), bool)], 0.4, K=4, T=20,
+                         dtype=torch.float64, seeds=[9, 1], starts=[starts2, np.full((4, 2), 0.4)])
+    alone = make_problem(MAPS3, [two], 0.4, K=4, T=20, dtype=torch.float64, seeds=[9],
+                         starts=[starts2])
+    v_alone = initial_controls(alone, FAST)
+    v_batch = initial_controls(batch, FAST).clone()
+    v_batch[0, :2] = v_alone[0]
+    v_batch[0, 2:] = 5.0  # padded agents: wild controls
+    xb, _, rb = optimise_plain(batch, FAST, init=v_batch)
+    xa, _, ra = optimise_plain(alone, FAST, init=v_alone)
+    torch.testing.assert_close(xb[0, :2], xa[0], atol=1e-10, rtol=0)
+    assert rb.terms["loss"][0] == pytest.approx(ra.terms["loss"][0], rel=1e-10)
+
+
+# ---------------------------------------------------------------------------------------------
+# Evaluation
+# ---------------------------------------------------------------------------------------------
+
+
+def _hand_made_plan(p, seed=0):
+    rng = np.random.default_rng(seed)
+    S, M, T, N = p.n_setups, p.max_agents, p.T, p.n_objectives
+    pos = rng.uniform(size=(S, M, T, 2)) * np.array(p.domain.lengths)
+    samples = np.zeros((S, M, T, N), bool)
+    onboard = (p.sensor_mask & p.agent_mask[..., None]).numpy()
+    for s in range(S):
+        for m in range(M):
+            for t in range(T):
+                choices = np.flatnonzero(onboard[s, m])
+                if choices.size and rng.uniform() < 0.5:
+                    samples[s, m, t, rng.choice(choices)] = True
+    return torch.as_tensor(pos), torch.as_tensor(samples)
+
+
+def test_evaluate_matches_score_trajectory():
+    L = (1.4, 0.9)
+    maps = RNG.uniform(0.0, 1.0, size=(2, 3, 9, 7))
+    teams = [np.array([[1, 0, 1], [0, 1, 0]], bool), np.array([[1, 1, 1]], bool)]
+    K = 5
+    p = make_problem(maps, teams, 0.5, K=K, T=12, domain=L, dtype=torch.float64,
+                     combine_weights=[[0.2, 0.3, 0.5], [1.0, 1.0, 2.0]])
+    pos, samples = _hand_made_plan(p)
+    ev = evaluate(p, pos, samples)
+    assert ev.metric.shape == (2, 3) and ev.n_samples.shape == (2, 3)
+    for s in range(2):
+        m = int(p.team_sizes[s])
+        for i in range(3):
+            sel = samples[s, :m, :, i].numpy()
+            pts = pos[s, :m].numpy()[sel]
+            assert ev.n_samples[s, i] == sel.sum()
+            expected = score_trajectory(pts, maps[s, i], domain=L, K=K)
+            assert ev.metric[s, i] == pytest.approx(expected, rel=1e-10)
+        # combined map: the whole (real) team trajectory on sum_i w_i density_i
+        w = p.combine_weights[s].numpy()
+        combined_map = np.einsum("n,nij->ij", w, p.densities[s].numpy())
+        expected = score_trajectory(pos[s, :m].reshape(-1, 2).numpy(), combined_map, domain=L,
+                                    K=K)
+        assert ev.combined[s] == pytest.approx(expected, rel=1e-10)
+    assert ev.total_samples.tolist() == samples.sum(dim=(1, 2, 3)).tolist()
+    assert np.all(ev.max_excursion == 0)
+
+
+def test_evaluate_zero_sample_sensor_and_excursion():
+    K = 4
+    p = make_problem(MAPS3, [np.ones((2, 3), bool), np.ones((1, 3), bool)], 0.5, K=K, T=6,
+                     dtype=torch.float64)
+    pos = torch.full((2, 2, 6, 2), 0.5, dtype=torch.float64)
+    pos[0, 1, 3] = torch.tensor([1.3, -0.4], dtype=torch.float64)  # 0.5 outside
+    pos[1, 1] = 7.0  # padded agent far outside: ignored
+    samples = torch.zeros(2, 2, 6, 3, dtype=torch.bool)
+    samples[0, 0, :3, 0] = True
+    samples[0, 1, 4, 2] = True
+    samples[1, 0, 1, 1] = True
+    ev = evaluate(p, pos, samples)
+    lam = metric_weights(K)
+    xi = p.xi.numpy()
+    assert ev.n_samples.tolist() == [[3, 0, 1], [0, 1, 0]]
+    assert np.all(np.isfinite(ev.metric))
+    for s, i in [(0, 1), (1, 0), (1, 2)]:
+        assert ev.metric[s, i] == pytest.approx(float((lam * xi[s, i] ** 2).sum()), rel=1e-12)
+    assert ev.max_excursion[0] == pytest.approx(0.5, rel=1e-12)
+    assert ev.max_excursion[1] == 0.0
+    with pytest.raises(ValueError, match="positions must have shape"):
+        evaluate(p, pos[:, :, :5], samples)
+
+
+def test_evaluate_float32_plan_in_float64():
+    p32 = make_problem(MAPS3, np.ones((2, 3), bool), 0.5, K=4, T=8)
+    p64 = make_problem(MAPS3, np.ones((2, 3), bool), 0.5, K=4, T=8, dtype=torch.float64)
+    pos, samples = _hand_made_plan(p64, seed=3)
+    e32 = evaluate(p32, pos.float(), samples)
+    e64 = evaluate(p64, pos, samples)
+    assert e32.metric.dtype == np.float64
+    np.testing.assert_allclose(e32.metric, e64.metric, rtol=1e-5)
+
+
+# ---------------------------------------------------------------------------------------------
+# Optimisation quality
+# ---------------------------------------------------------------------------------------------
+
+
+def test_optimiser_reduces_plain_loss():
+    p = make_problem(MAPS3, [np.ones((2, 3), bool), np.ones((1, 3), bool)], 0.5, K=5, T=30,
+                     dtype=torch.float64)
+    traj = plain_trajectory(p, SolverSettings(iterations=100, log_every=1))
+    hist = traj.record.history
+    assert hist.shape == (100, 2)
+    final = traj.record.terms["loss"]
+    assert np.all(final < 0.7 * hist[0])
+    assert np.all(final <= hist.min(0) + 1e-6)
+    assert traj.record.iterations == 100
+    assert set(traj.record.terms) >= {"loss", "combined", "boundary", "control"}
+
+
+def test_mosse_relaxed_count_close_to_budget_and_loss_drops():
+    p = make_problem(MAPS3, [np.ones((2, 3), bool), np.array([[1, 0, 1], [0, 1, 0]], bool)],
+                     [0.25, 0.5], K=4, T=30, dtype=torch.float64)
+    x, lam, v, rec = optimise_mosse(p, SolverSettings(iterations=300, log_every=10))
+    n = p.n_samples.numpy()
+    relaxed = rec.terms["relaxed_samples"]
+    assert np.all(np.abs(relaxed - n) < 0.2 * n), (relaxed, n)
+    np.testing.assert_allclose(lam.sum(dim=(1, 2, 3)).numpy(), relaxed, rtol=1e-10)
+    assert np.all(rec.terms["loss"] < rec.history[0])
+    assert torch.all(lam[1, 0, :, 1] == 0) and torch.all(lam[1, 1, :, [0, 2]] == 0)
+
+
+def test_max_excursion_small_after_optimisation():
+    starts = [np.array([[0.01, 0.01], [0.99, 0.5]]), np.array([[0.5, 0.99]])]
+    p = make_problem(MAPS3, [np.ones((2, 3), bool), np.ones((1, 3), bool)], 0.3, K=4, T=30,
+                     dtype=torch.float64, starts=starts)
+    for method in ("uniform", "mosse_free"):
+        plan = solve(p, method, SolverSettings(iterations=150, init_scale=2.0))
+        ev = evaluate(p, plan.positions, plan.samples)
+        assert np.all(ev.max_excursion < 1e-2), (method, ev.max_excursion)
+        assert ev.total_samples.tolist() == p.n_samples.tolist()
+
+
+def test_polish_keeps_samples_and_moves_trajectory():
+    p = make_problem(MAPS3, np.ones((2, 3), bool), 0.3, K=4, T=15, dtype=torch.float64)
+    base = solve(p, "mosse_equal", FAST)
+    pol = solve(p, "mosse_equal_polish", FAST, polish_iterations=10)
+    assert torch.equal(base.samples, pol.samples)
+    assert not torch.equal(base.positions, pol.positions)
+    assert "polish_loss" in pol.record.terms
+    steps = torch.linalg.vector_norm(pol.positions.diff(dim=2), dim=-1)
+    assert float(steps.max()) <= p.u_max * p.dt * (1 + 1e-12)
