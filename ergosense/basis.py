@@ -73,14 +73,32 @@ def metric_weights(K: int, dim: int = 2) -> np.ndarray:
 def cosine_table(x: torch.Tensor, K: int, length: float) -> torch.Tensor:
     """1-D basis table ``f_k(x) = cos(k pi x / L) / h_{d,k}``.
 
+    Differentiable in ``x`` with a hand-made backward,
+    ``df/dx . g = -sum_k g_k sin(omega_k x) omega_k / h_{d,k}`` with ``omega_k = k pi / L``
+    (one matrix-vector product instead of autograd's chain of broadcast products).
+
     Args:
         x: positions along one axis, any shape ``(...)``.
     Returns:
         tensor of shape ``(..., K)``.
     """
-    k = torch.arange(K, dtype=x.dtype, device=x.device)
+    omega = torch.arange(K, dtype=x.dtype, device=x.device) * (math.pi / length)
     inv_h = torch.as_tensor(1.0 / axis_norms(K, length), dtype=x.dtype, device=x.device)
-    return torch.cos(x.unsqueeze(-1) * (k * (math.pi / length))) * inv_h
+    return _CosineTable.apply(x, omega, inv_h)
+
+
+class _CosineTable(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, x, omega, inv_h):
+        theta = x.unsqueeze(-1) * omega
+        ctx.save_for_backward(theta, omega * inv_h)
+        return torch.cos(theta) * inv_h
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad):
+        theta, scale = ctx.saved_tensors
+        return -torch.matmul(grad * torch.sin(theta), scale), None, None
 
 
 class FourierBasis:
@@ -147,8 +165,51 @@ class FourierBasis:
         fy = cosine_table(positions[..., 1], self.K, self.domain.L2).reshape(S, M * T, self.K)
         w = weights.reshape(S, M * T, C)
         total = w.sum(dim=1)  # (S, C)
-        # (S, P, C, K) -> (S, C*K, P) @ (S, P, K) -> (S, C, K, K)
-        wf = (w.unsqueeze(-1) * fx.unsqueeze(-2)).reshape(S, M * T, C * self.K)
-        raw = torch.bmm(wf.transpose(1, 2), fy).reshape(S, C, self.K, self.K)
-        safe = torch.where(total > 0, total, torch.ones_like(total))
-        return raw / safe[..., None, None] * (total > 0)[..., None, None]
+        raw = weighted_outer_sum(w, fx, fy).reshape(S, C, self.K, self.K)
+        # 1 / sum(w), and 0 where sum(w) == 0 (then raw == 0 too): c = 0 for an unused channel
+        scale = torch.where(total > 0, 1.0 / torch.where(total > 0, total, 1.0), 0.0)
+        return raw * scale[..., None, None]
+
+
+class _WeightedOuterSum(torch.autograd.Function):
+    """``R[s, (c, k), l] = sum_p w[s, p, c] fx[s, p, k] fy[s, p, l]`` with a hand-made backward.
+
+    Forward: ``A = w (x) fx`` of shape ``(S, P, C K)``, then one batched product ``A^T fy``.
+    Backward, for ``G = dL/dR`` ``(S, C K, L)``, without autograd's broadcast reductions:
+
+        dL/dfy = A G,     Z = fy G^T  (S, P, C, K),
+        dL/dw[s,p,c] = sum_k Z[s,p,c,k] fx[s,p,k],   dL/dfx[s,p,k] = sum_c w[s,p,c] Z[s,p,c,k],
+
+    the last two as batched matrix-vector products over the ``S P`` points.
+    """
+
+    @staticmethod
+    def forward(ctx, w, fx, fy):
+        S, P, C = w.shape
+        K = fx.shape[-1]
+        a = (w.unsqueeze(-1) * fx.unsqueeze(-2)).reshape(S, P, C * K)
+        ctx.save_for_backward(w, fx, fy, a)
+        return torch.bmm(a.transpose(1, 2), fy)
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad):
+        w, fx, fy, a = ctx.saved_tensors
+        S, P, C = w.shape
+        K = fx.shape[-1]
+        gw = gfx = gfy = None
+        if ctx.needs_input_grad[2]:
+            gfy = torch.bmm(a, grad)
+        if ctx.needs_input_grad[0] or ctx.needs_input_grad[1]:
+            z = torch.bmm(fy, grad.transpose(1, 2)).reshape(S * P, C, K)
+            if ctx.needs_input_grad[0]:
+                gw = torch.matmul(z, fx.reshape(S * P, K, 1)).reshape(S, P, C)
+            if ctx.needs_input_grad[1]:
+                gfx = torch.matmul(w.reshape(S * P, 1, C), z).reshape(S, P, K)
+        return gw, gfx, gfy
+
+
+def weighted_outer_sum(w: torch.Tensor, fx: torch.Tensor, fy: torch.Tensor) -> torch.Tensor:
+    """``sum_p w[s,p,c] fx[s,p,k] fy[s,p,l]`` as ``(S, C K, L)``; w ``(S, P, C)``, fx ``(S, P, K)``,
+    fy ``(S, P, L)``. Differentiable in all three (first order)."""
+    return _WeightedOuterSum.apply(w, fx, fy)

@@ -17,7 +17,7 @@ import torch
 
 def bounded_controls(v: torch.Tensor, u_max: float) -> torch.Tensor:
     """``u = u_max v / sqrt(1 + |v|^2)``; ``v`` and ``u`` of shape ``(S, M, T-1, 2)``."""
-    return u_max * v / torch.sqrt(1.0 + (v * v).sum(-1, keepdim=True))
+    return v * (u_max * torch.rsqrt(1.0 + (v * v).sum(-1, keepdim=True)))
 
 
 class SingleIntegrator:
@@ -69,10 +69,15 @@ def boundary_penalty(
 ) -> torch.Tensor:
     """Smooth barrier ``sum_{m,t} excursion(x[m,t])^2 / (M_real T)`` per setup, shape ``(S,)``.
 
+    Per coordinate at most one of ``max(0, -x)`` and ``max(0, x - L)`` is non-zero, so the squared
+    excursion is ``sum_d max(0, -x_d)^2 + max(0, x_d - L_d)^2``.
+
     Args:
         positions: ``(S, M, T, 2)``.
         agent_mask: ``(S, M)`` bool, padded agents excluded.
     """
-    e2 = excursion(positions, lengths) ** 2 * agent_mask.unsqueeze(-1)
+    upper = torch.as_tensor(lengths, dtype=positions.dtype, device=positions.device)
+    e2 = (torch.relu(-positions).square() + torch.relu(positions - upper).square()).sum(-1)
+    e2 = e2.sum(-1) * agent_mask
     denom = agent_mask.sum(-1).clamp_min(1) * positions.shape[2]
-    return e2.sum(dim=(1, 2)) / denom
+    return e2.sum(-1) / denom

@@ -37,13 +37,13 @@ def evaluate(problem: Problem, positions: torch.Tensor, samples: torch.Tensor) -
         raise ValueError(f"positions must have shape {(S, M, T, 2)}, got {tuple(positions.shape)}")
     x = positions.detach().to(torch.float64)
     agents = problem.agent_mask.to(torch.float64)[:, :, None, None].expand(-1, -1, T, 1)
-    w = torch.cat([samples.to(torch.float64) * agents, agents], dim=-1)
+    w = torch.cat([samples.to(torch.float64) * agents, agents], dim=-1)  # padded agents: 0
     c = problem.basis.trajectory_coefficients(x, w)
     lam_k = problem.basis.weights(dtype=torch.float64, device=x.device)
     metric = ergodic_metric(c[:, :-1], problem.xi.to(torch.float64), lam_k)
     combined = ergodic_metric(c[:, -1], problem.xi_combined.to(torch.float64), lam_k)
     out = excursion(x, problem.domain.lengths) * problem.agent_mask.unsqueeze(-1)
-    counts = samples.sum(dim=(1, 2))
+    counts = (samples & problem.agent_mask[:, :, None, None]).sum(dim=(1, 2))
     return Evaluation(
         metric=metric.cpu().numpy(),
         n_samples=counts.cpu().numpy().astype(np.int64),

@@ -1,9 +1,10 @@
 """The compared methods (SPEC 7), each a named function of the same batched problem.
 
-- ``uniform``: plain ergodic trajectory on ``xi'``; the ``n`` measurements are evenly spaced over
-  the team's ``M T`` steps (ordered by time, then agent: step ``f`` is agent ``f mod M`` at time
-  ``f div M``; measurement ``j`` at step ``floor((j + 1/2) M T / n)``), and each agent uses its
-  onboard sensors in turn (round robin, starting with its lowest-index sensor).
+- ``uniform``: plain ergodic trajectory on ``xi'``; the ``n`` measurements are split evenly over
+  the team's agents (``n div M`` each, one more for the first ``n mod M`` agents), each agent's
+  ``n_m`` measurements evenly spaced over its ``T`` steps (measurement ``j`` at time
+  ``floor((j + 1/2) T / n_m)``), and each agent uses its onboard sensors in turn (round robin,
+  starting with its lowest-index sensor).
 - ``heuristic``: the same trajectory; ``n`` (agent, time, sensor) triples drawn without replacement
   with probability proportional to ``phi_i(x[m, t])`` (the density of map ``i`` at the cell under
   the agent), onboard sensors only, one sensor per agent and time, seeded per setup. Implemented
@@ -77,13 +78,11 @@ def uniform_samples(problem: Problem, positions: torch.Tensor) -> torch.Tensor:
     for s in range(S):
         m_real = int(problem.team_sizes[s])
         n = int(problem.n_samples[s])
-        steps = np.floor((np.arange(n) + 0.5) * m_real * T / n).astype(np.int64)
-        agent, time = steps % m_real, steps // m_real
-        order = np.zeros(m_real, dtype=np.int64)
-        for a, t in zip(agent, time, strict=True):
+        share = np.full(m_real, n // m_real) + (np.arange(m_real) < n % m_real)
+        for a in range(m_real):
+            times = np.floor((np.arange(share[a]) + 0.5) * T / share[a]).astype(np.int64)
             onboard = np.flatnonzero(masks[s, a])
-            out[s, a, t, onboard[order[a] % onboard.size]] = True
-            order[a] += 1
+            out[s, a, times, onboard[np.arange(share[a]) % onboard.size]] = True
     return torch.as_tensor(out, device=positions.device)
 
 

@@ -18,7 +18,8 @@ def ergodic_metric(c: torch.Tensor, xi: torch.Tensor, lam: torch.Tensor) -> torc
     Returns:
         tensor of shape ``(...)``.
     """
-    return ((c - xi) ** 2 * lam).sum(dim=(-2, -1))
+    diff = c - xi
+    return (diff * diff * lam).sum(dim=(-2, -1))
 
 
 def score_trajectory(

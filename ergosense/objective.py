@@ -66,7 +66,7 @@ def plain_objective(problem, positions, controls, weights: ObjectiveWeights):
     """Plain ergodic objective per setup; returns ``(loss (S,), terms dict of (S,))``."""
     _, combined = coverage_terms(problem, positions, None)
     boundary = boundary_penalty(positions, problem.domain.lengths, problem.agent_mask)
-    control = _control_effort(controls, problem)
+    control = _control_effort(controls, problem, weights.control)
     loss = combined + weights.boundary * boundary + weights.control * control
     return loss, {"combined": combined, "boundary": boundary, "control": control}
 
@@ -80,7 +80,7 @@ def mosse_objective(problem, positions, controls, lam, weights: ObjectiveWeights
     sparsity = total / steps
     budget = (total / problem.n_samples.to(lam.dtype) - 1.0) ** 2
     boundary = boundary_penalty(positions, problem.domain.lengths, problem.agent_mask)
-    control = _control_effort(controls, problem)
+    control = _control_effort(controls, problem, weights.control)
     loss = (
         coverage + weights.beta * sparsity + combined + weights.budget * budget
         + weights.boundary * boundary + weights.control * control
@@ -92,7 +92,9 @@ def mosse_objective(problem, positions, controls, lam, weights: ObjectiveWeights
     return loss, terms
 
 
-def _control_effort(controls: torch.Tensor, problem: Problem) -> torch.Tensor:
-    """Mean ``|u|^2 / u_max^2`` over real agents and steps, ``(S,)``."""
+def _control_effort(controls: torch.Tensor, problem: Problem, weight: float) -> torch.Tensor:
+    """Mean ``|u|^2 / u_max^2`` over real agents and steps, ``(S,)`` (zeros if ``weight == 0``)."""
+    if weight == 0:
+        return controls.new_zeros(controls.shape[0])
     u2 = (controls * controls).sum(-1) / problem.u_max**2 * problem.agent_mask.unsqueeze(-1)
     return u2.sum(dim=(1, 2)) / (problem.team_sizes.clamp_min(1) * controls.shape[2])

@@ -119,6 +119,10 @@ class Problem:
 
 def _check_weights(w: torch.Tensor, S: int, N: int) -> torch.Tensor:
     if w.ndim == 1:
+        if w.shape[0] != N:
+            raise ValueError(
+                f"combine weights must have shape ({S}, {N}) or ({N},), got {tuple(w.shape)}"
+            )
         w = w.expand(S, N)
     if tuple(w.shape) != (S, N):
         raise ValueError(
@@ -216,8 +220,11 @@ def make_problem(
     if seeds_arr.shape != (S,):
         raise ValueError(f"seeds must have shape ({S},), got {seeds_arr.shape}")
 
-    budgets = np.broadcast_to(np.asarray(budget, dtype=np.float64), (S,))
-    budgets = np.array([check_budget(b) for b in budgets])
+    raw = [budget] if np.ndim(budget) == 0 else list(np.asarray(budget, dtype=object).ravel())
+    budgets = np.array([check_budget(b) for b in raw])
+    if budgets.shape[0] not in (1, S):
+        raise ValueError(f"budget must be a scalar or have {S} entries, got {budgets.shape[0]}")
+    budgets = np.broadcast_to(budgets, (S,)).copy()
 
     if starts is None:
         start_list = random_starts(sizes, seeds_arr, domain)

@@ -45,8 +45,12 @@ def relaxed_decisions(
 ) -> torch.Tensor:
     """Relaxed ``lambda`` ``(S, M, T, N)`` from logits ``(S, M, T, N + 1)`` (module docstring)."""
     opts = option_mask(sensor_mask, agent_mask).unsqueeze(2)
-    z = torch.where(opts, logits / temperature, torch.full_like(logits, -math.inf))
-    return torch.softmax(z, dim=-1)[..., :-1]
+    z = logits / temperature
+    # masked softmax: closed options get exp(-inf) = 0 exactly; the shift by the detached maximum
+    # over open options guards exp against overflow and underflow ("none" is always open)
+    shift = torch.where(opts, z.detach(), -math.inf).amax(-1, keepdim=True)
+    e = torch.exp(torch.where(opts, z - shift, -math.inf))
+    return e[..., :-1] / e.sum(-1, keepdim=True)
 
 
 def initial_logits(
@@ -63,11 +67,13 @@ def initial_logits(
     count = sensor_mask.sum(-1).clamp_min(1).double().view(S, M, 1, 1).cpu()
     base = torch.log(b.cpu() / count).expand(S, M, T, N)
     none = torch.log(1 - b.cpu()).expand(S, M, T, 1)
-    eps = torch.stack([
-        torch.randn(M, T, N, generator=torch.Generator().manual_seed(int(seed) * 7919 + 2),
-                    dtype=torch.float64)
-        for seed in generator_seeds
-    ])
+    eps = []
+    for seed in generator_seeds:
+        g = torch.Generator().manual_seed(int(seed))
+        # one draw per agent, so that padding a team does not change its draws
+        eps.append(torch.stack([torch.randn(T, N, generator=g, dtype=torch.float64)
+                                for _ in range(M)]))
+    eps = torch.stack(eps)
     z = torch.cat([base + noise * eps, none], dim=-1)
     return z.to(dtype=dtype, device=device)
 

@@ -69,11 +69,14 @@ def _setup_seed(settings_seed: int, setup_seed: int, stream: int) -> int:
 def initial_controls(problem: Problem, settings: SolverSettings) -> torch.Tensor:
     """Seeded control parameters ``(S, M, T-1, 2)`` (module docstring)."""
     M, T = problem.max_agents, problem.T
-    v = torch.stack([
-        torch.randn(M, T - 1, 2, dtype=torch.float64,
-                    generator=torch.Generator().manual_seed(_setup_seed(settings.seed, int(s), 0)))
-        for s in problem.seeds.tolist()
-    ]) * settings.init_scale
+    rows = []
+    for s in problem.seeds.tolist():
+        g = torch.Generator().manual_seed(_setup_seed(settings.seed, int(s), 0))
+        # one draw per agent: torch's sampler fills a tensor in blocks, so drawing (M, ...) at
+        # once would make agent m's controls depend on the padded team size M
+        rows.append(torch.stack([torch.randn(T - 1, 2, dtype=torch.float64, generator=g)
+                                 for _ in range(M)]))
+    v = torch.stack(rows) * settings.init_scale
     return v.to(dtype=problem.dtype, device=problem.device)
 
 
@@ -88,8 +91,17 @@ def rollout(problem: Problem, v: torch.Tensor, settings: SolverSettings) -> torc
     return get_dynamics(settings.dynamics).rollout(problem.starts, v, problem.dt, problem.u_max)
 
 
+def adam_options(param: torch.Tensor) -> dict:
+    """``fused=True`` (one kernel per step) where this torch build supports it, else foreach."""
+    try:
+        torch.optim.Adam([torch.zeros(1, dtype=param.dtype, device=param.device)], fused=True)
+        return {"fused": True}
+    except (RuntimeError, TypeError):
+        return {"foreach": True}
+
+
 def _run(params, groups, loss_fn, settings: SolverSettings, progress: bool, desc: str):
-    opt = torch.optim.Adam(groups, foreach=True)
+    opt = torch.optim.Adam(groups, **adam_options(params[0]))
     history = []
     for it in tqdm(range(settings.iterations), disable=not progress, desc=desc, leave=False):
         opt.zero_grad(set_to_none=True)

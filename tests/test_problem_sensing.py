@@ -142,10 +142,6 @@ def test_combine_weights_normalised_and_with_combined():
         p.with_combined(np.ones((3, 3)))
 
 
-@pytest.mark.xfail(strict=True, raises=RuntimeError, reason=(
-    "BUG: problem._check_weights (problem.py:121-122) calls w.expand(S, N) on any 1-D weight "
-    "vector before checking its length, so a wrong-length vector raises a bare torch "
-    "RuntimeError ('expanded size ... must match') instead of the intended ValueError"))
 def test_with_combined_wrong_length_vector_is_a_clear_error():
     p = make_problem(MAPS3, np.ones((1, 3), bool), 0.5, K=3, T=5)
     with pytest.raises(ValueError, match="combine weights must have shape"):
@@ -189,6 +185,29 @@ def test_relaxed_decisions_structure(temperature):
     logits2 = logits.clone()
     logits2[..., -1] = 1e4
     assert torch.all(relaxed_decisions(logits2, sensor_mask, agent_mask) < 1e-30)
+
+
+def test_relaxed_decisions_is_the_softmax_over_open_options():
+    gen = torch.Generator().manual_seed(1)
+    sensor_mask = torch.tensor([[[1, 0, 1], [0, 1, 0]]], dtype=torch.bool)
+    agent_mask = torch.ones(1, 2, dtype=torch.bool)
+    logits = 3.0 * torch.randn(1, 2, 4, 4, generator=gen, dtype=torch.float64)
+    lam = relaxed_decisions(logits, sensor_mask, agent_mask, temperature=0.5)
+    for m, open_idx in [(0, [0, 2, 3]), (1, [1, 3])]:
+        ref = torch.softmax(logits[0, m][:, open_idx] / 0.5, dim=-1)
+        sensors = [i for i in open_idx if i < 3]
+        torch.testing.assert_close(lam[0, m][:, sensors], ref[:, : len(sensors)], rtol=1e-12,
+                                   atol=0)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_relaxed_decisions_ignores_closed_logits(dtype):
+    sensor_mask = torch.tensor([[[1, 0]]], dtype=torch.bool)  # sensor 1 not onboard
+    agent_mask = torch.ones(1, 1, dtype=torch.bool)
+    logits = torch.tensor([[[[0.0, 1000.0, 0.0]]]], dtype=dtype)  # closed logit dominates
+    lam = relaxed_decisions(logits, sensor_mask, agent_mask)
+    assert torch.all(torch.isfinite(lam))
+    torch.testing.assert_close(lam[0, 0, 0], torch.tensor([0.5, 0.0], dtype=dtype))
 
 
 def test_option_mask_and_initial_logits():
@@ -291,6 +310,8 @@ def test_projection_invariants(case, allocation):
             assert np.all(np.abs(vals - case["n"][s] / c[s]) < 1)
     else:
         share = case["weights"] * carried
+        # no weight on any carried sensor: the documented fallback is an equal split
+        share = np.where(share.sum(-1, keepdims=True) > 0, share, carried.astype(float))
         share = share / share.sum(-1, keepdims=True)
         assert np.all(np.abs(q - share * case["n"][:, None]) < 1)
     if case["homogeneous"]:
@@ -395,11 +416,6 @@ def test_uniform_heterogeneous_onboard_and_exact():
                 assert used == [int(onb[j % onb.size]) for j in range(len(used))]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: methods.uniform_samples maps measurement j to team step floor((j+1/2) M T / n) and "
-    "agent = step % M; when the spacing M T / n is a multiple of M (e.g. b = 0.25 with M = 4) "
-    "every measurement lands on the same agent, so a heterogeneous team's other sensors get "
-    "no samples"))
 def test_uniform_spreads_measurements_over_agents():
     team = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], bool)
     p = make_problem(MAPS3, team, 0.25, K=3, T=20)

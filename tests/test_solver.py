@@ -10,6 +10,7 @@ from ergosense import SolverSettings, evaluate, make_problem, score_trajectory, 
 from ergosense.basis import metric_weights
 from ergosense.dynamics import DoubleIntegrator, SingleIntegrator, bounded_controls, excursion
 from ergosense.methods import plain_trajectory
+from ergosense.sensing import initial_logits
 from ergosense.solver import (
     _setup_seed,
     get_dynamics,
@@ -101,12 +102,13 @@ def test_bounded_controls_extreme_inputs():
     # direction is preserved
     cos = (u * v).sum(-1) / (norm * torch.linalg.vector_norm(v, dim=-1))
     torch.testing.assert_close(cos, torch.ones_like(cos))
-    # still never above the bound for absurd inputs and in float32
+    # never above the bound beyond rounding (one ulp) for absurd inputs, float32 included
     for dtype in (torch.float64, torch.float32):
         vv = (torch.tensor([1e6, 1e9, 1e15], dtype=dtype)[:, None, None] * dirs[None].to(dtype))
         uu = bounded_controls(vv.reshape(1, 1, -1, 2), u_max)
         assert torch.all(torch.isfinite(uu))
-        assert torch.all(torch.linalg.vector_norm(uu, dim=-1) <= u_max)
+        ulp = torch.finfo(dtype).eps
+        assert torch.all(torch.linalg.vector_norm(uu, dim=-1) <= u_max * (1 + 2 * ulp))
     # near zero, u ~ u_max v
     small = torch.tensor([[[[1e-4, -2e-4]]]], dtype=torch.float64)
     torch.testing.assert_close(bounded_controls(small, u_max), u_max * small, rtol=1e-7, atol=0)
@@ -191,11 +193,6 @@ def test_batched_equals_loop_same_team_size(method):
         assert_same_plan(full, solve(p.select([s]), method, FAST), s)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: solver.initial_controls (solver.py:73) and sensing.initial_logits (sensing.py:67) draw "
-    "torch.randn(M, ...) with M = the batch's largest team; torch's CPU normal sampler "
-    "regenerates the last 16 values when numel % 16 != 0, so a team's draw depends on how much "
-    "padding the batch adds and batched results differ from per-setup results"))
 @pytest.mark.parametrize("method", METHODS)
 def test_batched_equals_loop_mixed_team_sizes(method):
     p = mixed_problem()
@@ -204,8 +201,6 @@ def test_batched_equals_loop_mixed_team_sizes(method):
         assert_same_plan(full, solve(p.select([s]), method, FAST), s)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: padding changes a team's initial draw (see test_batched_equals_loop_mixed_team_sizes)"))
 @pytest.mark.parametrize("method", ["uniform", "mosse_free"])
 def test_padding_changes_nothing(method):
     two = np.array([[1, 0, 1], [0, 1, 0]], bool)
@@ -219,14 +214,21 @@ def test_padding_changes_nothing(method):
     assert_same_plan(solve(batch, method, FAST), solve(alone, method, FAST), 0)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: solver.initial_controls draws depend on the padded team size (solver.py:72-75)"))
 def test_initial_controls_independent_of_padding():
     two = np.ones((2, 3), bool)
     batch = make_problem(MAPS3, [two, np.ones((4, 3), bool)], 0.4, K=4, T=20, seeds=[9, 1])
     alone = make_problem(MAPS3, [two], 0.4, K=4, T=20, seeds=[9])
     torch.testing.assert_close(initial_controls(batch, FAST)[0, :2],
                                initial_controls(alone, FAST)[0])
+
+
+def test_initial_logits_independent_of_padding():
+    sm_alone = torch.ones(1, 2, 3, dtype=torch.bool)
+    sm_batch = torch.ones(1, 4, 3, dtype=torch.bool)
+    b = torch.tensor([0.4], dtype=torch.float64)
+    z_alone = initial_logits(b, sm_alone, 20, [123], noise=0.1, dtype=torch.float64)
+    z_batch = initial_logits(b, sm_batch, 20, [123], noise=0.1, dtype=torch.float64)
+    torch.testing.assert_close(z_batch[0, :2], z_alone[0])
 
 
 def _prefix_consistent_controls(problem, settings):
@@ -412,8 +414,12 @@ def test_max_excursion_small_after_optimisation():
     starts = [np.array([[0.01, 0.01], [0.99, 0.5]]), np.array([[0.5, 0.99]])]
     p = make_problem(MAPS3, [np.ones((2, 3), bool), np.ones((1, 3), bool)], 0.3, K=4, T=30,
                      dtype=torch.float64, starts=starts)
+    x0 = get_dynamics("single_integrator").rollout(
+        p.starts, initial_controls(p, SolverSettings()), p.dt, p.u_max
+    )
+    assert float((excursion(x0, (1.0, 1.0)) * p.agent_mask[..., None]).max()) > 0.02
     for method in ("uniform", "mosse_free"):
-        plan = solve(p, method, SolverSettings(iterations=150, init_scale=2.0))
+        plan = solve(p, method, SolverSettings(iterations=150))
         ev = evaluate(p, plan.positions, plan.samples)
         assert np.all(ev.max_excursion < 1e-2), (method, ev.max_excursion)
         assert ev.total_samples.tolist() == p.n_samples.tolist()
