@@ -27,14 +27,20 @@ def configure_torch() -> None:
     torch.set_flush_denormal(True)
 
 
-def parse_args(description: str) -> argparse.Namespace:
+def parse_args(description: str, *, with_clock: bool = False,
+               methods: tuple[str, ...] = ()) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=description)
-    parser.add_argument("--quick", action="store_true", help="~30 s smoke run (fewer repeats)")
+    parser.add_argument("--quick", action="store_true",
+                        help="smoke run of about 30 s or less (fewer repeats and iterations)")
     parser.add_argument("--out", type=Path, default=None,
                         help="also write the tables as markdown to this file")
-    parser.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
-                        help="time with this process's CPU time (default; robust when other "
-                             "processes share the cores) or wall-clock time")
+    if with_clock:
+        parser.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
+                            help="time with this process's CPU time (default; robust when "
+                                 "other processes share the cores) or wall-clock time")
+    if methods:
+        parser.add_argument("--methods", nargs="+", default=list(methods), metavar="METHOD",
+                            help=f"methods of ergosense.solve (default: {' '.join(methods)})")
     return parser.parse_args()
 
 

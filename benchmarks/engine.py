@@ -2,9 +2,10 @@
 
 Run from the repository root::
 
-    python benchmarks/engine.py                 # full run, about 2 minutes
-    python benchmarks/engine.py --quick         # smoke run, about 30 s
+    python benchmarks/engine.py                 # full run, 1-2 minutes
+    python benchmarks/engine.py --quick         # smoke run, under 30 s
     python benchmarks/engine.py --out benchmarks/RESULTS.md   # also write markdown
+    python benchmarks/engine.py --clock wall    # wall-clock instead of process CPU time
 
 Workloads (synthetic 64 x 64 maps, N = 3 objectives, T = 100 steps, K = 10, float32, budget
 0.25, the full MO-SS-E objective; one iteration = forward + backward + Adam step):
@@ -18,9 +19,14 @@ Workloads (synthetic 64 x 64 maps, N = 3 objectives, T = 100 steps, K = 10, floa
 - Quality: final MO-SS-E loss of 200 setups solved in one batch vs in chunks of 25.
 
 Per-iteration time is the *difference* method: ``optimise_mosse`` is timed at ``1`` and at ``n``
-iterations (each count's time the minimum over interleaved repeats, after a warm-up; wall clock)
-and the cost of one iteration is ``(t(n) - t(1)) / (n - 1)``; the fixed cost of a call (initial
-draws, final evaluation, the record) is the intercept ``t(1) - per_iteration``.
+iterations (each count's time the minimum over interleaved repeats, after a warm-up) and the cost
+of one iteration is ``(t(n) - t(1)) / (n - 1)``; the fixed cost of a call (initial draws, final
+evaluation, the record) is the intercept ``t(1) - per_iteration`` and is reported separately.
+
+The clock is this process's CPU time by default: torch runs on one thread, so on an idle core it
+equals wall-clock time, and on a machine whose cores are shared with other jobs it does not count
+the time the process was descheduled (cache and memory-bandwidth contention still show). The
+footer prints CPU / wall for the whole run; ``--clock wall`` times wall-clock instead.
 
 Only public functions are used (``make_problem``, ``optimise_mosse``, ``SolverSettings``,
 ``Problem.select``, ``FourierBasis``, ``ergodic_metric``, ``synthetic_maps``), so the benchmark
@@ -49,14 +55,14 @@ N1 = 1  # the short iteration count of the difference method
 # W1: (batch size, long iteration count); repeats of each count; setups in the batch-of-one loop
 # and its long count; floor reps at batch 200 / 800; W2 setups per team size, long count, repeats
 FULL = dict(
-    w1=[(1, 200), (25, 100), (200, 60), (800, 30)], repeats=3,
-    loop_setups=50, loop=40, floor_reps=(50, 20), w2_per_size=25, w2=13, w2_repeats=2,
-    quality_iterations=200,
+    w1=[(1, 200), (25, 150), (200, 80), (800, 40)], repeats=5,
+    loop_setups=50, loop=40, loop_repeats=2, floor_reps=(50, 20), w2_per_size=25, w2=21,
+    w2_repeats=3, quality_iterations=300,
 )
 QUICK = dict(
-    w1=[(1, 60), (25, 40), (200, 15), (800, 8)], repeats=1,
-    loop_setups=10, loop=15, floor_reps=(20, 5), w2_per_size=10, w2=6, w2_repeats=1,
-    quality_iterations=30,
+    w1=[(1, 60), (25, 40), (200, 20), (800, 10)], repeats=2,
+    loop_setups=10, loop=15, loop_repeats=1, floor_reps=(20, 5), w2_per_size=10, w2=6,
+    w2_repeats=2, quality_iterations=30,
 )
 TEAM_SIZES = range(3, 11)
 
@@ -132,7 +138,7 @@ def us(seconds: float) -> str:
 
 def main() -> None:
     global CLOCK
-    args = parse_args(__doc__.splitlines()[0])
+    args = parse_args(__doc__.splitlines()[0], with_clock=True)
     CLOCK = clock(args.clock)
     cfg = QUICK if args.quick else FULL
     report = Report(
@@ -171,7 +177,7 @@ def main() -> None:
             optimise_mosse(p, SolverSettings(iterations=n))
         return CLOCK() - t0
 
-    loop_per, loop_fixed = per_iteration(loop_seconds, cfg["loop"], max(1, cfg["repeats"] - 1))
+    loop_per, loop_fixed = per_iteration(loop_seconds, cfg["loop"], cfg["loop_repeats"])
     loop_per /= len(singles)
     floors = {}
     for S, reps in zip((200, 800), cfg["floor_reps"], strict=True):
@@ -205,7 +211,8 @@ def main() -> None:
     w2 = Table(f"W2: teams of {TEAM_SIZES[0]}..{TEAM_SIZES[-1]}, {len(sizes)} setups "
                f"({per_size} per size), one padded batch vs one batch per size",
                ["suite", "sum team sizes", "padded M", "mixed ms/iter", "per-size sum ms/iter",
-                "mixed us/agent-step-iter", "per-size us/agent-step-iter", "padding overhead"])
+                "mixed us/agent-step-iter", "per-size us/agent-step-iter", "padding overhead",
+                f"mixed in chunks of {per_size} ms/iter", "chunked / per-size"])
     for name, teams in suites.items():
         problem = make_problem(maps, teams, BUDGET, K=K, T=T, dtype=DTYPE)
         agent_steps = int(problem.team_sizes.sum()) * T
@@ -215,15 +222,24 @@ def main() -> None:
             sub = problem.select(np.flatnonzero(sizes == m))
             split += per_iteration(lambda k, p=sub: solve_seconds(p, k), n2,
                                    cfg["w2_repeats"])[0]
+        chunked = 0.0
+        for i in range(0, len(sizes), per_size):
+            sub = problem.select(slice(i, i + per_size))
+            chunked += per_iteration(lambda k, p=sub: solve_seconds(p, k), n2,
+                                     cfg["w2_repeats"])[0]
         w2.add(name, agent_steps // T, problem.max_agents, f"{1e3 * mixed:.1f}",
                f"{1e3 * split:.1f}", f"{1e6 * mixed / agent_steps:.3f}",
-               f"{1e6 * split / agent_steps:.3f}", f"{mixed / split:.2f}")
+               f"{1e6 * split / agent_steps:.3f}", f"{mixed / split:.2f}",
+               f"{1e3 * chunked:.1f}", f"{chunked / split:.2f}")
     w2.notes += [
         f"iterations {N1}->{n2} (difference method); cost per agent-step-iteration = time / "
         "(sum of real team sizes * T * iterations)",
         "padding overhead = mixed padded batch time / sum over sizes of the time of a batch of "
         f"only that size (same setups); padded/real agent-steps = "
         f"{len(sizes) * max(TEAM_SIZES) / sizes.sum():.2f}",
+        f"diagnostic: the same mixed batch solved in chunks of {per_size} consecutive setups "
+        f"(every chunk still padded to M = {max(TEAM_SIZES)}); padding overhead = "
+        "(mixed / chunked) x (chunked / per-size), i.e. batch-size (cache) effect x padding",
     ]
     report.add(w2)
 

@@ -40,6 +40,7 @@ solver:
   control_weight: 0.0
   dynamics: single_integrator
   log_every: 0
+  bucket_by_team_size: true   # one batch per team size (no padding cost; same results)
 
 combine:
   strategy: topsis       # topsis | equal | given

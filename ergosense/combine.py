@@ -4,8 +4,9 @@ MO-ES (paper Sec. II-A): for every candidate weight vector ``w`` on the simplex,
 trajectory is optimised on the scalarised map ``sum_i w_i xi_i`` (a team's trajectory for a team
 setup); its objective vector is ``(Phi(c(1), xi_i))_i``. The non-dominated candidates form the
 Pareto set, and TOPSIS (equal criteria weights by default, all criteria costs) picks ``w*``.
-Every setup x candidate pair is one element of a single batch through the engine — no Python loop
-over weights — and each pair starts from its setup's own initial controls.
+Every setup x candidate pair is one element of a batch through the engine — no Python loop over
+weights (one batch per team size, to avoid padding) — and each pair starts from its setup's own
+initial controls.
 
 Strategies (config ``combine.strategy``): ``topsis`` (default), ``equal`` (``w = 1/N``), or
 ``given`` (fixed weights from the config).
@@ -18,10 +19,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from .methods import plain_trajectory_by_team_size
 from .metric import ergodic_metric
 from .pareto import dirichlet_weights, simplex_lattice
 from .problem import Problem
-from .solver import SolverSettings, optimise_plain
+from .solver import SolverSettings
 from .topsis import select_weights
 
 STRATEGIES = ("topsis", "equal", "given")
@@ -77,7 +79,7 @@ def mo_es(problem: Problem, candidates: np.ndarray, settings: SolverSettings, *,
         raise ValueError(f"candidates must have shape (P, {N}), got {cand.shape}")
     P = cand.shape[0]
     expanded = problem.select(np.repeat(np.arange(S), P)).with_combined(np.tile(cand, (S, 1)))
-    positions, _, _ = optimise_plain(expanded, settings, progress=progress)
+    positions = plain_trajectory_by_team_size(expanded, settings, progress=progress).positions
     costs = objective_vectors(expanded, positions).reshape(S, P, N)
     sel = select_weights(cand, costs, criteria_weights=criteria_weights)
     return Combination(

@@ -184,3 +184,79 @@ def solve(
         x, polish_record = _polish(problem, v, samples, settings, iters, progress)
         record.terms.update({f"polish_{k}": val for k, val in polish_record.terms.items()})
     return Plan(method, x, samples, relaxed=lam, record=record)
+
+
+def by_team_size(problem: Problem, run):
+    """Run ``run(sub_problem, index)`` on each group of equal team size and reassemble.
+
+    Padding a batch to its largest team costs compute in proportion to the padded agents; solving
+    each team size as its own batch avoids that and gives the same numbers, because each setup's
+    optimisation is independent of the others in its batch (element-wise Adam, per-setup seeds).
+
+    ``run`` returns ``(agent_arrays, setup_arrays, history)``: tensors ``(S_g, M_g, ...)`` with an
+    agent axis (padded back with zeros, positions with the start), arrays ``(S_g,)``, and a
+    ``(n_logs, S_g)`` loss history. Returns the same three, over the whole batch.
+    """
+    sizes = problem.team_sizes.cpu().numpy()
+    groups = np.unique(sizes)
+    S, M = problem.n_setups, problem.max_agents
+    agent_out, setup_out, history = {}, {}, None
+    for g in groups:
+        idx = np.flatnonzero(sizes == g)
+        sub = problem.select(idx)
+        agents, per_setup, hist = run(sub, idx)
+        where = torch.as_tensor(idx, device=problem.device)
+        for k, v in agents.items():
+            if k not in agent_out:
+                full = torch.zeros((S, M, *v.shape[2:]), dtype=v.dtype, device=v.device)
+                if k == "positions":
+                    full = problem.starts[:, :, None, :].expand(S, M, v.shape[2], 2).clone()
+                agent_out[k] = full
+            agent_out[k][where, : v.shape[1]] = v
+        for k, v in per_setup.items():
+            setup_out.setdefault(k, np.full(S, np.nan))[idx] = v
+        if hist is not None and len(hist):
+            history = np.full((len(hist), S), np.nan) if history is None else history
+            history[:, idx] = hist
+    return agent_out, setup_out, (np.zeros((0, S)) if history is None else history)
+
+
+def solve_by_team_size(problem: Problem, method: str, settings: SolverSettings | None = None, *,
+                       trajectory: Trajectory | None = None, polish_iterations=None,
+                       progress: bool = False) -> Plan:
+    """:func:`solve`, one batch per team size (:func:`by_team_size`); identical results."""
+    settings = settings or SolverSettings()
+
+    def run(sub, idx):
+        traj = None
+        if trajectory is not None:
+            m = sub.max_agents
+            traj = Trajectory(trajectory.positions[idx][:, :m], trajectory.controls[idx][:, :m],
+                              trajectory.record)
+        plan = solve(sub, method, settings, trajectory=traj, polish_iterations=polish_iterations,
+                     progress=progress)
+        agents = {"positions": plan.positions, "samples": plan.samples}
+        if plan.relaxed is not None:
+            agents["relaxed"] = plan.relaxed
+        terms = plan.record.terms if plan.record is not None else {}
+        if trajectory is not None and method in ("uniform", "heuristic"):
+            terms = {k: np.asarray(v)[idx] for k, v in trajectory.record.terms.items()}
+        hist = plan.record.history if plan.record is not None else None
+        return agents, terms, hist
+
+    agents, terms, history = by_team_size(problem, run)
+    record = SolveRecord(terms=terms, history=history, iterations=settings.iterations)
+    return Plan(method, agents["positions"], agents["samples"], agents.get("relaxed"), record)
+
+
+def plain_trajectory_by_team_size(problem: Problem, settings: SolverSettings, *,
+                                  progress: bool = False) -> Trajectory:
+    """:func:`plain_trajectory`, one batch per team size; identical results."""
+
+    def run(sub, idx):
+        t = plain_trajectory(sub, settings, progress=progress)
+        return {"positions": t.positions, "controls": t.controls}, t.record.terms, t.record.history
+
+    agents, terms, history = by_team_size(problem, run)
+    return Trajectory(agents["positions"], agents["controls"],
+                      SolveRecord(terms=terms, history=history, iterations=settings.iterations))

@@ -17,10 +17,11 @@ folder may read and write it (two computing the same entry write identical conte
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +30,14 @@ import torch
 
 from ..combine import Combination, candidate_weights, mo_es
 from ..evaluate import evaluate
-from ..methods import Trajectory, method_names, plain_trajectory, solve
+from ..methods import (
+    Trajectory,
+    method_names,
+    plain_trajectory,
+    plain_trajectory_by_team_size,
+    solve,
+    solve_by_team_size,
+)
 from ..objective import ObjectiveWeights
 from ..problem import Problem, make_problem
 from ..solver import SolveRecord, SolverSettings
@@ -81,18 +89,44 @@ def _key_fragment(cfg: dict, *parts: str) -> dict:
 
 
 def cached(cache_dir: Path | None, name: str, key: dict, compute) -> dict:
-    """``compute()`` (a dict of arrays) memoised in ``cache_dir/<name>-<hash>.npz``."""
+    """``compute()`` (a dict of arrays) memoised in ``cache_dir/<name>-<hash>.npz``.
+
+    An advisory lock (``fcntl.flock`` on ``<entry>.lock``) makes concurrent jobs of a sweep that
+    need the same entry compute it once: the others wait, then read it. Where locking is not
+    available the jobs compute it independently (same content, atomic replace).
+    """
     if cache_dir is None:
         return compute()
     path = Path(cache_dir) / f"{name}-{config_hash(key)}.npz"
-    if path.exists():
-        try:
-            return read_npz(path)
-        except (OSError, ValueError):
-            pass  # unreadable (e.g. foreign partial copy): recompute and replace
-    arrays = compute()
-    write_npz(path, arrays)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with _locked(path.with_suffix(".lock")):
+        if path.exists():
+            try:
+                return read_npz(path)
+            except (OSError, ValueError):
+                pass  # unreadable (e.g. a foreign partial copy): recompute and replace
+        arrays = compute()
+        write_npz(path, arrays)
     return arrays
+
+
+@contextlib.contextmanager
+def _locked(lock_path: Path):
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        yield
+        return
+    with open(lock_path, "a") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX)
+        except OSError:  # file system without locks
+            yield
+            return
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def combination(problem: Problem, cfg: dict, settings: SolverSettings, cache_dir, progress):
@@ -123,7 +157,9 @@ def shared_trajectory(problem: Problem, cfg: dict, settings, cache_dir, progress
     """The plain ergodic trajectory on ``xi'`` that both baselines use (cached)."""
 
     def compute():
-        t = plain_trajectory(problem, settings, progress=progress)
+        fn = plain_trajectory_by_team_size if cfg["solver"]["bucket_by_team_size"] else (
+            plain_trajectory)
+        t = fn(problem, settings, progress=progress)
         return {"positions": t.positions.cpu().numpy(), "controls": t.controls.cpu().numpy(),
                 **{f"term_{k}": v for k, v in t.record.terms.items()}}
 
@@ -159,16 +195,17 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, progress: bool = False
     S, B = base.n_setups, len(budgets)
     element_setup = np.repeat(np.arange(S), B)
     element_budget = np.tile(budgets, S)
+    solver_fn = solve_by_team_size if cfg["solver"]["bucket_by_team_size"] else solve
     if method in ("uniform", "heuristic"):
         traj = shared_trajectory(base, cfg, settings, cache_dir, progress)
         expanded = base.select(element_setup).with_budget(element_budget)
-        traj_e = Trajectory(traj.positions[element_setup], traj.controls[element_setup],
-                            traj.record)
-        plan = solve(expanded, method, settings, trajectory=traj_e)
         record_terms = {k: np.asarray(v)[element_setup] for k, v in traj.record.terms.items()}
+        traj_e = Trajectory(traj.positions[element_setup], traj.controls[element_setup],
+                            replace(traj.record, terms=record_terms))
+        plan = solver_fn(expanded, method, settings, trajectory=traj_e)
     else:
         expanded = base.select(element_setup).with_budget(element_budget)
-        plan = solve(expanded, method, settings, progress=progress,
+        plan = solver_fn(expanded, method, settings, progress=progress,
                      polish_iterations=cfg["method"].get("polish_iterations"))
         record_terms = plan.record.terms
     ev = evaluate(expanded, plan.positions, plan.samples)

@@ -69,6 +69,7 @@ class SolverConfig:
     control_weight: float = 0.0
     dynamics: str = "single_integrator"
     log_every: int = 0
+    bucket_by_team_size: bool = True
 
 
 @dataclass
