@@ -101,19 +101,51 @@ def adam_options(param: torch.Tensor) -> dict:
 
 
 def _run(params, groups, loss_fn, settings: SolverSettings, progress: bool, desc: str):
+    """Batched Adam with a per-setup divergence guard.
+
+    A setup whose loss or gradient becomes non-finite is restored to its last finite iterate and
+    frozen there (its gradients are zeroed and its parameters held), so it never returns NaN/inf
+    and the other setups of the batch are unaffected (Adam is element-wise). The record's
+    ``diverged`` term flags it and ``diverged_at`` gives the iteration (-1: never).
+    """
     opt = torch.optim.Adam(groups, **adam_options(params[0]))
+    S = params[0].shape[0]
+    device = params[0].device
+    frozen = torch.zeros(S, dtype=torch.bool, device=device)
+    diverged_at = torch.full((S,), -1, dtype=torch.long, device=device)
+    held = [p.detach().clone() for p in params]  # last finite iterate of every setup
     history = []
     for it in tqdm(range(settings.iterations), disable=not progress, desc=desc, leave=False):
         opt.zero_grad(set_to_none=True)
         loss, _ = loss_fn()
-        loss.sum().backward()
+        bad = ~torch.isfinite(loss.detach())
+        torch.where(bad, torch.zeros_like(loss), loss).sum().backward()
+        for p in params:
+            bad |= ~torch.isfinite(p.grad).flatten(1).all(1)
+        newly = bad & ~frozen
+        if bool(newly.any()):
+            frozen |= newly
+            diverged_at[newly] = it
+            with torch.no_grad():
+                for p, h in zip(params, held, strict=True):
+                    p[newly] = h[newly]
+        if bool(frozen.any()):
+            for p in params:
+                p.grad[frozen] = 0
         opt.step()
+        with torch.no_grad():
+            any_frozen = bool(frozen.any())
+            for p, h in zip(params, held, strict=True):
+                if any_frozen:
+                    p[frozen] = h[frozen]
+                h.copy_(p)
         if settings.log_every and it % settings.log_every == 0:
             history.append(loss.detach().cpu().numpy())
     with torch.no_grad():
         loss, terms = loss_fn()
     record = SolveRecord(
-        terms={"loss": loss.cpu().numpy(), **{k: v.cpu().numpy() for k, v in terms.items()}},
+        terms={"loss": loss.cpu().numpy(), **{k: v.cpu().numpy() for k, v in terms.items()},
+               "diverged": frozen.cpu().numpy(), "diverged_at": diverged_at.cpu().numpy()},
         history=np.array(history) if history else np.zeros((0, len(loss))),
         iterations=settings.iterations,
     )

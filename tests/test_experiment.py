@@ -51,8 +51,7 @@ def job_cfg(*overrides: str) -> dict:
 
 @functools.cache
 def unbucketed() -> tuple[str, ...]:
-    """Overrides that avoid the per-team-size batching of uniform/heuristic (see
-    test_baselines_bucketed_by_team_size_match_unbucketed: it crashes with several budgets)."""
+    """The override that turns off per-team-size batching (when the switch exists)."""
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         solver = compose("config", overrides=list(TINY)).solver
     return ("solver.bucket_by_team_size=false",) if "bucket_by_team_size" in solver else ()
@@ -68,7 +67,7 @@ def jobs(tmp_path_factory):
     root = tmp_path_factory.mktemp("jobs")
     out = {}
     for method in ("mosse_free", "uniform"):
-        cfg = job_cfg("scenario=heterogeneous", f"method={method}", *unbucketed())
+        cfg = job_cfg("scenario=heterogeneous", f"method={method}")
         d = root / "sweep" / f"method={method}"
         assert run_job(cfg, d, cache_dir=root / "cache") == "done"
         out[method] = {"cfg": cfg, "dir": d, "rows": pd.read_parquet(d / "results.parquet"),
@@ -398,30 +397,20 @@ def _rows_of(cfg: dict, d: Path) -> pd.DataFrame:
     return pd.read_parquet(d / "results.parquet").sort_values(key).reset_index(drop=True)
 
 
-def test_mosse_bucketed_by_team_size_matches_unbucketed(jobs, tmp_path):
+@pytest.mark.parametrize("method", ["uniform", "heuristic", "mosse_free"])
+def test_bucketed_by_team_size_matches_unbucketed(tmp_path, method):
+    """Per-team-size batches give the numbers of one padded batch (several budgets, sizes 2, 3).
+
+    Regression: uniform/heuristic once crashed here with IndexError (per-setup record terms
+    indexed by element)."""
     if not unbucketed():
         pytest.skip("no solver.bucket_by_team_size switch")
-    cfg = job_cfg("scenario=heterogeneous", "method=mosse_free")  # default: bucketed
-    assert cfg["solver"]["bucket_by_team_size"] is True
+    cfg = job_cfg("scenario=heterogeneous", f"method={method}", "combine.strategy=equal")
+    assert cfg["solver"]["bucket_by_team_size"] is True  # the default
     bucketed = _rows_of(cfg, tmp_path / "bucketed")
-    key = ["setup", "budget", "objective_index"]
-    plain = jobs["mosse_free"]["rows"].sort_values(key).reset_index(drop=True)
-    pd.testing.assert_frame_equal(bucketed[key + METRIC_COLS], plain[key + METRIC_COLS])
-
-
-@pytest.mark.xfail(strict=True, raises=IndexError, reason=(
-    "BUG: with solver.bucket_by_team_size=true (the default) uniform/heuristic crash with "
-    "IndexError whenever a job has more than one budget: runner.run_cell passes traj.record "
-    "(terms per setup, length S) inside the per-element trajectory traj_e (S*B elements), "
-    "and methods.solve_by_team_size.run indexes trajectory.record.terms with element "
-    "indices idx (methods.py, `terms = {k: np.asarray(v)[idx] ...}`)"))
-@pytest.mark.parametrize("method", ["uniform", "heuristic"])
-def test_baselines_bucketed_by_team_size_match_unbucketed(tmp_path, method):
-    cfg = job_cfg("scenario=homogeneous", f"method={method}", "combine.strategy=equal")
-    bucketed = _rows_of(cfg, tmp_path / "bucketed")
-    plain = _rows_of(job_cfg("scenario=homogeneous", f"method={method}",
+    plain = _rows_of(job_cfg("scenario=heterogeneous", f"method={method}",
                              "combine.strategy=equal", *unbucketed()), tmp_path / "plain")
-    assert len(bucketed) == ROWS
+    assert len(bucketed) == ROWS and sorted(bucketed["team_size"].unique()) == [2, 3]
     pd.testing.assert_frame_equal(bucketed[METRIC_COLS], plain[METRIC_COLS])
 
 
@@ -433,7 +422,7 @@ def test_unreadable_results_file_means_not_finished(jobs, tmp_path):
 
 
 def test_equal_combination_writes_no_moes(tmp_path):
-    cfg = job_cfg("method=uniform", "combine.strategy=equal", *unbucketed())
+    cfg = job_cfg("method=uniform", "combine.strategy=equal")
     assert run_job(cfg, tmp_path / "job", cache_dir=tmp_path / "cache") == "done"
     names = {p.name for p in (tmp_path / "job").iterdir()}
     assert names == FINAL_NAMES - {"moes.npz"}
@@ -584,8 +573,7 @@ def test_readonly_results_dir_gives_clear_error(tmp_path):
     ro.mkdir()
     ro.chmod(0o555)
     try:
-        msgs = _readonly_checks(ro, job_cfg("method=uniform", "combine.strategy=equal",
-                                            *unbucketed()))
+        msgs = _readonly_checks(ro, job_cfg("method=uniform", "combine.strategy=equal"))
     finally:
         ro.chmod(0o755)
     assert "not writable" in msgs[0] and str(ro) in msgs[0]
@@ -603,7 +591,7 @@ def test_readonly_results_dir_gives_clear_error_as_nobody():
         ro.chmod(0o555)
         ctx = multiprocessing.get_context("fork")
         queue = ctx.Queue()
-        cfg = job_cfg("method=uniform", "combine.strategy=equal", *unbucketed())
+        cfg = job_cfg("method=uniform", "combine.strategy=equal")
         proc = ctx.Process(target=_as_nobody, args=(queue, str(ro), cfg))
         proc.start()
         msgs = queue.get(timeout=60)
@@ -640,8 +628,8 @@ def _child(cfg: dict, out: str):
 def _check_dir_after_kill(d: Path, digest: str):
     """Every final-named file is whole; a results.parquet is complete and of this config."""
     for p in d.rglob("*"):
-        if not p.is_file() or p.name.startswith("."):
-            continue  # temp files of an interrupted write are expected (and ignored by readers)
+        if not p.is_file() or p.name.startswith(".") or p.suffix == ".lock":
+            continue  # temp files of an interrupted write (ignored by readers), cache locks
         if p.suffix == ".npz":
             assert io.read_npz(p), p
         elif p.name == "job.json":
@@ -657,36 +645,62 @@ def _check_dir_after_kill(d: Path, digest: str):
             raise AssertionError(f"unexpected file {p}")
 
 
+def _wait_for_first_write(proc, d: Path, timeout: float = 60.0) -> bool:
+    """Poll until the job's folder holds something besides its cache (its first write began)."""
+    deadline = time.monotonic() + timeout
+    while proc.is_alive() and time.monotonic() < deadline:
+        try:
+            if any(p.name != "cache" for p in d.iterdir()):
+                return True
+        except FileNotFoundError:
+            pass
+        time.sleep(0.0005)
+    return False
+
+
 @pytest.mark.slow
 def test_killed_job_leaves_no_corrupt_file(tmp_path):
-    cfg = job_cfg("scenario=heterogeneous", "method=mosse_free", *unbucketed())
+    # equal weights (no MO-ES) keep every attempt short
+    cfg = job_cfg("scenario=heterogeneous", "method=mosse_free", "combine.strategy=equal")
     digest = job_hash(cfg)
     ctx = multiprocessing.get_context("fork")  # the child inherits the imports: fast starts
-    # calibrate: how long one job takes here (cache empty, as in every attempt)
+    # calibrate: how long one job takes here (empty cache, as in every attempt) and how long
+    # its writing phase lasts
     t0 = time.perf_counter()
     calib = ctx.Process(target=_child, args=(cfg, str(tmp_path / "calib")))
     calib.start()
+    _wait_for_first_write(calib, tmp_path / "calib")
+    t1 = time.perf_counter()
     calib.join(timeout=120)
-    duration = time.perf_counter() - t0
+    duration, writing = time.perf_counter() - t0, time.perf_counter() - t1
     assert calib.exitcode == 0
     reference = pd.read_parquet(tmp_path / "calib" / "results.parquet")
     rng = random.Random(1234)
-    dirs = []
-    for k in range(6):
+    dirs, mid_write = [], 0
+    for k in range(7):
         d = tmp_path / f"kill{k}"
         dirs.append(d)
         proc = ctx.Process(target=_child, args=(cfg, str(d)))
         proc.start()
-        time.sleep(duration * rng.uniform(0.1, 1.1))
+        if k < 2:  # anywhere in the job
+            time.sleep(duration * rng.uniform(0.05, 0.95))
+        else:  # in the writing phase
+            _wait_for_first_write(proc, d)
+            time.sleep(writing * rng.uniform(0.0, 0.9))
         os.kill(proc.pid, signal.SIGKILL)
         proc.join(timeout=30)
         assert proc.exitcode in (0, -signal.SIGKILL)
         if d.exists():
             _check_dir_after_kill(d, digest)
+            written = {p.name for p in d.iterdir()} - {"cache"}
+            mid_write += proc.exitcode == -signal.SIGKILL and bool(written)
+            print("DEBUG", k, round(writing, 4), proc.exitcode, sorted(written))
+    assert mid_write >= 1, "no kill landed in a job's writing phase"
     for d in dirs:
         assert run_job(cfg, d, cache_dir=d / "cache") in ("done", "skipped")
         _check_dir_after_kill(d, digest)
-        assert {p.name for p in d.iterdir() if not p.name.startswith(".")} >= FINAL_NAMES
+        names = {p.name for p in d.iterdir() if not p.name.startswith(".")} - {"cache"}
+        assert names == FINAL_NAMES - {"moes.npz"}
         rows = pd.read_parquet(d / "results.parquet")
         np.testing.assert_array_equal(rows["metric"], reference["metric"])
 
