@@ -255,10 +255,14 @@ def main() -> None:
     diff = np.abs(loss_all - loss_chunks)
     qual = Table("Quality check: batch of 200 vs 8 chunks of 25 (final MO-SS-E loss per setup)",
                  ["iterations", "mean loss", "max abs diff", "max rel diff",
-                  "max abs diff positions"])
+                  "max abs diff positions", "non-finite / diverged setups"])
+    diverged = "n/a"  # the record's divergence flag, where the solver reports one
+    if "diverged" in rec.terms:
+        diverged = str(int(np.count_nonzero(rec.terms["diverged"])))
     qual.add(its, f"{loss_all.mean():.5f}", f"{diff.max():.3g}",
              f"{(diff / np.abs(loss_chunks)).max():.3g}",
-             f"{(x_all - x_chunks).abs().max().item():.3g}")
+             f"{(x_all - x_chunks).abs().max().item():.3g}",
+             f"{int(np.count_nonzero(~np.isfinite(loss_all)))} / {diverged}")
     qual.notes.append("not a test: float32, so differences up to ~1e-5 relative are rounding "
                       "(a batch-dependent result would show differences of order the loss)")
     report.add(qual)

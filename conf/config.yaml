@@ -27,6 +27,11 @@ problem:
   dt: 0.1
   u_max: 0.5
   domain: [1.0, 1.0]
+  one_sensor_at_a_time: true   # false: an agent may measure with several sensors at once
+
+prior:                   # inaccurate prior: plan on perturbed maps, evaluate on the true ones
+  noise: 0.0             # std of the smooth log-multiplier (0: exact prior)
+  length: 4.0            # smoothing length of the perturbation, in grid cells
 
 solver:
   lr: 0.05

@@ -113,9 +113,9 @@ def heuristic_samples(problem: Problem, positions: torch.Tensor, seed: int = 0) 
     # zero-probability onboard slots rank below every positive one but above padding
     keys = torch.where(onboard & (p <= 0), torch.tensor(-1e300, dtype=torch.float64), keys)
     # project(..., "free") keeps, per slot, the sensor of largest key and the n best slots
-    return project(keys, problem.sensor_mask, problem.agent_mask, problem.n_samples, "free").to(
-        positions.device
-    )
+    # (without the one-sensor constraint: the n best triples, i.e. plain Gumbel top-n)
+    return project(keys, problem.sensor_mask, problem.agent_mask, problem.n_samples, "free",
+                   exclusive=problem.one_sensor_at_a_time).to(positions.device)
 
 
 def _polish(problem: Problem, v: torch.Tensor, samples: torch.Tensor, settings: SolverSettings,
@@ -178,7 +178,7 @@ def solve(
     allocation, polish = parts[1], parts[-1] == "polish"
     x, lam, v, record = optimise_mosse(problem, settings, progress=progress)
     samples = project(lam, problem.sensor_mask, problem.agent_mask, problem.n_samples, allocation,
-                      problem.combine_weights)
+                      problem.combine_weights, exclusive=problem.one_sensor_at_a_time)
     if polish:
         iters = settings.iterations if polish_iterations is None else polish_iterations
         x, polish_record = _polish(problem, v, samples, settings, iters, progress)

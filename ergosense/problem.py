@@ -14,6 +14,9 @@ budget, or one setup with one candidate weight vector), everything the solver ne
   (SPEC 4; Python's round-half-to-even),
 - ``seeds``         ``(S,)``         the per-setup seed every random draw of that element uses, so
   an element's result does not depend on what else is in its batch.
+
+``one_sensor_at_a_time`` (default ``True``, paper Sec. III) allows at most one measurement per agent
+and time; ``False`` relaxes it (several sensors may measure at once; ``n`` counts sensor samples).
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ class Problem:
     dt: float
     u_max: float
     objective_names: tuple[str, ...] = field(default=())
+    one_sensor_at_a_time: bool = True
 
     @property
     def domain(self) -> Domain:
@@ -104,6 +108,25 @@ class Problem:
             self,
             budget=torch.as_tensor(b, dtype=self.dtype, device=self.device),
             n_samples=torch.as_tensor(n, dtype=torch.long, device=self.device),
+        )
+
+    def with_maps(self, maps) -> Problem:
+        """The same problem scored against other maps ``(S, N, G1, G2)`` (e.g. the true maps of an
+        inaccurate prior): ``xi``, densities and ``xi' = sum_i w_i xi_i`` recomputed."""
+        arr = check_maps(maps, name="maps", ndim=4)
+        if arr.shape[:2] != (self.n_setups, self.n_objectives):
+            raise ValueError(
+                f"maps must have shape ({self.n_setups}, {self.n_objectives}, G1, G2), "
+                f"got {arr.shape}"
+            )
+        xi = torch.as_tensor(self.basis.map_coefficients(arr), dtype=self.dtype,
+                             device=self.device)
+        area = self.domain.cell_area(arr.shape[-2:])
+        density = arr / (arr.sum(axis=(-2, -1), keepdims=True) * area)
+        return replace(
+            self, xi=xi,
+            densities=torch.as_tensor(density, dtype=self.dtype, device=self.device),
+            xi_combined=torch.einsum("sn,snkl->skl", self.combine_weights, xi),
         )
 
     def with_combined(self, weights) -> Problem:
@@ -173,6 +196,7 @@ def make_problem(
     u_max: float = 0.5,
     domain: Domain | tuple[float, float] = (1.0, 1.0),
     objective_names: Sequence[str] | None = None,
+    one_sensor_at_a_time: bool = True,
     dtype: torch.dtype = torch.float32,
     device: str | torch.device = "cpu",
 ) -> Problem:
@@ -188,6 +212,8 @@ def make_problem(
         seeds: ``(S,)`` per-setup seeds; default ``0 .. S-1``.
         K, T, dt, u_max: basis size, time steps, step length, control bound.
         domain: a :class:`Domain` or ``(L1, L2)``.
+        one_sensor_at_a_time: at most one measurement per agent and time (paper); ``False``
+            lets an agent measure with several onboard sensors at once.
         dtype, device: of every tensor (``float32`` on the CPU by default; nothing needs a GPU).
     """
     if not isinstance(domain, Domain):
@@ -281,6 +307,7 @@ def make_problem(
         dt=dt,
         u_max=u_max,
         objective_names=names,
+        one_sensor_at_a_time=bool(one_sensor_at_a_time),
     )
     if combine_weights is not None:
         problem = problem.with_combined(combine_weights)

@@ -41,9 +41,17 @@ def option_mask(sensor_mask: torch.Tensor, agent_mask: torch.Tensor) -> torch.Te
 
 def relaxed_decisions(
     logits: torch.Tensor, sensor_mask: torch.Tensor, agent_mask: torch.Tensor,
-    temperature: float = 1.0,
+    temperature: float = 1.0, exclusive: bool = True,
 ) -> torch.Tensor:
-    """Relaxed ``lambda`` ``(S, M, T, N)`` from logits ``(S, M, T, N + 1)`` (module docstring)."""
+    """Relaxed ``lambda`` ``(S, M, T, N)`` from logits ``(S, M, T, N + 1)`` (module docstring).
+
+    ``exclusive=False`` relaxes the one-sensor-at-a-time constraint (an agent may measure with
+    several sensors at once): ``lambda_i = sigmoid(z_i)`` independently per onboard sensor, exact 0
+    for absent sensors and padded agents; the "none" logit is unused.
+    """
+    if not exclusive:
+        onboard = (sensor_mask & agent_mask.unsqueeze(-1)).unsqueeze(2)
+        return torch.sigmoid(logits[..., :-1] / temperature) * onboard
     opts = option_mask(sensor_mask, agent_mask).unsqueeze(2)
     z = logits / temperature
     # masked softmax: closed options get exp(-inf) = 0 exactly; the shift by the detached maximum
@@ -55,17 +63,19 @@ def relaxed_decisions(
 
 def initial_logits(
     budget: torch.Tensor, sensor_mask: torch.Tensor, T: int, generator_seeds, noise: float,
-    dtype=torch.float32, device="cpu",
+    dtype=torch.float32, device="cpu", exclusive: bool = True,
 ) -> torch.Tensor:
-    """Logits whose softmax measures with probability ``b`` split equally over onboard sensors.
+    """Logits whose decisions measure with probability ``b`` split equally over onboard sensors.
 
     ``z_none = log(1 - b)``, ``z_i = log(b / n_onboard) + noise * N(0, 1)``, the noise drawn
-    from each setup's own seed. Returns ``(S, M, T, N + 1)``.
+    from each setup's own seed (non-exclusive: ``z_i = logit(b / n_onboard) + noise``).
+    Returns ``(S, M, T, N + 1)``.
     """
     S, M, N = sensor_mask.shape
     b = budget.double().clamp(1e-6, 1 - 1e-6).view(S, 1, 1, 1)
     count = sensor_mask.sum(-1).clamp_min(1).double().view(S, M, 1, 1).cpu()
-    base = torch.log(b.cpu() / count).expand(S, M, T, N)
+    p = (b.cpu() / count).clamp(1e-6, 1 - 1e-6)
+    base = (torch.log(p) if exclusive else torch.logit(p)).expand(S, M, T, N)
     none = torch.log(1 - b.cpu()).expand(S, M, T, 1)
     eps = []
     for seed in generator_seeds:
@@ -112,21 +122,25 @@ def quotas(n: np.ndarray, sensor_mask: np.ndarray, agent_mask: np.ndarray, alloc
 
 def project(
     lam: torch.Tensor, sensor_mask: torch.Tensor, agent_mask: torch.Tensor, n: torch.Tensor,
-    allocation: str = "free", weights: torch.Tensor | None = None,
+    allocation: str = "free", weights: torch.Tensor | None = None, exclusive: bool = True,
 ) -> torch.Tensor:
     """Binary decisions ``(S, M, T, N)`` with exactly ``n[s]`` ones (module docstring).
 
     Args:
-        lam: ``(S, M, T, N)`` relaxed decisions (any non-negative scores).
+        lam: ``(S, M, T, N)`` relaxed decisions (any scores; larger is preferred).
         sensor_mask: ``(S, M, N)`` bool; agent_mask: ``(S, M)`` bool; n: ``(S,)`` counts.
         allocation: ``free``, ``equal`` or ``weights``; weights: ``(S, N)`` for ``weights``.
+        exclusive: one sensor per agent and time (default); ``False`` lets a slot hold several
+            sensors' samples (then ``n`` may reach ``M T N_onboard``).
     """
     if allocation not in ALLOCATIONS:
         raise ValueError(f"unknown allocation {allocation!r}; expected one of {list(ALLOCATIONS)}")
     S, M, T, N = lam.shape
-    capacity = agent_mask.sum(-1) * T
+    onboard_t = sensor_mask & agent_mask.unsqueeze(-1)
+    capacity = agent_mask.sum(-1) * T if exclusive else onboard_t.sum(dim=(1, 2)) * T
     if torch.any(n > capacity) or torch.any(n < 0):
-        raise ValueError("sample counts must lie in [0, team size * T]")
+        limit = "team size * T" if exclusive else "onboard sensors * T"
+        raise ValueError(f"sample counts must lie in [0, {limit}]")
     score = lam.detach().double().cpu().numpy()
     onboard = (sensor_mask & agent_mask.unsqueeze(-1)).cpu().numpy()  # (S, M, N)
     score = np.where(onboard[:, :, None, :], score, -np.inf)
@@ -135,7 +149,8 @@ def project(
                None if weights is None else weights.detach().cpu().numpy())
     out = np.zeros((S, M, T, N), dtype=bool)
     for s in range(S):
-        out[s] = _project_one(score[s], int(counts[s]), None if q is None else q[s])
+        one = _project_one if exclusive else _project_one_shared
+        out[s] = one(score[s], int(counts[s]), None if q is None else q[s])
     return torch.as_tensor(out, device=lam.device)
 
 
@@ -172,3 +187,22 @@ def _project_one(score: np.ndarray, n: int, quota: np.ndarray | None) -> np.ndar
         m, t = np.unravel_index(flat, (M, T))
         out[m, t, which[m, t]] = True
     return out
+
+
+def _project_one_shared(score: np.ndarray, n: int, quota: np.ndarray | None) -> np.ndarray:
+    """Non-exclusive projection: the ``n`` best (agent, time, sensor) triples, per-sensor quotas
+    met first where given (then the best remaining triples); ``score`` ``(M, T, N)``."""
+    M, T, N = score.shape
+    flat = score.reshape(-1)
+    out = np.zeros(flat.shape, dtype=bool)
+    if quota is not None:
+        sensor = np.arange(flat.size) % N
+        for i in range(N):
+            cand = np.flatnonzero((sensor == i) & np.isfinite(flat))
+            take = cand[np.argsort(-flat[cand], kind="stable")[: int(quota[i])]]
+            out[take] = True
+    rest = np.where(out | ~np.isfinite(flat), -np.inf, flat)
+    missing = n - int(out.sum())
+    if missing > 0:
+        out[np.argsort(-rest, kind="stable")[:missing]] = True
+    return out.reshape(M, T, N)

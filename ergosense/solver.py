@@ -186,10 +186,12 @@ def optimise_mosse(problem: Problem, settings: SolverSettings, *, progress: bool
         problem.budget, problem.sensor_mask, problem.T,
         [_setup_seed(settings.seed, int(s), 1) for s in problem.seeds.tolist()],
         settings.logit_noise, dtype=problem.dtype, device=problem.device,
+        exclusive=problem.one_sensor_at_a_time,
     ).requires_grad_()
 
     def decisions():
-        return relaxed_decisions(z, problem.sensor_mask, problem.agent_mask, settings.temperature)
+        return relaxed_decisions(z, problem.sensor_mask, problem.agent_mask, settings.temperature,
+                                 exclusive=problem.one_sensor_at_a_time)
 
     def loss_fn():
         x = dyn.rollout(problem.starts, v, problem.dt, problem.u_max)

@@ -663,9 +663,12 @@ def test_killed_job_leaves_no_corrupt_file(tmp_path):
     # equal weights (no MO-ES) keep every attempt short
     cfg = job_cfg("scenario=heterogeneous", "method=mosse_free", "combine.strategy=equal")
     digest = job_hash(cfg)
-    ctx = multiprocessing.get_context("fork")  # the child inherits the imports: fast starts
-    # calibrate: how long one job takes here (empty cache, as in every attempt) and how long
-    # its writing phase lasts
+    # a first run here is the reference and warms this process up: the forked children
+    # inherit its imports and initialised state, so every attempt is short
+    assert run_job(cfg, tmp_path / "reference", cache_dir=tmp_path / "reference" / "cache")
+    reference = pd.read_parquet(tmp_path / "reference" / "results.parquet")
+    ctx = multiprocessing.get_context("fork")
+    # calibrate: how long one job takes in a child and how long its writing phase lasts
     t0 = time.perf_counter()
     calib = ctx.Process(target=_child, args=(cfg, str(tmp_path / "calib")))
     calib.start()
@@ -674,7 +677,6 @@ def test_killed_job_leaves_no_corrupt_file(tmp_path):
     calib.join(timeout=120)
     duration, writing = time.perf_counter() - t0, time.perf_counter() - t1
     assert calib.exitcode == 0
-    reference = pd.read_parquet(tmp_path / "calib" / "results.parquet")
     rng = random.Random(1234)
     dirs, mid_write = [], 0
     for k in range(7):
@@ -694,7 +696,7 @@ def test_killed_job_leaves_no_corrupt_file(tmp_path):
             _check_dir_after_kill(d, digest)
             written = {p.name for p in d.iterdir()} - {"cache"}
             mid_write += proc.exitcode == -signal.SIGKILL and bool(written)
-            print("DEBUG", k, round(writing, 4), proc.exitcode, sorted(written))
+            print("DEBUG", k, round(duration, 3), round(writing, 4), proc.exitcode, sorted(written), time.perf_counter())
     assert mid_write >= 1, "no kill landed in a job's writing phase"
     for d in dirs:
         assert run_job(cfg, d, cache_dir=d / "cache") in ("done", "skipped")

@@ -29,7 +29,7 @@ from .runner import config_hash, run_cell
 
 log = logging.getLogger("ergosense")
 
-RESULT_KEYS = ("method", "dataset", "scenario", "problem", "solver", "combine", "budget",
+RESULT_KEYS = ("method", "dataset", "scenario", "problem", "solver", "combine", "prior", "budget",
                "setups", "seed", "iterations", "dtype", "device")
 
 

@@ -30,6 +30,7 @@ import torch
 
 from ..combine import Combination, candidate_weights, mo_es
 from ..evaluate import evaluate
+from ..maps import perturb_maps
 from ..methods import (
     Trajectory,
     method_names,
@@ -72,19 +73,22 @@ def budgets_of(cfg: dict) -> list[float]:
     return [check_budget(b) for b in values]
 
 
-def build_problem(setups: Setups, cfg: dict) -> Problem:
+def build_problem(setups: Setups, cfg: dict, maps=None) -> Problem:
+    """The cell's padded problem at budget 1 (budgets are set per element later) on ``maps``
+    (default the setups' maps)."""
     p = cfg["problem"]
     return make_problem(
-        setups.maps, setups.teams, 1.0, starts=setups.starts, seeds=setups.ids, K=p["K"],
-        T=p["T"], dt=p["dt"], u_max=p["u_max"], domain=tuple(p["domain"]),
+        setups.maps if maps is None else maps, setups.teams, 1.0, starts=setups.starts,
+        seeds=setups.ids, K=p["K"], T=p["T"], dt=p["dt"], u_max=p["u_max"], domain=tuple(p["domain"]),
         objective_names=setups.objective_names,
+        one_sensor_at_a_time=p["one_sensor_at_a_time"],
         dtype=DTYPES[check_choice(cfg["dtype"], DTYPES, name="dtype")], device=cfg["device"],
     )
 
 
 def _key_fragment(cfg: dict, *parts: str) -> dict:
-    keys = ("dataset", "scenario", "setups", "seed", "iterations", "problem", "solver", "dtype",
-            "device") + parts
+    keys = ("dataset", "scenario", "setups", "seed", "iterations", "problem", "solver", "prior",
+            "dtype", "device") + parts
     return {k: cfg[k] for k in keys}
 
 
@@ -189,7 +193,10 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, progress: bool = False
     settings = solver_settings(cfg)
     setups = make_setups(cfg["dataset"], cfg["scenario"], setups=cfg["setups"], seed=cfg["seed"],
                          domain=cfg["problem"]["domain"])
-    base = build_problem(setups, cfg)
+    prior = cfg["prior"]
+    planning_maps = perturb_maps(setups.maps, float(prior["noise"]), float(prior["length"]),
+                                 cfg["seed"], setups.ids)
+    base = build_problem(setups, cfg, planning_maps)
     weights, moes = combination(base, cfg, settings, cache_dir, progress)
     base = base.with_combined(weights)
     S, B = base.n_setups, len(budgets)
@@ -208,7 +215,9 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, progress: bool = False
         plan = solver_fn(expanded, method, settings, progress=progress,
                      polish_iterations=cfg["method"].get("polish_iterations"))
         record_terms = plan.record.terms
-    ev = evaluate(expanded, plan.positions, plan.samples)
+    # an inaccurate prior plans on perturbed maps; the plan is scored against the true maps
+    scored = expanded.with_maps(setups.maps[element_setup]) if prior["noise"] > 0 else expanded
+    ev = evaluate(scored, plan.positions, plan.samples)
     wall = time.perf_counter() - t0
 
     N = base.n_objectives
@@ -240,6 +249,8 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, progress: bool = False
     rows["K"], rows["T"], rows["dt"], rows["u_max"] = p["K"], p["T"], p["dt"], p["u_max"]
     rows["iterations"] = cfg["iterations"]
     rows["combine_strategy"] = cfg["combine"]["strategy"]
+    rows["prior_noise"] = float(prior["noise"])
+    rows["one_sensor_at_a_time"] = bool(p["one_sensor_at_a_time"])
     rows["seed"] = cfg["seed"]
     rows["dtype"], rows["device"] = cfg["dtype"], str(cfg["device"])
     rows["wall_time_s"] = wall
@@ -263,6 +274,7 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, progress: bool = False
         "element_budget": element_budget,
         "positions": plan.positions.detach().cpu().numpy(),
         "samples": plan.samples.cpu().numpy(),
+        **({"planning_maps": planning_maps.astype(np.float32)} if prior["noise"] > 0 else {}),
         **{f"info_{k}": v for k, v in setups.info.items()},
     }
     return CellResult(rows=rows, plan=plan_arrays, moes=moes)

@@ -54,6 +54,13 @@ class ProblemConfig:
     dt: float = 0.1
     u_max: float = 0.5
     domain: list[float] = field(default_factory=lambda: [1.0, 1.0])
+    one_sensor_at_a_time: bool = True
+
+
+@dataclass
+class PriorConfig:
+    noise: float = 0.0
+    length: float = 4.0
 
 
 @dataclass
@@ -90,6 +97,7 @@ class Config:
     problem: ProblemConfig = field(default_factory=ProblemConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)
     combine: CombineConfig = field(default_factory=CombineConfig)
+    prior: PriorConfig = field(default_factory=PriorConfig)
     name: str = "default"
     budget: Any = field(default_factory=lambda: [0.1, 0.25, 0.5, 0.85])
     setups: int = 25

@@ -7,6 +7,7 @@ batch ``(S, N, G1, G2)``.
 
 from ergosense.maps.figure import plot_maps
 from ergosense.maps.files import load_elevation, load_maps
+from ergosense.maps.perturb import perturb_maps
 from ergosense.maps.synthetic import (
     SyntheticInfo,
     cell_centres,
@@ -49,6 +50,7 @@ __all__ = [
     "load_dem",
     "load_elevation",
     "load_maps",
+    "perturb_maps",
     "plot_maps",
     "predictive_entropy",
     "resample",
