@@ -679,12 +679,12 @@ def test_killed_job_leaves_no_corrupt_file(tmp_path):
     assert calib.exitcode == 0
     rng = random.Random(1234)
     dirs, mid_write = [], 0
-    for k in range(7):
+    for k in range(10):
         d = tmp_path / f"kill{k}"
         dirs.append(d)
         proc = ctx.Process(target=_child, args=(cfg, str(d)))
         proc.start()
-        if k < 2:  # anywhere in the job
+        if k < 3:  # anywhere in the job
             time.sleep(duration * rng.uniform(0.05, 0.95))
         else:  # in the writing phase
             _wait_for_first_write(proc, d)
@@ -696,7 +696,6 @@ def test_killed_job_leaves_no_corrupt_file(tmp_path):
             _check_dir_after_kill(d, digest)
             written = {p.name for p in d.iterdir()} - {"cache"}
             mid_write += proc.exitcode == -signal.SIGKILL and bool(written)
-            print("DEBUG", k, round(duration, 3), round(writing, 4), proc.exitcode, sorted(written), time.perf_counter())
     assert mid_write >= 1, "no kill landed in a job's writing phase"
     for d in dirs:
         assert run_job(cfg, d, cache_dir=d / "cache") in ("done", "skipped")

@@ -79,7 +79,8 @@ def build_problem(setups: Setups, cfg: dict, maps=None) -> Problem:
     p = cfg["problem"]
     return make_problem(
         setups.maps if maps is None else maps, setups.teams, 1.0, starts=setups.starts,
-        seeds=setups.ids, K=p["K"], T=p["T"], dt=p["dt"], u_max=p["u_max"], domain=tuple(p["domain"]),
+        seeds=setups.ids, K=p["K"], T=p["T"], dt=p["dt"], u_max=p["u_max"],
+        domain=tuple(p["domain"]),
         objective_names=setups.objective_names,
         one_sensor_at_a_time=p["one_sensor_at_a_time"],
         dtype=DTYPES[check_choice(cfg["dtype"], DTYPES, name="dtype")], device=cfg["device"],
