@@ -11,6 +11,6 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
+      method: uniform,heuristic,mosse_free,mosse_equal,mosse_equal_polish
       dataset: synthetic,terrain
       scenario: single,homogeneous,heterogeneous
-      method: uniform,heuristic,mosse_free,mosse_equal,mosse_equal_polish
