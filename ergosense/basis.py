@@ -56,6 +56,16 @@ class Domain:
         return self.L1 * self.L2 / (grid[0] * grid[1])
 
 
+def to_density(maps: np.ndarray, cell_area: float) -> np.ndarray:
+    """Normalise maps ``(..., G1, G2)`` so that ``sum(phi) * cell_area = 1`` (SPEC 1).
+
+    Each map is first divided by its maximum, so huge finite values cannot overflow the sum.
+    """
+    peak = maps.max(axis=(-2, -1), keepdims=True)
+    scaled = maps / peak
+    return scaled / (scaled.sum(axis=(-2, -1), keepdims=True) * cell_area)
+
+
 def axis_norms(K: int, length: float) -> np.ndarray:
     """Per-axis factor of ``h_k``, ``h_{d,k} = sqrt(L_d * (1 if k == 0 else 1/2))``: ``(K,)``."""
     h = np.full(K, math.sqrt(length / 2.0))
@@ -132,7 +142,7 @@ class FourierBasis:
         arr = check_maps(maps)
         grid = arr.shape[-2:]
         area = self.domain.cell_area(grid)
-        density = arr / (arr.sum(axis=(-2, -1), keepdims=True) * area)
+        density = to_density(arr, area)
         x1, x2 = self.domain.cell_centres(grid)
         a = cosine_table(torch.as_tensor(x1), self.K, self.domain.L1).numpy()
         b = cosine_table(torch.as_tensor(x2), self.K, self.domain.L2).numpy()

@@ -17,7 +17,9 @@
 - ``mosse_<allocation>_polish``: as ``mosse_<allocation>``, then the controls are optimised again
   for ``polish_iterations`` with the projected binary samples fixed (objective: the sensors'
   coverage terms plus the combined-map term and the boundary), so the trajectory serves the
-  samples actually taken.
+  samples actually taken. The two phases share the iteration budget: ``iterations -
+  polish_iterations`` joint steps, then ``polish_iterations`` (default ``iterations // 3``), so a
+  polish variant costs no more Adam steps than the other methods.
 
 Every method runs on the same problem, starts and optimiser settings.
 """
@@ -161,7 +163,8 @@ def solve(
     Args:
         trajectory: a plain ergodic trajectory already optimised on this problem (the baselines
             reuse it; computed if missing).
-        polish_iterations: Adam steps of the polish pass (default: ``settings.iterations``).
+        polish_iterations: Adam steps of the polish pass, taken out of ``settings.iterations``
+            (default ``settings.iterations // 3``).
     """
     settings = settings or SolverSettings()
     names = method_names()
@@ -176,22 +179,32 @@ def solve(
         return Plan(method, traj.positions, samples, record=traj.record)
     parts = method.split("_")
     allocation, polish = parts[1], parts[-1] == "polish"
-    x, lam, v, record = optimise_mosse(problem, settings, progress=progress)
+    joint = settings
+    if polish:
+        iters = settings.iterations // 3 if polish_iterations is None else int(polish_iterations)
+        if not 0 <= iters < settings.iterations:
+            raise ValueError(
+                f"polish_iterations must lie in [0, iterations={settings.iterations}), got {iters}"
+            )
+        joint = replace(settings, iterations=settings.iterations - iters)
+    x, lam, v, record = optimise_mosse(problem, joint, progress=progress)
     samples = project(lam, problem.sensor_mask, problem.agent_mask, problem.n_samples, allocation,
                       problem.combine_weights, exclusive=problem.one_sensor_at_a_time)
     if polish:
-        iters = settings.iterations if polish_iterations is None else polish_iterations
         x, polish_record = _polish(problem, v, samples, settings, iters, progress)
         record.terms.update({f"polish_{k}": val for k, val in polish_record.terms.items()})
     return Plan(method, x, samples, relaxed=lam, record=record)
 
 
-def by_team_size(problem: Problem, run):
+def by_team_size(problem: Problem, run, chunk_points: int = 0):
     """Run ``run(sub_problem, index)`` on each group of equal team size and reassemble.
 
     Padding a batch to its largest team costs compute in proportion to the padded agents; solving
     each team size as its own batch avoids that and gives the same numbers, because each setup's
     optimisation is independent of the others in its batch (element-wise Adam, per-setup seeds).
+    With ``chunk_points > 0`` each group is further cut into batches of at most that many
+    agent-steps (``setups x M x T``), which keeps the working set in cache (large batches cost
+    more per setup) without changing any result.
 
     ``run`` returns ``(agent_arrays, setup_arrays, history)``: tensors ``(S_g, M_g, ...)`` with an
     agent axis (padded back with zeros, positions with the start), arrays ``(S_g,)``, and a
@@ -201,8 +214,12 @@ def by_team_size(problem: Problem, run):
     groups = np.unique(sizes)
     S, M = problem.n_setups, problem.max_agents
     agent_out, setup_out, history = {}, {}, None
+    chunks = []
     for g in groups:
-        idx = np.flatnonzero(sizes == g)
+        members = np.flatnonzero(sizes == g)
+        step = max(1, chunk_points // (int(g) * problem.T)) if chunk_points > 0 else len(members)
+        chunks += [members[i:i + step] for i in range(0, len(members), step)]
+    for idx in chunks:
         sub = problem.select(idx)
         agents, per_setup, hist = run(sub, idx)
         where = torch.as_tensor(idx, device=problem.device)
@@ -244,7 +261,7 @@ def solve_by_team_size(problem: Problem, method: str, settings: SolverSettings |
         hist = plan.record.history if plan.record is not None else None
         return agents, terms, hist
 
-    agents, terms, history = by_team_size(problem, run)
+    agents, terms, history = by_team_size(problem, run, settings.chunk_points)
     record = SolveRecord(terms=terms, history=history, iterations=settings.iterations)
     return Plan(method, agents["positions"], agents["samples"], agents.get("relaxed"), record)
 
@@ -257,6 +274,6 @@ def plain_trajectory_by_team_size(problem: Problem, settings: SolverSettings, *,
         t = plain_trajectory(sub, settings, progress=progress)
         return {"positions": t.positions, "controls": t.controls}, t.record.terms, t.record.history
 
-    agents, terms, history = by_team_size(problem, run)
+    agents, terms, history = by_team_size(problem, run, settings.chunk_points)
     return Trajectory(agents["positions"], agents["controls"],
                       SolveRecord(terms=terms, history=history, iterations=settings.iterations))

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import torch
 
-from .basis import Domain, FourierBasis
+from .basis import Domain, FourierBasis, to_density
 from .validation import check_budget, check_maps, check_positive, check_positive_int
 
 
@@ -122,7 +122,7 @@ class Problem:
         xi = torch.as_tensor(self.basis.map_coefficients(arr), dtype=self.dtype,
                              device=self.device)
         area = self.domain.cell_area(arr.shape[-2:])
-        density = arr / (arr.sum(axis=(-2, -1), keepdims=True) * area)
+        density = to_density(arr, area)
         return replace(
             self, xi=xi,
             densities=torch.as_tensor(density, dtype=self.dtype, device=self.device),
@@ -280,7 +280,7 @@ def make_problem(
 
     basis = FourierBasis(K, domain)
     xi = basis.map_coefficients(arr)
-    density = arr / (arr.sum(axis=(-2, -1), keepdims=True) * domain.cell_area(arr.shape[-2:]))
+    density = to_density(arr, domain.cell_area(arr.shape[-2:]))
     names = tuple(objective_names) if objective_names is not None else tuple(
         f"objective_{i + 1}" for i in range(N)
     )

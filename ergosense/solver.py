@@ -39,6 +39,8 @@ class SolverSettings:
         dynamics: a key of :data:`ergosense.dynamics.DYNAMICS`.
         seed: mixed with each setup's seed for the initial draws.
         log_every: record the per-setup loss every this many iterations (0: never).
+        chunk_points: batches solved per team size are cut into chunks of at most this many
+            agent-steps (0: no cut); see :func:`ergosense.methods.by_team_size`.
     """
 
     iterations: int = 300
@@ -51,6 +53,7 @@ class SolverSettings:
     dynamics: str = "single_integrator"
     seed: int = 0
     log_every: int = 0
+    chunk_points: int = 20000
 
 
 @dataclass
@@ -123,22 +126,25 @@ def _run(params, groups, loss_fn, settings: SolverSettings, progress: bool, desc
         for p in params:
             bad |= ~torch.isfinite(p.grad).flatten(1).all(1)
         newly = bad & ~frozen
-        if bool(newly.any()):
-            frozen |= newly
-            diverged_at[newly] = it
-            with torch.no_grad():
+        with torch.no_grad():
+            if bool(newly.any()):
+                # the current iterate is the first non-finite one: go back to the last finite
+                frozen |= newly
+                diverged_at[newly] = it
                 for p, h in zip(params, held, strict=True):
                     p[newly] = h[newly]
-        if bool(frozen.any()):
-            for p in params:
-                p.grad[frozen] = 0
-        opt.step()
-        with torch.no_grad():
             any_frozen = bool(frozen.any())
             for p, h in zip(params, held, strict=True):
                 if any_frozen:
+                    p.grad[frozen] = 0
+                    h[~frozen] = p[~frozen]
+                else:
+                    h.copy_(p)  # this iterate is finite for every setup
+        opt.step()
+        if any_frozen:
+            with torch.no_grad():
+                for p, h in zip(params, held, strict=True):
                     p[frozen] = h[frozen]
-                h.copy_(p)
         if settings.log_every and it % settings.log_every == 0:
             history.append(loss.detach().cpu().numpy())
     with torch.no_grad():

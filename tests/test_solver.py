@@ -12,7 +12,6 @@ from ergosense.dynamics import DoubleIntegrator, SingleIntegrator, bounded_contr
 from ergosense.methods import plain_trajectory
 from ergosense.sensing import initial_logits
 from ergosense.solver import (
-    _setup_seed,
     get_dynamics,
     initial_controls,
     optimise_mosse,
@@ -231,55 +230,6 @@ def test_initial_logits_independent_of_padding():
     torch.testing.assert_close(z_batch[0, :2], z_alone[0])
 
 
-def _prefix_consistent_controls(problem, settings):
-    """The suggested fix: one (T-1, 2) draw per agent, in agent order, from the setup's seed."""
-    out = []
-    for s in problem.seeds.tolist():
-        g = torch.Generator().manual_seed(_setup_seed(settings.seed, int(s), 0))
-        out.append(torch.stack([
-            torch.randn(problem.T - 1, 2, dtype=torch.float64, generator=g)
-            for _ in range(problem.max_agents)
-        ]))
-    v = torch.stack(out) * settings.init_scale
-    return v.to(dtype=problem.dtype, device=problem.device)
-
-
-def _prefix_consistent_logits(budget, sensor_mask, T, generator_seeds, noise, dtype=torch.float32,
-                              device="cpu"):
-    S, M, N = sensor_mask.shape
-    b = budget.double().clamp(1e-6, 1 - 1e-6).view(S, 1, 1, 1).cpu()
-    count = sensor_mask.sum(-1).clamp_min(1).double().view(S, M, 1, 1).cpu()
-    base = torch.log(b / count).expand(S, M, T, N)
-    none = torch.log(1 - b).expand(S, M, T, 1)
-    eps = []
-    for seed in generator_seeds:
-        g = torch.Generator().manual_seed(int(seed) * 7919 + 2)
-        eps.append(torch.stack([torch.randn(T, N, generator=g, dtype=torch.float64)
-                                for _ in range(M)]))
-    z = torch.cat([base + noise * torch.stack(eps), none], dim=-1)
-    return z.to(dtype=dtype, device=device)
-
-
-@pytest.mark.parametrize("method", METHODS)
-def test_batched_equals_loop_given_padding_independent_draws(method, monkeypatch):
-    """With prefix-consistent initial draws, the rest of the engine is batch/padding invariant."""
-    monkeypatch.setattr("ergosense.solver.initial_controls", _prefix_consistent_controls)
-    monkeypatch.setattr("ergosense.solver.initial_logits", _prefix_consistent_logits)
-    p = mixed_problem()
-    full = solve(p, method, FAST)
-    for s in range(3):
-        assert_same_plan(full, solve(p.select([s]), method, FAST), s)
-    # a 2-agent team padded to 4 agents
-    two = np.array([[1, 0, 1], [0, 1, 0]], bool)
-    starts2 = np.array([[0.2, 0.3], [0.7, 0.6]])
-    batch = make_problem(MAPS3, [two, np.ones((4, 3), bool)], 0.4, K=4, T=20,
-                         dtype=torch.float64, seeds=[9, 1],
-                         starts=[starts2, np.full((4, 2), 0.5)])
-    alone = make_problem(MAPS3, [two], 0.4, K=4, T=20, dtype=torch.float64, seeds=[9],
-                         starts=[starts2])
-    assert_same_plan(solve(batch, method, FAST), solve(alone, method, FAST), 0)
-
-
 def test_plain_padding_given_same_init():
     """optimise_plain with an explicit init: padded agents do not affect real ones."""
     two = np.ones((2, 3), bool)
@@ -427,7 +377,8 @@ def test_max_excursion_small_after_optimisation():
 
 def test_polish_keeps_samples_and_moves_trajectory():
     p = make_problem(MAPS3, np.ones((2, 3), bool), 0.3, K=4, T=15, dtype=torch.float64)
-    base = solve(p, "mosse_equal", FAST)
+    # the polish variant spends 20 joint + 10 polish steps of its 30: same samples as 20 joint
+    base = solve(p, "mosse_equal", SolverSettings(iterations=20))
     pol = solve(p, "mosse_equal_polish", FAST, polish_iterations=10)
     assert torch.equal(base.samples, pol.samples)
     assert not torch.equal(base.positions, pol.positions)

@@ -1,2 +1,2 @@
 name: mosse_equal_polish
-polish_iterations: null   # null: the solver's iterations
+polish_iterations: null   # taken out of `iterations`; null: iterations // 3

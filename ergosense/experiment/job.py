@@ -74,8 +74,6 @@ def run_job(cfg: dict, output_dir: Path, *, cache_dir: Path | None = None) -> st
         log.info("cell %s already finished in %s: skipped", cell, output_dir)
         return "skipped"
     output_dir.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(int(cfg["threads"]))
-    torch.set_flush_denormal(True)
     provenance = {"config_hash": digest, "code_version": code_version(),
                   "torch_version": torch.__version__, "host": platform.node()}
     result = run_cell(cfg, cache_dir=cache_dir, progress=bool(cfg["progress"]),

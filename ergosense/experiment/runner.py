@@ -62,6 +62,7 @@ def solver_settings(cfg: dict) -> SolverSettings:
         weights=ObjectiveWeights(beta=s["beta"], budget=s["budget_weight"],
                                  boundary=s["boundary_weight"], control=s["control_weight"]),
         dynamics=s["dynamics"], seed=int(cfg["seed"]), log_every=int(s.get("log_every", 0)),
+        chunk_points=int(s.get("chunk_points", 0)),
     )
 
 

@@ -21,13 +21,15 @@ BASELINES = ("uniform", "heuristic")
 
 
 def job_dirs(sweep_dirs) -> list[Path]:
-    """Folders holding a finished job (a ``results.parquet``), sorted."""
+    """Folders holding a finished job (``results.parquet`` and ``job.json``), sorted."""
     found = set()
     for d in sweep_dirs:
         d = Path(d)
         if not d.exists():
             raise FileNotFoundError(f"sweep directory {d} does not exist")
-        found.update(p.parent for p in d.rglob("results.parquet"))
+        # a job folder has its job.json beside results.parquet; a collected table has none
+        found.update(p.parent for p in d.rglob("results.parquet")
+                     if (p.parent / "job.json").exists())
     return sorted(found)
 
 
