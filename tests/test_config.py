@@ -49,7 +49,8 @@ def test_default_config_values():
     assert cfg["team_sizes"] == [3, 4, 5, 6, 7, 8, 9, 10]
     assert cfg["per_size"] is False
     assert cfg["seed"] == 0 and cfg["iterations"] == 300
-    assert cfg["problem"] == {"K": 10, "T": 100, "dt": 0.1, "u_max": 0.5, "domain": [1.0, 1.0]}
+    expected_problem = {"K": 10, "T": 100, "dt": 0.1, "u_max": 0.5, "domain": [1.0, 1.0]}
+    assert {k: cfg["problem"][k] for k in expected_problem} == expected_problem
     assert cfg["solver"]["dynamics"] == "single_integrator"
     assert cfg["solver"]["beta"] == pytest.approx(1e-3)
     assert cfg["combine"]["strategy"] == "topsis"
@@ -202,6 +203,32 @@ def test_paper_preset():
     assert {"uniform", "heuristic", "mosse_free", "mosse_equal", "mosse_free_polish",
             "mosse_equal_polish"} == set(methods)
     assert cfg.hydra.sweep.dir == "multirun/paper"
+
+
+GROUPS = ("method", "dataset", "scenario")
+PRESETS = sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_every_preset_sweeps_valid_options(preset):
+    """Every preset is a multirun whose swept values all compose (first and last cell too)."""
+    cfg = compose_cfg([f"experiment={preset}"], hydra_keys=True)
+    assert cfg.name == preset
+    assert cfg.hydra.mode == RunMode.MULTIRUN
+    params = {k: str(v).split(",") for k, v in cfg.hydra.sweeper.params.items()}
+    assert {"method", "dataset", "scenario"} <= set(params)
+    for key, values in params.items():
+        assert len(values) == len(set(values)) >= 1, key
+        if key in GROUPS:
+            assert set(values) <= {p.stem for p in (CONF / key).glob("*.yaml")}, key
+        else:  # a plain key: every value must pass the typed schema
+            for value in values:
+                compose_cfg([f"experiment={preset}", f"{key}={value}"])
+    for pick in (0, -1):
+        cell = [f"{k}={v[pick]}" for k, v in params.items()]
+        plain = resolved([f"experiment={preset}", *cell])
+        for key in GROUPS:
+            assert plain[key]["name"] == params[key][pick]
 
 
 def test_preset_values_can_be_overridden_on_the_command_line():

@@ -8,6 +8,7 @@ import json
 import multiprocessing
 import os
 import random
+import re
 import shutil
 import signal
 import stat
@@ -119,7 +120,7 @@ def test_team_for_heterogeneous_is_not_always_homogeneous():
 
 @pytest.mark.parametrize("bad", ["nope", "Single", ""])
 def test_team_for_bad_scenario_names_the_value(bad):
-    with pytest.raises(ValueError, match=repr(bad).replace("'", "'")):
+    with pytest.raises(ValueError, match=re.escape(repr(bad))):
         setups.team_for(bad, 2, 3, seed=0, setup=0)
 
 
@@ -294,6 +295,8 @@ def test_plan_samples_only_on_carried_sensors_of_real_agents(jobs):
             carried = plan["sensor_mask"][s] & plan["agent_mask"][s][:, None]  # (M, N)
             taken = plan["samples"][e].astype(bool).any(axis=1)  # (M, N)
             assert not (taken & ~carried).any()
+        if jobs[method]["cfg"]["problem"].get("one_sensor_at_a_time", True):
+            assert plan["samples"].sum(axis=-1).max() <= 1  # one sensor per agent and step
 
 
 def _recompute(plan: dict, element: int) -> tuple[list[float], float, float]:
@@ -332,6 +335,34 @@ def test_every_metric_recomputes_from_plan_npz(jobs, method):
             np.testing.assert_allclose(row["max_excursion"], excursion, rtol=1e-6, atol=1e-9)
             checked += 1
     assert checked == ROWS
+
+
+def test_inaccurate_prior_metrics_recompute_from_true_maps(tmp_path):
+    """With a perturbed prior the plan is scored against the true maps saved in plan.npz."""
+    base = job_cfg()
+    if "prior" not in base:
+        pytest.skip("no prior config")
+    overrides = ["scenario=heterogeneous", "method=mosse_free", "prior.noise=0.5"]
+    if "one_sensor_at_a_time" in base["problem"]:
+        overrides.append("problem.one_sensor_at_a_time=false")
+    cfg = job_cfg(*overrides)
+    d = tmp_path / "job"
+    assert run_job(cfg, d, cache_dir=tmp_path / "cache") == "done"
+    plan = io.read_npz(d / "plan.npz")
+    assert "planning_maps" in plan and not np.allclose(plan["planning_maps"], plan["maps"])
+    rows = pd.read_parquet(d / "results.parquet")
+    assert len(rows) == ROWS and (rows["prior_noise"] == 0.5).all()
+    rows = rows.set_index(["setup", "budget", "objective_index"]).sort_index()
+    for e in range(len(plan["element_setup"])):
+        setup = int(plan["setup_ids"][plan["element_setup"][e]])
+        budget = round(float(plan["element_budget"][e]), 6)
+        metrics, combined, _ = _recompute(plan, e)
+        for i, value in enumerate(metrics):
+            np.testing.assert_allclose(rows.loc[(setup, budget, i), "metric"], value, rtol=1e-6)
+            np.testing.assert_allclose(rows.loc[(setup, budget, i), "combined_metric"], combined,
+                                       rtol=1e-6)
+    for (_, b), g in rows.groupby(level=["setup", "budget"]):
+        assert int(g["n_samples"].sum()) == round(b * int(g["team_size"].iloc[0]) * 10)
 
 
 def test_same_setups_for_every_method_in_saved_plans(jobs):
@@ -431,10 +462,6 @@ def test_equal_combination_writes_no_moes(tmp_path):
     assert set(rows["combine_strategy"]) == {"equal"}
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: runner.cached() catches only (OSError, ValueError) when reading a cache entry; "
-    "np.load raises EOFError on an empty file and zipfile.BadZipFile on a truncated/garbage "
-    "zip, so a damaged cache entry crashes every job instead of being recomputed"))
 @pytest.mark.parametrize("damage", ["empty", "truncated"])
 def test_damaged_cache_entry_is_recomputed(jobs, tmp_path, damage):
     cache = tmp_path / "cache"
@@ -450,11 +477,6 @@ def test_damaged_cache_entry_is_recomputed(jobs, tmp_path, damage):
     np.testing.assert_allclose(rows["metric"], jobs["uniform"]["rows"]["metric"], rtol=1e-6)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: job.run_job rewrites plan.npz/moes.npz/job.json of a changed config before it "
-    "replaces results.parquet, and never invalidates the old results.parquet first; a crash "
-    "in between leaves the old config's completion marker next to the new config's files, so "
-    "re-running the old config is 'skipped' over a plan.npz/job.json of another config"))
 def test_interrupted_rerun_with_changed_config_leaves_consistent_dir(jobs, tmp_path,
                                                                      monkeypatch):
     d = tmp_path / "job"
@@ -529,11 +551,8 @@ def test_write_table_and_npz_round_trip(tmp_path):
                                                           "results.parquet"]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: io.atomic_write creates the temp file with tempfile.mkstemp (mode 0o600) and "
-    "os.replace keeps that mode, so every result/cache file is owner-only whatever the umask; "
-    "collaborators on a shared (SLURM) results or cache folder cannot read them"))
 def test_atomic_write_honours_umask(tmp_path):
+    """Regression: files were 0o600 (tempfile.mkstemp's mode kept by os.replace)."""
     target = io.atomic_write(tmp_path / "results.csv", lambda p: p.write_text("a\n1\n"))
     plain = tmp_path / "plain.csv"
     plain.write_text("a\n1\n")
@@ -782,6 +801,17 @@ def test_collect_cli(partial_sweep, tmp_path, capsys):
         assert p.read_bytes()[:8] == PNG
     printed = capsys.readouterr().out
     assert "tables_md" in printed
+
+
+def test_recollect_into_a_folder_inside_the_sweep(partial_sweep):
+    """Regression: a previous collect output inside the sweep was read back as a job (its rows
+    won the de-duplication) and the re-collect silently dropped the plan/Pareto figures."""
+    first = report_collect.collect([partial_sweep], partial_sweep / "summary")
+    again = report_collect.collect([partial_sweep], partial_sweep / "summary")
+    assert sorted(again) == sorted(first)
+    df = report_collect.gather([partial_sweep])
+    assert len(df) == 2 * ROWS
+    assert {Path(j).name for j in df["job_dir"]} == {"method=mosse_free", "method=uniform"}
 
 
 def test_collect_cli_missing_sweep(tmp_path, capsys):

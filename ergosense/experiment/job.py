@@ -16,6 +16,7 @@ A re-run finds ``results.parquet`` with the same config hash and skips the job.
 from __future__ import annotations
 
 import logging
+import os
 import platform
 import subprocess
 from pathlib import Path
@@ -74,6 +75,12 @@ def run_job(cfg: dict, output_dir: Path, *, cache_dir: Path | None = None) -> st
         log.info("cell %s already finished in %s: skipped", cell, output_dir)
         return "skipped"
     output_dir.mkdir(parents=True, exist_ok=True)
+    if not os.access(output_dir, os.W_OK):
+        raise PermissionError(f"results directory {output_dir} is not writable")
+    # a stale result of another config must not survive next to this config's files if this
+    # run is interrupted: remove it before anything else is written
+    for stale in ("results.parquet", "results.csv"):
+        (output_dir / stale).unlink(missing_ok=True)
     provenance = {"config_hash": digest, "code_version": code_version(),
                   "torch_version": torch.__version__, "host": platform.node()}
     result = run_cell(cfg, cache_dir=cache_dir, progress=bool(cfg["progress"]),

@@ -21,6 +21,7 @@ import contextlib
 import hashlib
 import json
 import time
+import zipfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -49,8 +50,16 @@ from .setups import Setups, make_setups
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
 
+# solver settings that change how the work is batched or logged, never a result
+NEUTRAL_SOLVER_KEYS = ("bucket_by_team_size", "chunk_points", "log_every")
+
+
 def config_hash(obj) -> str:
-    """Stable short hash of a JSON-serialisable config fragment."""
+    """Stable short hash of a JSON-serialisable config fragment (result-neutral solver settings
+    excluded, so changing them does not invalidate finished jobs or cache entries)."""
+    if isinstance(obj, dict) and isinstance(obj.get("solver"), dict):
+        obj = {**obj, "solver": {k: v for k, v in obj["solver"].items()
+                                 if k not in NEUTRAL_SOLVER_KEYS}}
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -109,8 +118,8 @@ def cached(cache_dir: Path | None, name: str, key: dict, compute) -> dict:
         if path.exists():
             try:
                 return read_npz(path)
-            except (OSError, ValueError):
-                pass  # unreadable (e.g. a foreign partial copy): recompute and replace
+            except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
+                pass  # unreadable (e.g. a damaged copy): recompute and replace
         arrays = compute()
         write_npz(path, arrays)
     return arrays
