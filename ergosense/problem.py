@@ -100,8 +100,12 @@ class Problem:
 
     def with_budget(self, budget) -> Problem:
         """The same problem at budget(s) ``budget`` (scalar or ``(S,)``), ``n`` recomputed."""
-        b = np.broadcast_to(np.asarray(budget, dtype=np.float64), (self.n_setups,))
-        b = np.array([check_budget(x) for x in b])
+        raw = [budget] if np.ndim(budget) == 0 else list(np.asarray(budget, dtype=object).ravel())
+        if len(raw) not in (1, self.n_setups):
+            raise ValueError(
+                f"budget must be a scalar or have {self.n_setups} entries, got {len(raw)}"
+            )
+        b = np.broadcast_to(np.array([check_budget(x) for x in raw]), (self.n_setups,))
         n = [sample_count(x, int(m), self.T) for x, m in zip(b, self.team_sizes.tolist(),
                                                             strict=True)]
         return replace(

@@ -22,6 +22,7 @@ from .dynamics import DYNAMICS
 from .objective import ObjectiveWeights, mosse_objective, plain_objective
 from .problem import Problem
 from .sensing import initial_logits, relaxed_decisions
+from .validation import check_non_negative, check_positive, check_positive_int
 
 
 @dataclass(frozen=True)
@@ -54,6 +55,20 @@ class SolverSettings:
     seed: int = 0
     log_every: int = 0
     chunk_points: int = 20000
+
+    def __post_init__(self):
+        check_positive_int(self.iterations, name="iterations", minimum=0)
+        check_positive(self.lr, name="lr")
+        check_positive(self.lr_sensing, name="lr_sensing")
+        check_positive(self.temperature, name="temperature")
+        check_non_negative(self.init_scale, name="init_scale")
+        check_non_negative(self.logit_noise, name="logit_noise")
+        check_positive_int(self.log_every, name="log_every", minimum=0)
+        check_positive_int(self.chunk_points, name="chunk_points", minimum=0)
+        if self.dynamics not in DYNAMICS:
+            raise ValueError(
+                f"unknown dynamics {self.dynamics!r}; expected one of {sorted(DYNAMICS)}"
+            )
 
 
 @dataclass

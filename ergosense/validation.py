@@ -8,6 +8,7 @@ what to fix.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Iterable
 
 import numpy as np
@@ -28,8 +29,10 @@ def check_maps(maps, *, name: str = "maps", ndim: int | None = None) -> np.ndarr
             negative values, or a map that is zero everywhere.
     """
     arr = np.asarray(maps)
-    if arr.dtype == object or not np.issubdtype(arr.dtype, np.number):
-        raise TypeError(f"{name} must be a numeric array, got dtype {arr.dtype}")
+    if not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
+        raise TypeError(
+            f"{name} must be a numeric array, got dtype {arr.dtype} (expected integer or float)"
+        )
     arr = arr.astype(np.float64, copy=False)
     if ndim is not None and arr.ndim != ndim:
         raise ValueError(f"{name} must have {ndim} dimensions, got shape {tuple(arr.shape)}")
@@ -47,39 +50,61 @@ def check_maps(maps, *, name: str = "maps", ndim: int | None = None) -> np.ndarr
             f"{name} contains negative values (min {arr.min():.4g}); expected a non-negative map"
         )
     flat = arr.reshape(-1, arr.shape[-2] * arr.shape[-1])
-    zero = np.flatnonzero(flat.sum(axis=1) <= 0)
+    zero = np.flatnonzero(~(flat > 0).any(axis=1))
     if zero.size:
-        lead = np.unravel_index(zero[0], arr.shape[:-2]) if arr.ndim > 2 else ()
-        raise ValueError(f"{name}{list(lead)} is zero everywhere; expected positive mass")
+        lead = [int(i) for i in np.unravel_index(zero[0], arr.shape[:-2])] if arr.ndim > 2 else []
+        raise ValueError(f"{name}{lead} is zero everywhere; expected positive mass")
     return arr
+
+
+def _real(value, name: str, expected: str) -> float:
+    """``value`` as a float if it is a real number (not a bool or a string), else ``TypeError``."""
+    if isinstance(value, bool | str | bytes) or not isinstance(value, numbers.Real):
+        try:  # numpy scalars and 0-d arrays of a real dtype are fine
+            arr = np.asarray(value)
+            if arr.ndim == 0 and (np.issubdtype(arr.dtype, np.integer)
+                                  or np.issubdtype(arr.dtype, np.floating)):
+                return float(arr)
+        except (TypeError, ValueError):
+            pass
+        raise TypeError(f"{name} must be {expected}, got {value!r}")
+    return float(value)
+
+
+def _shown(value, v: float):
+    """How a bad value is shown: a Python int/float as given, anything else as its float."""
+    return value if isinstance(value, int | float) and not isinstance(value, bool) else v
 
 
 def check_budget(budget, *, name: str = "budget") -> float:
     """A sensing budget is a fraction in ``(0, 1]`` (SPEC 4)."""
-    try:
-        value = float(budget)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a number in (0, 1], got {budget!r}") from None
+    value = _real(budget, name, "a number in (0, 1]")
     if not math.isfinite(value) or not 0.0 < value <= 1.0:
-        raise ValueError(f"{name} must be a fraction in (0, 1], got {budget!r}")
+        raise ValueError(f"{name} must be a fraction in (0, 1], got {_shown(budget, value)!r}")
     return value
 
 
 def check_positive_int(value, *, name: str, minimum: int = 1) -> int:
-    if isinstance(value, bool) or int(value) != value:
-        raise TypeError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    if value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
+    v = _real(value, name, f"an integer >= {minimum}")
+    if not math.isfinite(v) or v != int(v):
+        raise TypeError(f"{name} must be an integer >= {minimum}, got {v!r}")
+    if v < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {int(v)}")
+    return int(v)
 
 
 def check_positive(value, *, name: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a positive number, got {value!r}") from None
+    v = _real(value, name, "a positive number")
     if not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        raise ValueError(f"{name} must be a positive finite number, got {_shown(value, v)!r}")
+    return v
+
+
+def check_non_negative(value, *, name: str, unit: str = "") -> float:
+    v = _real(value, name, "a number >= 0")
+    if not math.isfinite(v) or v < 0:
+        unit = f" ({unit})" if unit else ""
+        raise ValueError(f"{name} must be a finite number >= 0{unit}, got {_shown(value, v)!r}")
     return v
 
 

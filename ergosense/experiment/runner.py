@@ -235,6 +235,9 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, progress: bool = False
     sizes = setups.team_sizes[element_setup]
     loss = np.asarray(record_terms.get("loss", np.full(len(element_setup), np.nan)))
     diverged = ~np.isfinite(loss) | ~np.isfinite(ev.metric).all(-1)
+    for key in ("diverged", "polish_diverged"):  # flagged by the solver's divergence guard
+        if key in record_terms:
+            diverged |= np.asarray(record_terms[key], dtype=bool)
     base_cols = {
         "dataset": cfg["dataset"]["name"], "scenario": cfg["scenario"]["name"], "method": method,
     }

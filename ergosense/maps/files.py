@@ -131,6 +131,8 @@ def load_maps(paths_or_path) -> np.ndarray:
     for path in _as_paths(paths_or_path):
         for label, raw in _read_arrays(path):
             arr = np.asarray(raw)
+            if np.issubdtype(arr.dtype, np.complexfloating):
+                raise ValueError(f"{label} has complex dtype {arr.dtype}; expected real numbers")
             if arr.dtype == object or not (
                 np.issubdtype(arr.dtype, np.number) or arr.dtype == bool
             ):

@@ -12,16 +12,14 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from ..validation import check_maps
+from ..validation import check_maps, check_non_negative
 
 
 def perturb_maps(maps, noise: float, length: float, seed: int, setup_ids) -> np.ndarray:
     """Perturbed copies of ``maps`` ``(S, N, G1, G2)`` (module docstring); ``noise = 0``: a copy."""
     arr = check_maps(maps, name="maps", ndim=4)
-    if not np.isfinite(noise) or noise < 0:
-        raise ValueError(f"prior noise must be a finite number >= 0, got {noise!r}")
-    if not np.isfinite(length) or length < 0:
-        raise ValueError(f"prior length must be a finite number >= 0 (cells), got {length!r}")
+    noise = check_non_negative(noise, name="prior noise")
+    length = check_non_negative(length, name="prior length", unit="cells")
     ids = np.asarray(setup_ids).reshape(-1)
     if ids.shape[0] != arr.shape[0]:
         raise ValueError(f"setup_ids must have {arr.shape[0]} entries, got {ids.shape[0]}")
