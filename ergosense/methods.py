@@ -12,8 +12,14 @@
   with its other sensors keeps each slot's largest key, so the draw is the ``n`` slots with the
   largest per-slot maximum of ``log p + Gumbel``. Slots of zero probability are taken last (by
   index) only if fewer than ``n`` positive-probability slots exist.
+- ``greedy``: the same trajectory; the ``n`` samples chosen one at a time, each the (agent, time,
+  sensor) that most decreases the total coverage ``sum_i Phi(c(lambda_i), xi_i)``
+  (:mod:`ergosense.greedy`).
 - ``mosse_<allocation>``: MO-SS-E joint optimisation (SPEC 5) then projection with the allocation
-  ``free``, ``equal`` or ``weights`` (SPEC 4).
+  ``free``, ``equal`` or ``weights`` (SPEC 4); ``mosse_greedy`` replaces the projection by the
+  greedy selection along the MO-SS-E trajectory, and ``mosse_systematic`` by systematic rounding
+  (each sensor's samples follow its relaxed ``lambda``-weighted distribution; see
+  :func:`ergosense.sensing.systematic`).
 - ``mosse_<allocation>_polish``: as ``mosse_<allocation>``, then the controls are optimised again
   for ``polish_iterations`` with the projected binary samples fixed (objective: the sensors'
   coverage terms plus the combined-map term and the boundary), so the trajectory serves the
@@ -32,9 +38,11 @@ import numpy as np
 import torch
 
 from .dynamics import boundary_penalty
+from .greedy import greedy_samples
 from .objective import coverage_terms
 from .problem import Problem
-from .sensing import ALLOCATIONS, project
+from .sensing import ALLOCATIONS, project, systematic
+from .sensing import quotas as sensor_quotas
 from .solver import (
     SolveRecord,
     SolverSettings,
@@ -142,11 +150,49 @@ def _polish(problem: Problem, v: torch.Tensor, samples: torch.Tensor, settings: 
     return x, record
 
 
+TRAJECTORY_METHODS = ("uniform", "heuristic", "greedy")  # sampling along the plain trajectory
+PROJECTIONS = (*ALLOCATIONS, "systematic", "greedy")
+
+
 def method_names() -> list[str]:
-    names = ["uniform", "heuristic"]
-    for alloc in ALLOCATIONS:
-        names += [f"mosse_{alloc}", f"mosse_{alloc}_polish"]
+    names = list(TRAJECTORY_METHODS)
+    for proj in PROJECTIONS:
+        names += [f"mosse_{proj}", f"mosse_{proj}_polish"]
     return names
+
+
+# per-sensor sample targets of the relaxed budget term, by projection (None: the team total only)
+TARGET_ALLOCATION = {"free": None, "equal": "equal", "weights": "weights",
+                     "systematic": "equal", "greedy": "equal"}
+
+
+def sensor_targets(problem: Problem, projection: str) -> torch.Tensor | None:
+    """Per-sensor sample counts ``(S, N)`` the relaxed problem aims at for ``projection``.
+
+    ``free`` keeps the paper's single team budget. The others use per-sensor quotas
+    (:func:`ergosense.sensing.quotas`: ``equal`` for ``equal``, ``systematic`` and ``greedy``,
+    ``weights`` for ``weights``), so that no sensor can keep a perfect relaxed coverage with a
+    vanishing ``lambda_i`` (see :func:`ergosense.objective.mosse_objective`).
+    """
+    alloc = TARGET_ALLOCATION[projection]
+    if alloc is None:
+        return None
+    onboard = (problem.sensor_mask & problem.agent_mask.unsqueeze(-1)).cpu().numpy()
+    q = sensor_quotas(problem.n_samples.cpu().numpy(), onboard, problem.agent_mask.cpu().numpy(),
+                      alloc, problem.combine_weights.detach().cpu().numpy())
+    return torch.as_tensor(q, device=problem.device)
+
+
+def binary_samples(problem: Problem, positions: torch.Tensor, lam: torch.Tensor,
+                   projection: str) -> torch.Tensor:
+    """Project relaxed ``lam`` (an allocation of :mod:`ergosense.sensing`) or choose greedily."""
+    if projection == "greedy":
+        return greedy_samples(problem, positions)
+    if projection == "systematic":
+        return systematic(lam, problem.sensor_mask, problem.agent_mask, problem.n_samples,
+                          exclusive=problem.one_sensor_at_a_time)
+    return project(lam, problem.sensor_mask, problem.agent_mask, problem.n_samples, projection,
+                   problem.combine_weights, exclusive=problem.one_sensor_at_a_time)
 
 
 def solve(
@@ -170,12 +216,14 @@ def solve(
     names = method_names()
     if method not in names:
         raise ValueError(f"unknown method {method!r}; expected one of {names}")
-    if method in ("uniform", "heuristic"):
+    if method in TRAJECTORY_METHODS:
         traj = trajectory or plain_trajectory(problem, settings, progress=progress)
         if method == "uniform":
             samples = uniform_samples(problem, traj.positions)
-        else:
+        elif method == "heuristic":
             samples = heuristic_samples(problem, traj.positions, settings.seed)
+        else:
+            samples = greedy_samples(problem, traj.positions)
         return Plan(method, traj.positions, samples, record=traj.record)
     parts = method.split("_")
     allocation, polish = parts[1], parts[-1] == "polish"
@@ -187,9 +235,9 @@ def solve(
                 f"polish_iterations must lie in [0, iterations={settings.iterations}), got {iters}"
             )
         joint = replace(settings, iterations=settings.iterations - iters)
-    x, lam, v, record = optimise_mosse(problem, joint, progress=progress)
-    samples = project(lam, problem.sensor_mask, problem.agent_mask, problem.n_samples, allocation,
-                      problem.combine_weights, exclusive=problem.one_sensor_at_a_time)
+    x, lam, v, record = optimise_mosse(problem, joint, progress=progress,
+                                       targets=sensor_targets(problem, allocation))
+    samples = binary_samples(problem, x, lam, allocation)
     if polish:
         x, polish_record = _polish(problem, v, samples, settings, iters, progress)
         record.terms.update({f"polish_{k}": val for k, val in polish_record.terms.items()})
@@ -256,7 +304,7 @@ def solve_by_team_size(problem: Problem, method: str, settings: SolverSettings |
         if plan.relaxed is not None:
             agents["relaxed"] = plan.relaxed
         terms = plan.record.terms if plan.record is not None else {}
-        if trajectory is not None and method in ("uniform", "heuristic"):
+        if trajectory is not None and method in TRAJECTORY_METHODS:
             terms = {k: np.asarray(v)[idx] for k, v in trajectory.record.terms.items()}
         hist = plan.record.history if plan.record is not None else None
         return agents, terms, hist

@@ -8,6 +8,7 @@ For one setup with objective coefficients ``xi_1 .. xi_N``, combined coefficient
       + Phi(c(1), xi')                                whole trajectory covers the combined map
       + rho * (sum lambda / n - 1)^2                  the sensing budget (see below)
       + boundary_weight * boundary(x) + control_weight * mean |u|^2
+      + binarise(it) * mean decision entropy           (optional, ramped; see below)
 
 ``c(w)`` is the team-pooled statistic of SPEC 2. The L1 term is scaled by ``1 / (M T)`` so that
 ``beta`` means the same for every team size and horizon.
@@ -18,6 +19,11 @@ becoming sparse, and the number of measurements is undetermined. ergosense there
 quadratic penalty that pulls the relaxed sample count ``sum lambda`` towards the budget's
 ``n = round(b M T)``; the projection then keeps exactly ``n``. The plain objective is
 ``Phi(c(1), xi') + boundary + control``.
+
+Integrality: the coverage terms of fractional ``lambda`` can match a map with weights no binary
+choice has, so the relaxed optimum can round badly (most visibly on near-uniform, mutually
+similar maps). The optional entropy term, ramped linearly from 0 at the start to ``binarise`` at
+the last iteration, drives every decision towards 0 or 1 while the trajectory adapts.
 """
 
 from __future__ import annotations
@@ -39,6 +45,7 @@ class ObjectiveWeights:
     budget: float = 10.0
     boundary: float = 1e3
     control: float = 0.0
+    binarise: float = 0.0
 
 
 def coverage_terms(problem: Problem, positions: torch.Tensor, lam: torch.Tensor | None):
@@ -71,23 +78,59 @@ def plain_objective(problem, positions, controls, weights: ObjectiveWeights):
     return loss, {"combined": combined, "boundary": boundary, "control": control}
 
 
-def mosse_objective(problem, positions, controls, lam, weights: ObjectiveWeights):
-    """MO-SS-E objective J per setup (module docstring); returns ``(loss (S,), terms)``."""
+def decision_entropy(lam: torch.Tensor, problem: Problem) -> torch.Tensor:
+    """Mean entropy of the relaxed decisions per real agent-step, ``(S,)``.
+
+    One sensor at a time: the categorical entropy over {sensors, none},
+    ``-sum_i lambda_i log lambda_i - (1 - sum_i lambda_i) log(1 - sum_i lambda_i)``; otherwise the
+    sum of the sensors' binary entropies. Zero exactly when every decision is 0 or 1.
+    """
+    eps = 1e-12
+    if problem.one_sensor_at_a_time:
+        none = (1 - lam.sum(-1)).clamp_min(0)
+        h = -(lam * torch.log(lam + eps)).sum(-1) - none * torch.log(none + eps)
+    else:
+        h = -(lam * torch.log(lam + eps) + (1 - lam) * torch.log(1 - lam + eps)).sum(-1)
+    h = h * problem.agent_mask.unsqueeze(-1)
+    return h.sum(dim=(1, 2)) / (problem.team_sizes.clamp_min(1) * lam.shape[2])
+
+
+def mosse_objective(problem, positions, controls, lam, weights: ObjectiveWeights,
+                    binarise: float = 0.0, targets: torch.Tensor | None = None):
+    """MO-SS-E objective J per setup (module docstring); returns ``(loss (S,), terms)``.
+
+    ``binarise`` weights :func:`decision_entropy`, a term the solver ramps up over the iterations
+    so that the relaxed decisions end (nearly) binary and the projection loses little.
+    ``targets`` ``(S, N)``: per-sensor sample counts (the quotas of an ``equal``/``weights``
+    allocation); then the budget term is ``mean_i ((sum lambda_i - q_i) / q_i)^2`` over the
+    sensors with ``q_i > 0``, which also stops a sensor from keeping perfect relaxed coverage with
+    a vanishing ``lambda_i`` (each coverage term is blind to the scale of its ``lambda_i``).
+    """
     per_sensor, combined = coverage_terms(problem, positions, lam)
     coverage = per_sensor.sum(-1)
     steps = problem.team_sizes.to(lam.dtype) * problem.T
     total = lam.sum(dim=(1, 2, 3))
     sparsity = total / steps
-    budget = (total / problem.n_samples.to(lam.dtype) - 1.0) ** 2
+    if targets is None:
+        budget = (total / problem.n_samples.to(lam.dtype) - 1.0) ** 2
+    else:
+        q = targets.to(lam.dtype)
+        used = q > 0
+        rel = (lam.sum(dim=(1, 2)) - q) / q.clamp_min(1)
+        budget = (rel * rel * used).sum(-1) / used.sum(-1).clamp_min(1)
     boundary = boundary_penalty(positions, problem.domain.lengths, problem.agent_mask)
     control = _control_effort(controls, problem, weights.control)
     loss = (
         coverage + weights.beta * sparsity + combined + weights.budget * budget
         + weights.boundary * boundary + weights.control * control
     )
+    entropy = decision_entropy(lam, problem)
+    if binarise:
+        loss = loss + binarise * entropy
     terms = {
         "coverage": coverage, "sparsity": sparsity, "combined": combined, "budget": budget,
         "boundary": boundary, "control": control, "relaxed_samples": total,
+        "decision_entropy": entropy,
     }
     return loss, terms
 

@@ -105,7 +105,7 @@ class Problem:
             raise ValueError(
                 f"budget must be a scalar or have {self.n_setups} entries, got {len(raw)}"
             )
-        b = np.broadcast_to(np.array([check_budget(x) for x in raw]), (self.n_setups,))
+        b = np.broadcast_to(np.array([check_budget(x) for x in raw]), (self.n_setups,)).copy()
         n = [sample_count(x, int(m), self.T) for x, m in zip(b, self.team_sizes.tolist(),
                                                             strict=True)]
         return replace(

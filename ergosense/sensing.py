@@ -206,3 +206,67 @@ def _project_one_shared(score: np.ndarray, n: int, quota: np.ndarray | None) -> 
     if missing > 0:
         out[np.argsort(-rest, kind="stable")[:missing]] = True
     return out.reshape(M, T, N)
+
+
+def systematic(
+    lam: torch.Tensor, sensor_mask: torch.Tensor, agent_mask: torch.Tensor, n: torch.Tensor,
+    exclusive: bool = True,
+) -> torch.Tensor:
+    """Systematic rounding of relaxed decisions ``lam`` ``(S, M, T, N)`` to exactly ``n`` samples.
+
+    Top-value rounding keeps the largest ``lambda`` and so concentrates each sensor's samples
+    where its relaxed weight peaks; the coverage terms, though, depend on each sensor's whole
+    ``lambda``-weighted distribution. Systematic rounding keeps that distribution: sensor ``i``
+    gets ``q_i`` samples (``n`` split by relaxed mass ``sum lambda_i``, largest remainder), and,
+    with the team's slots ordered by time then agent and ``C_i`` the running sum of ``lambda_i``
+    scaled to ``q_i``, its ``j``-th sample goes to the slot where ``C_i`` crosses ``j + 1/2``.
+    Samples that collide (two sensors, or one sensor twice, on one slot under one sensor at a
+    time) take the nearest free slot that carries the sensor, in crossing order.
+    """
+    S, M, T, N = lam.shape
+    score = lam.detach().double().clamp_min(0).cpu().numpy()
+    onboard = (sensor_mask & agent_mask.unsqueeze(-1)).cpu().numpy()  # (S, M, N)
+    counts = n.cpu().numpy()
+    out = np.zeros((S, M, T, N), dtype=bool)
+    for s in range(S):
+        # slots in (time, agent) order: (T * M, N)
+        w = np.where(onboard[s][:, None, :], score[s], 0.0).transpose(1, 0, 2).reshape(T * M, N)
+        carried = onboard[s].any(axis=0)
+        mass = np.where(carried, w.sum(0), 0.0)
+        if mass.sum() <= 0:
+            mass = carried.astype(np.float64)
+            w = np.where(np.tile(onboard[s], (T, 1)), 1.0, 0.0)
+        q = quotas(counts[s:s + 1], onboard[s:s + 1], agent_mask[s:s + 1].cpu().numpy(),
+                   "weights", mass[None])[0]
+        can = np.tile(onboard[s], (T, 1))  # (T * M, N) slot carries sensor
+        targets = []  # (crossing position, sensor, preferred slot)
+        for i in np.flatnonzero(q):
+            wi = np.where(can[:, i], w[:, i], 0.0)
+            if wi.sum() <= 0:
+                wi = can[:, i].astype(np.float64)
+            cum = np.cumsum(wi) / wi.sum() * q[i]
+            marks = np.arange(q[i]) + 0.5
+            slots = np.searchsorted(cum, marks)
+            targets += [(float(mk / q[i]), int(i), int(sl)) for mk, sl in zip(marks, slots,
+                                                                               strict=True)]
+        taken = np.zeros((T * M, N), dtype=bool)
+        busy = np.zeros(T * M, dtype=bool)
+        for _, i, slot in sorted(targets):
+            free = can[:, i] & ~taken[:, i] & (~busy if exclusive else True)
+            cand = np.flatnonzero(free)
+            if cand.size == 0:
+                continue
+            best = cand[np.argmin(np.abs(cand - slot) * 2 + (cand < slot))]  # nearest, ties later
+            taken[best, i] = True
+            busy[best] = True
+        # (T * M, N) -> (M, T, N)
+        out[s] = taken.reshape(T, M, N).transpose(1, 0, 2)
+        short = int(counts[s]) - int(out[s].sum())
+        if short > 0:  # every quota met where a slot was free; top up with the best free slots
+            free_score = np.where(onboard[s][:, None, :] & ~out[s], score[s], -np.inf)
+            if exclusive:
+                free_score = np.where(out[s].any(-1, keepdims=True), -np.inf, free_score)
+            extra = _project_one(free_score, short, None) if exclusive else \
+                _project_one_shared(free_score, short, None)
+            out[s] |= extra
+    return torch.as_tensor(out, device=lam.device)

@@ -118,13 +118,15 @@ def adam_options(param: torch.Tensor) -> dict:
         return {"foreach": True}
 
 
-def _run(params, groups, loss_fn, settings: SolverSettings, progress: bool, desc: str):
+def _run(params, groups, loss_fn, settings: SolverSettings, progress: bool, desc: str,
+         state: dict | None = None):
     """Batched Adam with a per-setup divergence guard.
 
     A setup whose loss or gradient becomes non-finite is restored to its last finite iterate and
     frozen there (its gradients are zeroed and its parameters held), so it never returns NaN/inf
     and the other setups of the batch are unaffected (Adam is element-wise). The record's
     ``diverged`` term flags it and ``diverged_at`` gives the iteration (-1: never).
+    ``state["it"]``, if given, holds the current iteration for ``loss_fn``.
     """
     opt = torch.optim.Adam(groups, **adam_options(params[0]))
     S = params[0].shape[0]
@@ -134,6 +136,8 @@ def _run(params, groups, loss_fn, settings: SolverSettings, progress: bool, desc
     held = [p.detach().clone() for p in params]  # last finite iterate of every setup
     history = []
     for it in tqdm(range(settings.iterations), disable=not progress, desc=desc, leave=False):
+        if state is not None:
+            state["it"] = it  # read by loss functions with iteration-dependent terms
         opt.zero_grad(set_to_none=True)
         loss, _ = loss_fn()
         bad = ~torch.isfinite(loss.detach())
@@ -195,8 +199,11 @@ def optimise_plain(problem: Problem, settings: SolverSettings, *, progress: bool
 
 
 def optimise_mosse(problem: Problem, settings: SolverSettings, *, progress: bool = False,
-                   init: torch.Tensor | None = None):
+                   init: torch.Tensor | None = None, targets: torch.Tensor | None = None):
     """Joint trajectories and relaxed sensing decisions minimising J (SPEC 5).
+
+    ``targets`` ``(S, N)``: per-sensor sample counts for the budget term (see
+    :func:`ergosense.objective.mosse_objective`); default the team total ``n`` only.
 
     Returns:
         ``(positions (S, M, T, 2), lambda (S, M, T, N), v, SolveRecord)``.
@@ -214,13 +221,17 @@ def optimise_mosse(problem: Problem, settings: SolverSettings, *, progress: bool
         return relaxed_decisions(z, problem.sensor_mask, problem.agent_mask, settings.temperature,
                                  exclusive=problem.one_sensor_at_a_time)
 
+    state = {"it": 0}
+
     def loss_fn():
         x = dyn.rollout(problem.starts, v, problem.dt, problem.u_max)
         u = dyn.controls(v, problem.u_max)
-        return mosse_objective(problem, x, u, decisions(), settings.weights)
+        ramp = settings.weights.binarise * state["it"] / max(1, settings.iterations - 1)
+        return mosse_objective(problem, x, u, decisions(), settings.weights, binarise=ramp,
+                               targets=targets)
 
     groups = [{"params": [v], "lr": settings.lr}, {"params": [z], "lr": settings.lr_sensing}]
-    record = _run([v, z], groups, loss_fn, settings, progress, "mo-ss-e")
+    record = _run([v, z], groups, loss_fn, settings, progress, "mo-ss-e", state)
     with torch.no_grad():
         x = dyn.rollout(problem.starts, v, problem.dt, problem.u_max)
         lam = decisions()

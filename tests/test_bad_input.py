@@ -235,8 +235,8 @@ API_CASES = [
     pytest.param(lambda: problem(combine_weights=[0.0, 0.0]), ValueError,
                  r"combine weights must have a positive sum", id="combine-weights-zero"),
     # ---- methods, allocations, dynamics, solver settings
-    pytest.param(lambda: solve(SMALL, "mosse_greedy", SolverSettings(iterations=1)), ValueError,
-                 r"unknown method 'mosse_greedy'; expected one of \['uniform', 'heuristic', ",
+    pytest.param(lambda: solve(SMALL, "mosse_random", SolverSettings(iterations=1)), ValueError,
+                 r"unknown method 'mosse_random'; expected one of \['uniform', 'heuristic', ",
                  id="unknown-method"),
     pytest.param(lambda: solve(SMALL, "", SolverSettings(iterations=1)), ValueError,
                  r"unknown method ''; expected one of", id="empty-method"),

@@ -75,8 +75,9 @@ def test_scalar_budget_is_allowed():
 
 
 def test_method_group_lists_expected_options():
-    assert set(METHODS) == {"uniform", "heuristic", "mosse_free", "mosse_equal", "mosse_weights",
-                            "mosse_free_polish", "mosse_equal_polish", "mosse_weights_polish"}
+    mosse = {f"mosse_{p}{suffix}" for p in ("free", "equal", "weights", "systematic", "greedy")
+             for suffix in ("", "_polish")}
+    assert set(METHODS) == {"uniform", "heuristic", "greedy"} | mosse
 
 
 @pytest.mark.parametrize("method", METHODS)

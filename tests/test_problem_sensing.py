@@ -628,8 +628,8 @@ def test_starts_inside_non_square_domain_accepted():
 
 def test_solve_rejects_unknown_method_and_dynamics():
     p = make_problem(MAPS3, TEAM, 0.5, K=3, T=5)
-    with pytest.raises(ValueError, match=r"unknown method 'greedy'; expected one of"):
-        solve(p, "greedy", SolverSettings(iterations=1))
+    with pytest.raises(ValueError, match=r"unknown method 'random'; expected one of"):
+        solve(p, "random", SolverSettings(iterations=1))
     with pytest.raises(ValueError, match=r"unknown dynamics 'unicycle'; expected one of"):
         solve(p, "uniform", SolverSettings(iterations=1, dynamics="unicycle"))
     with pytest.raises(ValueError, match=r"unknown dynamics"):

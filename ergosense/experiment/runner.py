@@ -33,6 +33,7 @@ from ..combine import Combination, candidate_weights, mo_es
 from ..evaluate import evaluate
 from ..maps import perturb_maps
 from ..methods import (
+    TRAJECTORY_METHODS,
     Trajectory,
     method_names,
     plain_trajectory,
@@ -214,7 +215,7 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, progress: bool = False
     element_setup = np.repeat(np.arange(S), B)
     element_budget = np.tile(budgets, S)
     solver_fn = solve_by_team_size if cfg["solver"]["bucket_by_team_size"] else solve
-    if method in ("uniform", "heuristic"):
+    if method in TRAJECTORY_METHODS:
         traj = shared_trajectory(base, cfg, settings, cache_dir, progress)
         expanded = base.select(element_setup).with_budget(element_budget)
         record_terms = {k: np.asarray(v)[element_setup] for k, v in traj.record.terms.items()}

@@ -1,0 +1,1 @@
+name: mosse_systematic
