@@ -8,7 +8,7 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
-      method: uniform,heuristic,mosse_equal,mosse_equal_polish
+      method: uniform,heuristic,mosse_systematic_polish
       dataset: synthetic,terrain
       scenario: single,homogeneous
       prior.noise: 0.0,0.5,1.0

@@ -1,5 +1,5 @@
 # @package _global_
-# The paper's grid, small: every dataset x scenario x method, 4 budgets, few setups and steps.
+# The paper's grid, small: every dataset x scenario, 4 methods, 4 budgets, few setups and steps.
 # `ergosense experiment=quick` runs it as a multirun sweep into multirun/quick/.
 name: quick
 setups: 6
@@ -11,6 +11,6 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
-      method: uniform,heuristic,mosse_free,mosse_equal,mosse_equal_polish
+      method: uniform,heuristic,mosse_free,mosse_systematic_polish
       dataset: synthetic,terrain
       scenario: single,homogeneous,heterogeneous

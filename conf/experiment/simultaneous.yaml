@@ -8,7 +8,7 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
-      method: uniform,heuristic,mosse_equal,mosse_equal_polish
+      method: uniform,heuristic,mosse_systematic_polish
       dataset: synthetic,terrain
       scenario: single,homogeneous
       problem.one_sensor_at_a_time: true,false
