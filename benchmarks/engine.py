@@ -45,6 +45,7 @@ configure_torch()
 
 from ergosense import SolverSettings, make_problem  # noqa: E402
 from ergosense.maps import synthetic_maps  # noqa: E402
+from ergosense.methods import by_team_size  # noqa: E402
 from ergosense.metric import ergodic_metric  # noqa: E402
 from ergosense.solver import optimise_mosse  # noqa: E402
 
@@ -78,6 +79,20 @@ CLOCK = time.process_time  # set from --clock in main()
 def solve_seconds(problem, iterations: int) -> float:
     t0 = CLOCK()
     optimise_mosse(problem, SolverSettings(iterations=iterations))
+    return CLOCK() - t0
+
+
+def bucketed_seconds(problem, iterations: int) -> float:
+    """The engine's default path for mixed teams: one batch per team size, chunked
+    (``ergosense.methods.by_team_size`` with the default ``chunk_points``)."""
+    settings = SolverSettings(iterations=iterations)
+
+    def run(sub, idx):
+        x = optimise_mosse(sub, settings)[0]
+        return {"positions": x}, {}, None
+
+    t0 = CLOCK()
+    by_team_size(problem, run, settings.chunk_points)
     return CLOCK() - t0
 
 
@@ -212,7 +227,8 @@ def main() -> None:
                f"({per_size} per size), one padded batch vs one batch per size",
                ["suite", "sum team sizes", "padded M", "mixed ms/iter", "per-size sum ms/iter",
                 "mixed us/agent-step-iter", "per-size us/agent-step-iter", "padding overhead",
-                f"mixed in chunks of {per_size} ms/iter", "chunked / per-size"])
+                f"mixed in chunks of {per_size} ms/iter", "chunked / per-size",
+                "by team size (default) ms/iter", "by team size / per-size"])
     for name, teams in suites.items():
         problem = make_problem(maps, teams, BUDGET, K=K, T=T, dtype=DTYPE)
         agent_steps = int(problem.team_sizes.sum()) * T
@@ -227,10 +243,13 @@ def main() -> None:
             sub = problem.select(slice(i, i + per_size))
             chunked += per_iteration(lambda k, p=sub: solve_seconds(p, k), n2,
                                      cfg["w2_repeats"])[0]
+        bucketed, _ = per_iteration(lambda k, p=problem: bucketed_seconds(p, k), n2,
+                                    cfg["w2_repeats"])
         w2.add(name, agent_steps // T, problem.max_agents, f"{1e3 * mixed:.1f}",
                f"{1e3 * split:.1f}", f"{1e6 * mixed / agent_steps:.3f}",
                f"{1e6 * split / agent_steps:.3f}", f"{mixed / split:.2f}",
-               f"{1e3 * chunked:.1f}", f"{chunked / split:.2f}")
+               f"{1e3 * chunked:.1f}", f"{chunked / split:.2f}",
+               f"{1e3 * bucketed:.1f}", f"{bucketed / split:.2f}")
     w2.notes += [
         f"iterations {N1}->{n2} (difference method); cost per agent-step-iteration = time / "
         "(sum of real team sizes * T * iterations)",
@@ -240,6 +259,8 @@ def main() -> None:
         f"diagnostic: the same mixed batch solved in chunks of {per_size} consecutive setups "
         f"(every chunk still padded to M = {max(TEAM_SIZES)}); padding overhead = "
         "(mixed / chunked) x (chunked / per-size), i.e. batch-size (cache) effect x padding",
+        "by team size: what solve_by_team_size / the experiment runner do for a mixed batch "
+        "(one batch per size, cut to <= SolverSettings.chunk_points agent-steps)",
     ]
     report.add(w2)
 

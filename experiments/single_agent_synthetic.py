@@ -20,8 +20,8 @@ import ergosense as es
 from ergosense.combine import combine
 from ergosense.maps import synthetic_maps
 
-METHODS = ["uniform", "heuristic", "mosse_free", "mosse_equal", "mosse_free_polish",
-           "mosse_equal_polish"]
+METHODS = ["uniform", "heuristic", "greedy", "mosse_free", "mosse_equal", "mosse_systematic",
+           "mosse_free_polish", "mosse_equal_polish", "mosse_systematic_polish"]
 BUDGETS = [0.10, 0.25, 0.50, 0.85]
 
 

@@ -17,7 +17,12 @@ from .figures import plot_metric_vs_budget, plot_pareto, plot_plans
 from .tables import paired_comparisons, render_all
 
 ROW_KEY = ["dataset", "scenario", "method", "budget", "setup", "objective_index"]
+# a job's identity is its config hash; a cell found twice (the same config in two folders)
+# keeps its newest copy
+DEDUP_KEY = ["config_hash", "budget", "setup", "objective_index"]
 BASELINES = ("uniform", "heuristic")
+# study factors: when one varies across the collected jobs, the tables label methods with it
+FACTORS = ("prior_noise", "one_sensor_at_a_time")
 
 
 def job_dirs(sweep_dirs) -> list[Path]:
@@ -45,12 +50,36 @@ def gather(sweep_dirs) -> pd.DataFrame:
         df["_mtime"] = (d / "results.parquet").stat().st_mtime
         frames.append(df)
     df = pd.concat(frames, ignore_index=True).sort_values("_mtime")
-    df = df.drop_duplicates(ROW_KEY, keep="last").drop(columns="_mtime")
+    df = df.drop_duplicates(DEDUP_KEY, keep="last").drop(columns="_mtime")
     return df.sort_values(ROW_KEY).reset_index(drop=True)
 
 
+def label_factors(df: pd.DataFrame) -> pd.DataFrame:
+    """Append ``[factor=value]`` to method names for every study factor that varies."""
+    varying = [f for f in FACTORS if f in df and df[f].nunique() > 1]
+    if not varying:
+        return df
+    out = df.copy()
+    suffix = out[varying].astype(str).apply(
+        lambda r: " [" + ", ".join(f"{k}={v}" for k, v in r.items()) + "]", axis=1)
+    out["method"] = out["method"] + suffix
+    return out
+
+
+def _split(label: str) -> tuple[str, str]:
+    name, _, rest = label.partition(" [")
+    return name, rest
+
+
 def method_pairs(methods) -> list[tuple[str, str]]:
-    return [(a, b) for a in methods if a not in BASELINES for b in BASELINES if b in methods]
+    """Every non-baseline method against each baseline with the same study-factor label."""
+    pairs = []
+    for a in methods:
+        name, tag = _split(a)
+        if name in BASELINES:
+            continue
+        pairs += [(a, b) for b in methods if _split(b)[0] in BASELINES and _split(b)[1] == tag]
+    return pairs
 
 
 def collect(sweep_dirs, out_dir, *, figures: bool = True) -> dict[str, Path]:
@@ -60,11 +89,12 @@ def collect(sweep_dirs, out_dir, *, figures: bool = True) -> dict[str, Path]:
     written = {}
     pq, csv = write_table(df.drop(columns="job_dir"), out / "results")
     written.update(results_parquet=pq, results_csv=csv)
-    methods = sorted(df["method"].unique(), key=_method_order)
-    md, tex = render_all(df, methods)
+    labelled = label_factors(df)
+    methods = sorted(labelled["method"].unique(), key=_method_order)
+    md, tex = render_all(labelled, methods)
     written["tables_md"] = atomic_write(out / "tables.md", lambda p: p.write_text(md))
     written["tables_tex"] = atomic_write(out / "tables.tex", lambda p: p.write_text(tex))
-    comp = paired_comparisons(df, method_pairs(methods))
+    comp = paired_comparisons(labelled, method_pairs(methods))
     written["comparisons"] = atomic_write(out / "comparisons.csv",
                                           lambda p: comp.to_csv(p, index=False))
     if figures:
@@ -72,8 +102,9 @@ def collect(sweep_dirs, out_dir, *, figures: bool = True) -> dict[str, Path]:
     return written
 
 
-def _method_order(name: str):
-    return (0 if name == "uniform" else 1 if name == "heuristic" else 2, name)
+def _method_order(label: str):
+    name, tag = _split(label)
+    return (tag, 0 if name == "uniform" else 1 if name == "heuristic" else 2, name)
 
 
 def _figures(df: pd.DataFrame, out: Path, methods) -> dict[str, Path]:
