@@ -138,12 +138,18 @@ def map_correlations(sm: pd.DataFrame, best: str, setups: int) -> str:
         flat = st.maps.reshape(st.maps.shape[0], st.maps.shape[1], -1)
         names = st.objective_names
         per_setup = []
+        constant = (flat.std(axis=-1) == 0)  # a map with one value everywhere (e.g. no shadow)
         for i in range(3):
             for j in range(i + 1, 3):
-                r = np.array([np.corrcoef(f[i], f[j])[0, 1] for f in flat])
+                ok = ~(constant[:, i] | constant[:, j])
+                r = np.full(len(flat), np.nan)
+                r[ok] = [np.corrcoef(f[i], f[j])[0, 1] for f in flat[ok]]
                 per_setup.append(r)
-                lines.append(f"| {data} | {names[i]}-{names[j]} | {r.mean():.2f} |")
-        similarity = np.mean(per_setup, axis=0)  # (setups,)
+                lines.append(f"| {data} | {names[i]}-{names[j]} | {np.nanmean(r):.2f} "
+                             f"({int(ok.sum())} of {len(ok)} setups; the others have a constant "
+                             "map) |" if not ok.all() else
+                             f"| {data} | {names[i]}-{names[j]} | {r.mean():.2f} |")
+        similarity = np.nanmean(per_setup, axis=0)  # (setups,)
         cell = sm[(sm["dataset"] == data) & (sm["scenario"] == "single")]
         for b in (0.25, 0.5):
             w = cell[np.isclose(cell["budget"], b)].pivot_table(index="setup", columns="method",
@@ -151,7 +157,10 @@ def map_correlations(sm: pd.DataFrame, best: str, setups: int) -> str:
             if best not in w or "uniform" not in w:
                 continue
             adv = (w["uniform"] - w[best]) / w["uniform"]  # relative advantage of MO-SS-E
-            rho = stats.spearmanr(similarity[w.index.to_numpy()], adv.to_numpy())
+            sim = similarity[w.index.to_numpy()]
+            ok = np.isfinite(sim)
+            adv = adv[ok]
+            rho = stats.spearmanr(sim[ok], adv.to_numpy())
             extra.append(f"- {data}, budget {b:.0%}: Spearman rho between a setup's mean map "
                          f"correlation and the relative advantage of {best} over uniform = "
                          f"{rho.statistic:.2f} (p = {rho.pvalue:.2g}, {len(adv)} setups)")
