@@ -15,8 +15,8 @@ its seed at both budgets, so it starts from the same draw). For each method and 
 per-objective metric over setups and objectives (per budget and both), its standard error over
 setups, the change from the previous ``n``, the combined-map metric of the whole trajectory, and
 the wall / CPU time of the solve (``n`` = 1200 and 2000 go past the 50..800 range to show where
-the curve flattens). ``mosse_equal_polish`` polishes for ``n`` more iterations (the
-default ``polish_iterations``), so it runs ``2 n`` Adam steps in all.
+the curve flattens). A ``*_polish`` method spends ``n // 3`` of its ``n`` Adam steps on
+the polish pass (the default ``polish_iterations``), so every method runs ``n`` steps in all.
 """
 
 from __future__ import annotations
@@ -90,8 +90,8 @@ def main() -> None:
                       f"{cpu:.1f}")
         table.notes.append("change: relative change of 'metric both' from the previous row")
         if method.endswith("_polish"):
-            table.notes.append("times include the polish pass (n more iterations) and the "
-                               "projection")
+            table.notes.append("times include the polish pass (n // 3 of the n iterations) "
+                               "and the projection")
         report.add(table)
 
     report.finish(time.perf_counter() - t_start, time.process_time() - c_start)
