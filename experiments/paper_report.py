@@ -103,7 +103,8 @@ def significance(comp: pd.DataFrame) -> str:
     for (a, b), g in comp.groupby(["method_a", "method_b"]):
         better = int(((g["p_value"] < 0.05) & (g["mean_diff"] < 0)).sum())
         worse = int(((g["p_value"] < 0.05) & (g["mean_diff"] > 0)).sum())
-        lines.append(f"| {a} | {b} | {len(g)} | {better} | {worse} | {g['win_rate_a'].mean():.2f} |")
+        win = g["win_rate_a"].mean()
+        lines.append(f"| {a} | {b} | {len(g)} | {better} | {worse} | {win:.2f} |")
     return "\n".join(lines)
 
 
