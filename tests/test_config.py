@@ -183,7 +183,8 @@ def test_quick_preset():
     assert params["dataset"].split(",") == ["synthetic", "terrain"]
     assert params["scenario"].split(",") == ["single", "homogeneous", "heterogeneous"]
     assert set(params["method"].split(",")) <= set(METHODS)
-    assert {"uniform", "heuristic", "mosse_free", "mosse_equal"} <= set(params["method"].split(","))
+    assert {"uniform", "heuristic", "mosse_free", "mosse_systematic_polish"} <= set(
+        params["method"].split(","))
     assert cfg.hydra.sweep.dir == "multirun/quick"
     # the preset's values reach the team scenarios
     plain = resolved(["experiment=quick", "scenario=homogeneous"])
@@ -201,8 +202,8 @@ def test_paper_preset():
     assert params["scenario"].split(",") == ["single", "homogeneous", "heterogeneous"]
     methods = params["method"].split(",")
     assert set(methods) <= set(METHODS)
-    assert {"uniform", "heuristic", "mosse_free", "mosse_equal", "mosse_free_polish",
-            "mosse_equal_polish"} == set(methods)
+    assert {"uniform", "heuristic", "greedy", "mosse_free", "mosse_equal", "mosse_systematic",
+            "mosse_systematic_polish"} == set(methods)
     assert cfg.hydra.sweep.dir == "multirun/paper"
 
 
