@@ -124,7 +124,9 @@ def mosse_objective(problem, positions, controls, lam, weights: ObjectiveWeights
         coverage + weights.beta * sparsity + combined + weights.budget * budget
         + weights.boundary * boundary + weights.control * control
     )
-    entropy = decision_entropy(lam, problem)
+    # the entropy is only needed in the loss when it is weighted, and for the record (no grad)
+    entropy = (decision_entropy(lam, problem) if binarise or not torch.is_grad_enabled()
+               else torch.zeros_like(loss))
     if binarise:
         loss = loss + binarise * entropy
     terms = {
