@@ -203,6 +203,7 @@ def solve(
     trajectory: Trajectory | None = None,
     polish_iterations: int | None = None,
     progress: bool = False,
+    grouped: bool = True,
 ) -> Plan:
     """Plan every setup of ``problem`` with ``method`` (one of :func:`method_names`).
 
@@ -211,8 +212,15 @@ def solve(
             reuse it; computed if missing).
         polish_iterations: Adam steps of the polish pass, taken out of ``settings.iterations``
             (default ``settings.iterations // 3``).
+        grouped: solve a batch of mixed team sizes (or one larger than
+            ``settings.chunk_points`` agent-steps) one team size and chunk at a time
+            (:func:`solve_by_team_size`: same numbers, no padding cost); ``False`` solves the
+            padded batch as one.
     """
     settings = settings or SolverSettings()
+    if grouped and _needs_grouping(problem, settings):
+        return solve_by_team_size(problem, method, settings, trajectory=trajectory,
+                                  polish_iterations=polish_iterations, progress=progress)
     names = method_names()
     if method not in names:
         raise ValueError(f"unknown method {method!r}; expected one of {names}")
@@ -279,11 +287,22 @@ def by_team_size(problem: Problem, run, chunk_points: int = 0):
                 agent_out[k] = full
             agent_out[k][where, : v.shape[1]] = v
         for k, v in per_setup.items():
-            setup_out.setdefault(k, np.full(S, np.nan))[idx] = v
+            v = np.asarray(v)
+            if k not in setup_out:  # fill for setups not (yet) written: NaN / False / -1
+                fill = {"b": False, "i": -1, "u": 0}.get(v.dtype.kind, np.nan)
+                setup_out[k] = np.full(S, fill, dtype=v.dtype if v.dtype.kind in "biu" else float)
+            setup_out[k][idx] = v
         if hist is not None and len(hist):
             history = np.full((len(hist), S), np.nan) if history is None else history
             history[:, idx] = hist
     return agent_out, setup_out, (np.zeros((0, S)) if history is None else history)
+
+
+def _needs_grouping(problem: Problem, settings: SolverSettings) -> bool:
+    sizes = problem.team_sizes
+    mixed = bool((sizes != sizes[0]).any())
+    points = problem.n_setups * problem.max_agents * problem.T
+    return mixed or (settings.chunk_points > 0 and points > settings.chunk_points)
 
 
 def solve_by_team_size(problem: Problem, method: str, settings: SolverSettings | None = None, *,
@@ -299,7 +318,7 @@ def solve_by_team_size(problem: Problem, method: str, settings: SolverSettings |
             traj = Trajectory(trajectory.positions[idx][:, :m], trajectory.controls[idx][:, :m],
                               trajectory.record)
         plan = solve(sub, method, settings, trajectory=traj, polish_iterations=polish_iterations,
-                     progress=progress)
+                     progress=progress, grouped=False)
         agents = {"positions": plan.positions, "samples": plan.samples}
         if plan.relaxed is not None:
             agents["relaxed"] = plan.relaxed

@@ -22,7 +22,7 @@ def _problem():
 def test_by_team_size_equals_padded_batch(method):
     problem = _problem()
     settings = es.SolverSettings(iterations=15)
-    padded = es.solve(problem, method, settings, polish_iterations=5)
+    padded = es.solve(problem, method, settings, polish_iterations=5, grouped=False)
     bucketed = solve_by_team_size(problem, method, settings, polish_iterations=5)
     mask = problem.agent_mask
     assert torch.allclose(padded.positions[mask], bucketed.positions[mask], atol=1e-10)

@@ -397,7 +397,7 @@ def test_setup_result_does_not_depend_on_its_batch(dtype, exclusive, method):
     agree within 1e-5 in float32 and 1e-10 in float64 (reduction order over padded points may
     differ in the last bits); binary samples are identical."""
     problem = mixed_batch(dtype, exclusive)
-    full = solve(problem, method, FAST)
+    full = solve(problem, method, FAST, grouped=False)  # the padded batch itself
     for s in range(problem.n_setups):
         sub = problem.select([s])
         one = solve(sub, method, FAST)
@@ -422,7 +422,7 @@ def test_solve_by_team_size_equals_solve(method, chunk_points):
     setup per chunk)."""
     problem = mixed_batch(torch.float32, True, sizes=(3, 1, 3, 2))
     sets = replace(FAST, chunk_points=chunk_points)
-    full = solve(problem, method, sets)
+    full = solve(problem, method, sets, grouped=False)
     grouped = solve_by_team_size(problem, method, sets)
     for s in range(problem.n_setups):
         assert_same_on_real_agents(problem, full, grouped, s, s, TOL[torch.float32])

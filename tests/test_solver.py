@@ -195,7 +195,7 @@ def test_batched_equals_loop_same_team_size(method):
 @pytest.mark.parametrize("method", METHODS)
 def test_batched_equals_loop_mixed_team_sizes(method):
     p = mixed_problem()
-    full = solve(p, method, FAST)
+    full = solve(p, method, FAST, grouped=False)  # the padded batch itself
     for s in range(3):
         assert_same_plan(full, solve(p.select([s]), method, FAST), s)
 
@@ -210,7 +210,7 @@ def test_padding_changes_nothing(method):
     alone = make_problem(MAPS3, [two], 0.4, K=4, T=20, dtype=torch.float64, seeds=[9],
                          starts=[starts2])
     assert batch.max_agents == 4 and alone.max_agents == 2
-    assert_same_plan(solve(batch, method, FAST), solve(alone, method, FAST), 0)
+    assert_same_plan(solve(batch, method, FAST, grouped=False), solve(alone, method, FAST), 0)
 
 
 def test_initial_controls_independent_of_padding():
