@@ -238,7 +238,7 @@ def solve(
     joint = settings
     if polish:
         iters = settings.iterations // 3 if polish_iterations is None else int(polish_iterations)
-        if not 0 <= iters < settings.iterations:
+        if not 0 <= iters < max(1, settings.iterations):
             raise ValueError(
                 f"polish_iterations must lie in [0, iterations={settings.iterations}), got {iters}"
             )
@@ -323,9 +323,12 @@ def solve_by_team_size(problem: Problem, method: str, settings: SolverSettings |
         if plan.relaxed is not None:
             agents["relaxed"] = plan.relaxed
         terms = plan.record.terms if plan.record is not None else {}
-        if trajectory is not None and method in TRAJECTORY_METHODS:
-            terms = {k: np.asarray(v)[idx] for k, v in trajectory.record.terms.items()}
         hist = plan.record.history if plan.record is not None else None
+        if trajectory is not None and method in TRAJECTORY_METHODS:
+            # the plan carries the whole given trajectory's record: take this group's columns
+            terms = {k: np.asarray(v)[idx] for k, v in trajectory.record.terms.items()}
+            history = np.asarray(trajectory.record.history)
+            hist = history[:, idx] if history.size else None
         return agents, terms, hist
 
     agents, terms, history = by_team_size(problem, run, settings.chunk_points)

@@ -18,17 +18,21 @@ time, only onboard sensors. How the ``n`` samples split over sensors is the ``al
 - ``weights``: quotas proportional to the combination weights ``w*`` (largest remainder).
 
 With quotas, (agent, time, sensor) triples are accepted greedily in decreasing ``lambda`` while the
-slot is free and the sensor's quota is open; if a quota cannot be met (a heterogeneous team whose
-carrier's slots are taken), the remaining samples go to the best free slots regardless of sensor,
-so the total is always exactly ``n``.
+slot is free and the sensor's quota is open. If that misses a quota that some assignment meets
+(checked by Hall's condition), the projection is solved exactly as an assignment of quota units to
+slots maximising the total ``lambda`` (``scipy.optimize.linear_sum_assignment``); if no
+assignment meets the quotas (a sensor's carriers have too few slots), the remaining samples go to
+the best free slots regardless of sensor, so the total is always exactly ``n``.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 import torch
+from scipy.optimize import linear_sum_assignment
 
 ALLOCATIONS = ("free", "equal", "weights")
 
@@ -181,7 +185,11 @@ def _project_one(score: np.ndarray, n: int, quota: np.ndarray | None) -> np.ndar
             free[m, t] = False
             left[i] -= 1
             taken += 1
-    if taken < n:  # a quota could not be met: fill from the best free slots
+    if taken < n and quota.sum() == n and _quotas_feasible(np.isfinite(score).any(1), T, quota):
+        # first come, first served missed a quota that some assignment meets (a high-lambda
+        # sample took the only slot another sensor could use): solve it as an assignment
+        return _assign_quotas(score, quota)
+    if taken < n:  # a quota cannot be met: fill from the best free slots
         rest = np.where(free, best, -np.inf).reshape(-1)
         flat = np.argsort(-rest, kind="stable")[: n - taken]
         m, t = np.unravel_index(flat, (M, T))
@@ -270,3 +278,29 @@ def systematic(
                 _project_one_shared(free_score, short, None)
             out[s] |= extra
     return torch.as_tensor(out, device=lam.device)
+
+
+def _quotas_feasible(onboard: np.ndarray, T: int, quota: np.ndarray) -> bool:
+    """Hall's condition: every set ``U`` of sensors can get its ``sum_{i in U} q_i`` samples from
+    the ``T`` slots of each agent carrying a sensor of ``U``; ``onboard`` ``(M, N)`` bool."""
+    need = np.flatnonzero(quota > 0)
+    for r in range(1, len(need) + 1):
+        for subset in itertools.combinations(need, r):
+            carriers = onboard[:, list(subset)].any(axis=1).sum()
+            if quota[list(subset)].sum() > T * carriers:
+                return False
+    return True
+
+
+def _assign_quotas(score: np.ndarray, quota: np.ndarray) -> np.ndarray:
+    """Max-score assignment of quota units to (agent, time) slots, one sensor per slot
+    (``scipy.optimize.linear_sum_assignment``); ``score`` ``(M, T, N)``, ``-inf`` off-board."""
+    M, T, N = score.shape
+    units = np.repeat(np.arange(N), quota.astype(np.int64))  # one column per quota unit
+    flat = score.reshape(M * T, N)[:, units]
+    forbidden = ~np.isfinite(flat)
+    cost = np.where(forbidden, 1e12, -np.where(forbidden, 0.0, flat))
+    rows, cols = linear_sum_assignment(cost)
+    out = np.zeros((M * T, N), dtype=bool)
+    out[rows, units[cols]] = True
+    return out.reshape(M, T, N)

@@ -168,6 +168,14 @@ def _run(params, groups, loss_fn, settings: SolverSettings, progress: bool, desc
             history.append(loss.detach().cpu().numpy())
     with torch.no_grad():
         loss, terms = loss_fn()
+        # the iterate of the last step was never checked: hold setups it made non-finite
+        last = ~torch.isfinite(loss) & ~frozen
+        if bool(last.any()):
+            frozen |= last
+            diverged_at[last] = settings.iterations
+            for p, h in zip(params, held, strict=True):
+                p[last] = h[last]
+            loss, terms = loss_fn()
     record = SolveRecord(
         terms={"loss": loss.cpu().numpy(), **{k: v.cpu().numpy() for k, v in terms.items()},
                "diverged": frozen.cpu().numpy(), "diverged_at": diverged_at.cpu().numpy()},

@@ -77,9 +77,9 @@ def run_job(cfg: dict, output_dir: Path, *, cache_dir: Path | None = None) -> st
     output_dir.mkdir(parents=True, exist_ok=True)
     if not os.access(output_dir, os.W_OK):
         raise PermissionError(f"results directory {output_dir} is not writable")
-    # a stale result of another config must not survive next to this config's files if this
-    # run is interrupted: remove it before anything else is written
-    for stale in ("results.parquet", "results.csv"):
+    # files of another config must not survive next to this config's files (an interrupted
+    # run, or a config that writes fewer files): remove them before anything else is written
+    for stale in ("results.parquet", "results.csv", "plan.npz", "moes.npz"):
         (output_dir / stale).unlink(missing_ok=True)
     provenance = {"config_hash": digest, "code_version": code_version(),
                   "torch_version": torch.__version__, "host": platform.node()}
