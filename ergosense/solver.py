@@ -141,9 +141,14 @@ def _run(params, groups, loss_fn, settings: SolverSettings, progress: bool, desc
         opt.zero_grad(set_to_none=True)
         loss, _ = loss_fn()
         bad = ~torch.isfinite(loss.detach())
-        torch.where(bad, torch.zeros_like(loss), loss).sum().backward()
+        if bool(bad.any()):
+            torch.where(bad, torch.zeros_like(loss), loss).sum().backward()
+        else:
+            loss.sum().backward()
         for p in params:
-            bad |= ~torch.isfinite(p.grad).flatten(1).all(1)
+            # one reduction per parameter; the per-setup check only when something is off
+            if not bool(torch.isfinite(p.grad.sum())):
+                bad |= ~torch.isfinite(p.grad).flatten(1).all(1)
         newly = bad & ~frozen
         with torch.no_grad():
             if bool(newly.any()):
