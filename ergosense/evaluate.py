@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from .dynamics import excursion
-from .metric import ergodic_metric
+from .objective import coverage_terms
 from .problem import Problem
 
 
@@ -36,12 +36,9 @@ def evaluate(problem: Problem, positions: torch.Tensor, samples: torch.Tensor) -
     if positions.shape != (S, M, T, 2):
         raise ValueError(f"positions must have shape {(S, M, T, 2)}, got {tuple(positions.shape)}")
     x = positions.detach().to(torch.float64)
-    agents = problem.agent_mask.to(torch.float64)[:, :, None, None].expand(-1, -1, T, 1)
-    w = torch.cat([samples.to(torch.float64) * agents, agents], dim=-1)  # padded agents: 0
-    c = problem.basis.trajectory_coefficients(x, w)
-    lam_k = problem.basis.weights(dtype=torch.float64, device=x.device)
-    metric = ergodic_metric(c[:, :-1], problem.xi.to(torch.float64), lam_k)
-    combined = ergodic_metric(c[:, -1], problem.xi_combined.to(torch.float64), lam_k)
+    agents = problem.agent_mask.to(torch.float64)[:, :, None, None]
+    # the objective's own coverage terms, in float64, with padded agents' samples zeroed
+    metric, combined = coverage_terms(problem, x, samples.to(torch.float64) * agents)
     out = excursion(x, problem.domain.lengths) * problem.agent_mask.unsqueeze(-1)
     counts = (samples & problem.agent_mask[:, :, None, None]).sum(dim=(1, 2))
     return Evaluation(

@@ -100,12 +100,7 @@ class Problem:
 
     def with_budget(self, budget) -> Problem:
         """The same problem at budget(s) ``budget`` (scalar or ``(S,)``), ``n`` recomputed."""
-        raw = [budget] if np.ndim(budget) == 0 else list(np.asarray(budget, dtype=object).ravel())
-        if len(raw) not in (1, self.n_setups):
-            raise ValueError(
-                f"budget must be a scalar or have {self.n_setups} entries, got {len(raw)}"
-            )
-        b = np.broadcast_to(np.array([check_budget(x) for x in raw]), (self.n_setups,)).copy()
+        b = budget_array(budget, self.n_setups)
         n = [sample_count(x, int(m), self.T) for x, m in zip(b, self.team_sizes.tolist(),
                                                             strict=True)]
         return replace(
@@ -161,6 +156,15 @@ def _check_weights(w: torch.Tensor, S: int, N: int) -> torch.Tensor:
     if torch.any(sums <= 0):
         raise ValueError("combine weights must have a positive sum for every setup")
     return w / sums
+
+
+def budget_array(budget, S: int) -> np.ndarray:
+    """Budgets ``(S,)`` from a scalar or ``S`` values, each checked to lie in ``(0, 1]``."""
+    raw = [budget] if np.ndim(budget) == 0 else list(np.asarray(budget, dtype=object).ravel())
+    values = np.array([check_budget(b) for b in raw])
+    if values.shape[0] not in (1, S):
+        raise ValueError(f"budget must be a scalar or have {S} entries, got {values.shape[0]}")
+    return np.broadcast_to(values, (S,)).copy()
 
 
 def sample_count(budget: float, team_size: int, T: int) -> int:
@@ -250,11 +254,7 @@ def make_problem(
     if seeds_arr.shape != (S,):
         raise ValueError(f"seeds must have shape ({S},), got {seeds_arr.shape}")
 
-    raw = [budget] if np.ndim(budget) == 0 else list(np.asarray(budget, dtype=object).ravel())
-    budgets = np.array([check_budget(b) for b in raw])
-    if budgets.shape[0] not in (1, S):
-        raise ValueError(f"budget must be a scalar or have {S} entries, got {budgets.shape[0]}")
-    budgets = np.broadcast_to(budgets, (S,)).copy()
+    budgets = budget_array(budget, S)
 
     if starts is None:
         start_list = random_starts(sizes, seeds_arr, domain)
