@@ -156,7 +156,11 @@ class FourierBasis:
             c_k(w) = sum_{m,t} w[m,t] F_k(x[m,t]) / sum_{m,t} w[m,t],
 
         with ``c = 0`` where ``sum w == 0`` (a sensor with no samples). All weight channels
-        (plain trajectory, one per sensor) are contracted in one batched matrix product.
+        (plain trajectory, one per sensor) are contracted in one batched matrix product
+        (:func:`pooled_outer_sum`). The work is laid out channels-first, ``(S, C, M T)``: a
+        ``weights`` tensor that is a permuted view of channels-first memory (``w.permute(0, 2, 3,
+        1)`` of a contiguous ``(S, C, M, T)``, as the objectives build it) is used without a
+        copy.
 
         Args:
             positions: ``(S, M, T, 2)`` agent positions.
@@ -171,55 +175,94 @@ class FourierBasis:
                 f"weights must have shape {(S, M, T, C)} to match positions, "
                 f"got {tuple(weights.shape)}"
             )
-        fx = cosine_table(positions[..., 0], self.K, self.domain.L1).reshape(S, M * T, self.K)
-        fy = cosine_table(positions[..., 1], self.K, self.domain.L2).reshape(S, M * T, self.K)
-        w = weights.reshape(S, M * T, C)
-        total = w.sum(dim=1)  # (S, C)
-        raw = weighted_outer_sum(w, fx, fy).reshape(S, C, self.K, self.K)
+        w = weights.permute(0, 3, 1, 2).reshape(S, C, M * T)
+        total = w.sum(dim=-1)  # (S, C)
+        raw = pooled_outer_sum(
+            positions[..., 0].reshape(S, M * T), positions[..., 1].reshape(S, M * T), w,
+            self.K, self.domain.lengths,
+        )
         # 1 / sum(w), and 0 where sum(w) == 0 (then raw == 0 too): c = 0 for an unused channel
         scale = torch.where(total > 0, 1.0 / torch.where(total > 0, total, 1.0), 0.0)
         return raw * scale[..., None, None]
 
 
-class _WeightedOuterSum(torch.autograd.Function):
-    """``R[s, (c, k), l] = sum_p w[s, p, c] fx[s, p, k] fy[s, p, l]`` with a hand-made backward.
+class _PooledOuterSum(torch.autograd.Function):
+    """``R[s, c, k, l] = sum_p w[s, c, p] f_k(x1[s, p]) g_l(x2[s, p])`` with a hand-made backward.
 
-    Forward: ``A = w (x) fx`` of shape ``(S, P, C K)``, then one batched product ``A^T fy``.
-    Backward, for ``G = dL/dR`` ``(S, C K, L)``, without autograd's broadcast reductions:
+    Forward, in the channels-first layout ``(S, ., P)`` so that every elementwise operation runs
+    along the contiguous point axis: the cosine tables ``fx = cos(theta1) / h1`` and
+    ``fy = cos(theta2) / h2`` ``(S, K, P)`` with ``theta_d[s, k, p] = omega_{d,k} x_d[s, p]``,
+    the outer product ``A = w (x) fx`` ``(S, C K, P)``, then one batched product ``R = A fy^T``.
 
-        dL/dfy = A G,     Z = fy G^T  (S, P, C, K),
-        dL/dw[s,p,c] = sum_k Z[s,p,c,k] fx[s,p,k],   dL/dfx[s,p,k] = sum_c w[s,p,c] Z[s,p,c,k],
+    Backward, for ``G = dL/dR`` viewed as ``(S, C K, L)``:
 
-    the last two as batched matrix-vector products over the ``S P`` points.
+        dL/dfy = G^T A                      (S, L, P),   one batched product,
+        Z      = G fy                       (S, C, K, P), one batched product,
+        dL/dw[s,c,p]  = sum_k Z[s,c,k,p] fx[s,k,p]      (K fused multiply-adds over (S, C, P)),
+        dL/dfx[s,k,p] = sum_c w[s,c,p] Z[s,c,k,p]       (C fused multiply-adds over (S, K, P)),
+        dL/dx_d[s,p]  = -sum_k dL/dfx_d[s,k,p] sin(theta_d[s,k,p]) omega_{d,k} / h_{d,k},
+
+    the last as a matrix-vector product over ``k``. The short loops over ``k`` and ``c`` avoid
+    the ``(S, C, K, P)`` temporaries of a broadcast multiply-and-sum (half the time at batch 200).
     """
 
     @staticmethod
-    def forward(ctx, w, fx, fy):
-        S, P, C = w.shape
-        K = fx.shape[-1]
-        a = (w.unsqueeze(-1) * fx.unsqueeze(-2)).reshape(S, P, C * K)
-        ctx.save_for_backward(w, fx, fy, a)
-        return torch.bmm(a.transpose(1, 2), fy)
+    def forward(ctx, x1, x2, w, omega1, inv_h1, omega2, inv_h2):
+        w = w.contiguous()
+        S, C, P = w.shape
+        K = omega1.shape[0]
+        theta1 = x1.unsqueeze(1) * omega1[:, None]
+        theta2 = x2.unsqueeze(1) * omega2[:, None]
+        fx = torch.cos(theta1).mul_(inv_h1[:, None])
+        fy = torch.cos(theta2).mul_(inv_h2[:, None])
+        a = (w.unsqueeze(2) * fx.unsqueeze(1)).view(S, C * K, P)
+        ctx.save_for_backward(w, theta1, theta2, fx, fy, a, omega1 * inv_h1, omega2 * inv_h2)
+        return torch.bmm(a, fy.transpose(1, 2)).view(S, C, K, fy.shape[1])
 
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, grad):
-        w, fx, fy, a = ctx.saved_tensors
-        S, P, C = w.shape
-        K = fx.shape[-1]
-        gw = gfx = gfy = None
-        if ctx.needs_input_grad[2]:
-            gfy = torch.bmm(a, grad)
-        if ctx.needs_input_grad[0] or ctx.needs_input_grad[1]:
-            z = torch.bmm(fy, grad.transpose(1, 2)).reshape(S * P, C, K)
-            if ctx.needs_input_grad[0]:
-                gw = torch.matmul(z, fx.reshape(S * P, K, 1)).reshape(S, P, C)
-            if ctx.needs_input_grad[1]:
-                gfx = torch.matmul(w.reshape(S * P, 1, C), z).reshape(S, P, K)
-        return gw, gfx, gfy
+        w, theta1, theta2, fx, fy, a, scale1, scale2 = ctx.saved_tensors
+        S, C, P = w.shape
+        K, L = fx.shape[1], fy.shape[1]
+        need_x1, need_x2, need_w = ctx.needs_input_grad[:3]
+        g = grad.reshape(S, C * K, L)
+        gx1 = gx2 = gw = None
+        if need_x2:
+            gfy = torch.bmm(g.transpose(1, 2), a)  # (S, L, P)
+            gx2 = -torch.matmul(scale2, torch.sin(theta2).mul_(gfy))
+        if need_x1 or need_w:
+            z = torch.bmm(g, fy).view(S, C, K, P)
+            if need_w:
+                gw = z[:, :, 0] * fx[:, None, 0]
+                for k in range(1, K):
+                    gw.addcmul_(z[:, :, k], fx[:, None, k])
+            if need_x1:
+                gfx = z[:, 0] * w[:, 0, None]
+                for c in range(1, C):
+                    gfx.addcmul_(z[:, c], w[:, c, None])
+                gx1 = -torch.matmul(scale1, torch.sin(theta1).mul_(gfx))
+        return gx1, gx2, gw, None, None, None, None
 
 
-def weighted_outer_sum(w: torch.Tensor, fx: torch.Tensor, fy: torch.Tensor) -> torch.Tensor:
-    """``sum_p w[s,p,c] fx[s,p,k] fy[s,p,l]`` as ``(S, C K, L)``; w ``(S, P, C)``, fx ``(S, P, K)``,
-    fy ``(S, P, L)``. Differentiable in all three (first order)."""
-    return _WeightedOuterSum.apply(w, fx, fy)
+def pooled_outer_sum(x1: torch.Tensor, x2: torch.Tensor, w: torch.Tensor, K: int,
+                     lengths: tuple[float, float]) -> torch.Tensor:
+    """Unnormalised weighted sums ``R[s, c, k, l] = sum_p w[s, c, p] F_{(k, l)}(x[s, p])``.
+
+    ``F_{(k, l)}(x) = f_k(x1) g_l(x2)`` with the per-axis tables of :func:`cosine_table`.
+    Differentiable (first order) in ``x1``, ``x2`` and ``w``.
+
+    Args:
+        x1, x2: ``(S, P)`` coordinates of the points along each axis.
+        w: ``(S, C, P)`` weights, one row per channel.
+        K: wave numbers per axis.
+        lengths: ``(L1, L2)`` of the domain.
+    Returns:
+        ``(S, C, K, K)``.
+    """
+    tables = []
+    for length in lengths:
+        omega = torch.arange(K, dtype=x1.dtype, device=x1.device) * (math.pi / length)
+        tables += [omega, torch.as_tensor(1.0 / axis_norms(K, length), dtype=x1.dtype,
+                                          device=x1.device)]
+    return _PooledOuterSum.apply(x1, x2, w, *tables)

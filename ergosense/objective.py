@@ -57,11 +57,11 @@ def coverage_terms(problem: Problem, positions: torch.Tensor, lam: torch.Tensor 
     Returns:
         ``(per_sensor (S, N) or None, combined (S,))``.
     """
-    ones = problem.agent_mask.to(positions.dtype)[:, :, None, None].expand(
-        -1, -1, positions.shape[2], 1
-    )
-    w = ones if lam is None else torch.cat([lam, ones], dim=-1)
-    c = problem.basis.trajectory_coefficients(positions, w)  # (S, C, K, K)
+    S, M, T, _ = positions.shape
+    # channels-first weights (S, C, M, T): the sensors' decisions, then the plain trajectory
+    ones = problem.agent_mask.to(positions.dtype)[:, None, :, None].expand(S, 1, M, T)
+    w = ones if lam is None else torch.cat([lam.permute(0, 3, 1, 2), ones], dim=1)
+    c = problem.basis.trajectory_coefficients(positions, w.permute(0, 2, 3, 1))  # (S, C, K, K)
     lam_k = problem.basis.weights(dtype=positions.dtype, device=positions.device)
     combined = ergodic_metric(c[:, -1], problem.xi_combined, lam_k)
     if lam is None:

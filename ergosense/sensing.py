@@ -56,13 +56,19 @@ def relaxed_decisions(
     if not exclusive:
         onboard = (sensor_mask & agent_mask.unsqueeze(-1)).unsqueeze(2)
         return torch.sigmoid(logits[..., :-1] / temperature) * onboard
-    opts = option_mask(sensor_mask, agent_mask).unsqueeze(2)
-    z = logits / temperature
-    # masked softmax: closed options get exp(-inf) = 0 exactly; the shift by the detached maximum
-    # over open options guards exp against overflow and underflow ("none" is always open)
-    shift = torch.where(opts, z.detach(), -math.inf).amax(-1, keepdim=True)
-    e = torch.exp(torch.where(opts, z - shift, -math.inf))
-    return e[..., :-1] / e.sum(-1, keepdim=True)
+    # the softmax runs over dim 1 of the channels-first view (S, N + 1, M, T): torch's softmax
+    # vectorises along the contiguous inner axis, which the size-(N + 1) option axis is too
+    # short for (3-4x slower). Logits stored channels-first (a permuted view of a contiguous
+    # (S, N + 1, M, T), as the solver keeps them) are used without a copy, and the decisions
+    # come back as a view of channels-first memory.
+    opts = option_mask(sensor_mask, agent_mask).transpose(1, 2).unsqueeze(-1)  # (S, N+1, M, 1)
+    z = logits.permute(0, 3, 1, 2)
+    if temperature != 1.0:
+        z = z / temperature
+    # masked softmax: closed options get exp(-inf) = 0 exactly; "none" is always open, so every
+    # row has a finite maximum and the softmax is well defined
+    lam = torch.softmax(torch.where(opts, z, -math.inf), dim=1)[:, :-1]
+    return lam.permute(0, 2, 3, 1)
 
 
 def initial_logits(

@@ -109,6 +109,18 @@ def rollout(problem: Problem, v: torch.Tensor, settings: SolverSettings) -> torc
     return get_dynamics(settings.dynamics).rollout(problem.starts, v, problem.dt, problem.u_max)
 
 
+def channels_first_parameter(t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """A leaf parameter stored channels-first and the view the objective reads.
+
+    ``t`` ``(S, A, B, D)`` becomes a contiguous leaf ``(S, D, A, B)`` (what Adam updates) plus its
+    ``(S, A, B, D)`` view. Used for the sensing logits: the softmax over the ``N + 1`` options and
+    the coefficient contraction then run along the long contiguous time axis instead of the short
+    last axis (3-4x faster softmax). Adam is element-wise, so the layout changes no value.
+    """
+    leaf = t.detach().permute(0, 3, 1, 2).contiguous().requires_grad_()
+    return leaf, leaf.permute(0, 2, 3, 1)
+
+
 def adam_options(param: torch.Tensor) -> dict:
     """``fused=True`` (one kernel per step) where this torch build supports it, else foreach."""
     try:
@@ -228,7 +240,8 @@ def optimise_mosse(problem: Problem, settings: SolverSettings, *, progress: bool
         [_setup_seed(settings.seed, int(s), 1) for s in problem.seeds.tolist()],
         settings.logit_noise, dtype=problem.dtype, device=problem.device,
         exclusive=problem.one_sensor_at_a_time,
-    ).requires_grad_()
+    )
+    z_leaf, z = channels_first_parameter(z)
 
     def decisions():
         return relaxed_decisions(z, problem.sensor_mask, problem.agent_mask, settings.temperature,
@@ -243,9 +256,9 @@ def optimise_mosse(problem: Problem, settings: SolverSettings, *, progress: bool
         return mosse_objective(problem, x, u, decisions(), settings.weights, binarise=ramp,
                                targets=targets)
 
-    groups = [{"params": [v], "lr": settings.lr}, {"params": [z], "lr": settings.lr_sensing}]
-    record = _run([v, z], groups, loss_fn, settings, progress, "mo-ss-e", state)
+    groups = [{"params": [v], "lr": settings.lr}, {"params": [z_leaf], "lr": settings.lr_sensing}]
+    record = _run([v, z_leaf], groups, loss_fn, settings, progress, "mo-ss-e", state)
     with torch.no_grad():
         x = dyn.rollout(problem.starts, v, problem.dt, problem.u_max)
-        lam = decisions()
+        lam = decisions().contiguous()
     return x, lam, v.detach(), record

@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 import torch
 
 import ergosense.basis as basis
@@ -11,30 +12,84 @@ from ergosense import SolverSettings, evaluate, make_problem
 from ergosense.maps import synthetic_maps
 
 
-def _reference_outer_sum(w, fx, fy):
-    S, P, C = w.shape
-    return torch.einsum("spc,spk,spl->sckl", w, fx, fy).reshape(S, C * fx.shape[-1], -1)
-
-
 def _reference_cosine_table(x, K, length):
     k = torch.arange(K, dtype=x.dtype, device=x.device)
     inv_h = torch.as_tensor(1.0 / basis.axis_norms(K, length), dtype=x.dtype, device=x.device)
     return torch.cos(x.unsqueeze(-1) * (k * (math.pi / length))) * inv_h
 
 
-def test_fast_path_gradients_equal_autograd_reference_float64():
-    g = torch.Generator().manual_seed(0)
-    w = torch.rand(3, 17, 4, dtype=torch.float64, generator=g, requires_grad=True)
-    x = torch.rand(3, 17, dtype=torch.float64, generator=g, requires_grad=True)
-    y = torch.rand(3, 17, dtype=torch.float64, generator=g, requires_grad=True)
-    out = []
-    for outer, table in ((basis.weighted_outer_sum, basis.cosine_table),
-                         (_reference_outer_sum, _reference_cosine_table)):
-        r = outer(w, table(x, 6, 1.3), table(y, 6, 0.7))
-        loss = (r * torch.linspace(-1, 1, r.numel(), dtype=r.dtype).reshape(r.shape)).sum()
-        out.append((r.detach(), *torch.autograd.grad(loss, (w, x, y))))
-    for a, b in zip(*out, strict=True):
+def _reference_pooled_outer_sum(x1, x2, w, K, lengths):
+    """Plain autograd: per-axis tables and one einsum."""
+    fx = _reference_cosine_table(x1, K, lengths[0])
+    fy = _reference_cosine_table(x2, K, lengths[1])
+    return torch.einsum("scp,spk,spl->sckl", w, fx, fy)
+
+
+def _inputs(dtype=torch.float64, seed=0, S=3, C=4, P=17):
+    g = torch.Generator().manual_seed(seed)
+    x1 = (1.3 * torch.rand(S, P, dtype=dtype, generator=g)).requires_grad_()
+    x2 = (0.7 * torch.rand(S, P, dtype=dtype, generator=g)).requires_grad_()
+    w = torch.rand(S, C, P, dtype=dtype, generator=g).requires_grad_()
+    return x1, x2, w
+
+
+def _value_and_grads(fn, x1, x2, w, wrt):
+    r = fn(x1, x2, w, 6, (1.3, 0.7))
+    probe = torch.linspace(-1, 1, r.numel(), dtype=r.dtype).reshape(r.shape)
+    return (r.detach(), *torch.autograd.grad((r * probe).sum(), wrt))
+
+
+@pytest.mark.parametrize("wrt", ["all", "x1", "x2", "w", "x1w"])
+def test_pooled_outer_sum_value_and_gradients_equal_autograd_float64(wrt):
+    x1, x2, w = _inputs()
+    chosen = {"all": (x1, x2, w), "x1": (x1,), "x2": (x2,), "w": (w,), "x1w": (x1, w)}[wrt]
+    fast = _value_and_grads(basis.pooled_outer_sum, x1, x2, w, chosen)
+    ref = _value_and_grads(_reference_pooled_outer_sum, x1, x2, w, chosen)
+    for a, b in zip(fast, ref, strict=True):
         torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
+
+
+def test_pooled_outer_sum_gradcheck_and_strided_weights():
+    x1, x2, w = _inputs(S=2, C=3, P=5)
+    assert torch.autograd.gradcheck(
+        lambda a, b, c: basis.pooled_outer_sum(a, b, c, 4, (1.3, 0.7)), (x1, x2, w))
+    # a non-contiguous weight tensor (a transposed view) gives the same values and gradients
+    wt = w.detach().transpose(1, 2).contiguous().requires_grad_()
+    a = _value_and_grads(basis.pooled_outer_sum, x1, x2, wt.transpose(1, 2), (x1, x2, wt))
+    b = _value_and_grads(basis.pooled_outer_sum, x1, x2, w, (x1, x2, w))
+    torch.testing.assert_close(a[0], b[0], rtol=1e-13, atol=1e-13)
+    torch.testing.assert_close(a[3], b[3].transpose(1, 2), rtol=1e-13, atol=1e-13)
+
+
+def test_cosine_table_gradient_equals_autograd_float64():
+    x = torch.rand(3, 17, dtype=torch.float64, generator=torch.Generator().manual_seed(3))
+    x.requires_grad_()
+    probe = torch.linspace(-1, 1, 3 * 17 * 6, dtype=torch.float64).reshape(3, 17, 6)
+    a = torch.autograd.grad((basis.cosine_table(x, 6, 1.3) * probe).sum(), x)[0]
+    b = torch.autograd.grad((_reference_cosine_table(x, 6, 1.3) * probe).sum(), x)[0]
+    torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
+
+
+def test_channels_first_logits_give_the_same_decisions_and_gradients():
+    from ergosense.sensing import relaxed_decisions
+    from ergosense.solver import channels_first_parameter
+
+    g = torch.Generator().manual_seed(4)
+    sensor_mask = torch.rand(3, 4, 3, generator=g) < 0.6
+    agent_mask = torch.tensor([[1, 1, 1, 1], [1, 1, 0, 0], [1, 0, 0, 0]], dtype=torch.bool)
+    logits = 3.0 * torch.randn(3, 4, 7, 4, dtype=torch.float64, generator=g)
+    probe = torch.randn(3, 4, 7, 3, dtype=torch.float64, generator=g)
+    out = []
+    for channels_first in (False, True):
+        if channels_first:
+            leaf, z = channels_first_parameter(logits)
+        else:
+            leaf = z = logits.clone().requires_grad_()
+        lam = relaxed_decisions(z, sensor_mask, agent_mask, temperature=0.7)
+        (grad,) = torch.autograd.grad((lam * probe).sum(), leaf)
+        out.append((lam.detach(), grad if not channels_first else grad.permute(0, 2, 3, 1)))
+    torch.testing.assert_close(out[0][0], out[1][0], rtol=1e-14, atol=0)
+    torch.testing.assert_close(out[0][1], out[1][1], rtol=1e-13, atol=1e-15)
 
 
 def test_optimised_metrics_equal_reference_path_float32(monkeypatch):
@@ -46,12 +101,11 @@ def test_optimised_metrics_equal_reference_path_float32(monkeypatch):
     fast = methods.solve(problem, "mosse_equal", settings)
     calls = []
 
-    def counted(w, fx, fy):
+    def counted(*args):
         calls.append(1)
-        return _reference_outer_sum(w, fx, fy)
+        return _reference_pooled_outer_sum(*args)
 
-    monkeypatch.setattr(basis, "weighted_outer_sum", counted)
-    monkeypatch.setattr(basis, "cosine_table", _reference_cosine_table)
+    monkeypatch.setattr(basis, "pooled_outer_sum", counted)
     ref = methods.solve(problem, "mosse_equal", settings)
     assert len(calls) >= settings.iterations  # the reference path really ran
     torch.testing.assert_close(fast.positions, ref.positions, rtol=0, atol=1e-3)
