@@ -45,7 +45,6 @@ configure_torch()
 
 from ergosense import SolverSettings, make_problem  # noqa: E402
 from ergosense.maps import synthetic_maps  # noqa: E402
-from ergosense.methods import by_team_size  # noqa: E402
 from ergosense.metric import ergodic_metric  # noqa: E402
 from ergosense.solver import optimise_mosse  # noqa: E402
 
@@ -76,23 +75,11 @@ def single_agent_problem(n_setups: int):
 CLOCK = time.process_time  # set from --clock in main()
 
 
-def solve_seconds(problem, iterations: int) -> float:
+def solve_seconds(problem, iterations: int, grouped: bool = True) -> float:
+    """Seconds of ``optimise_mosse(problem, SolverSettings(iterations))``; ``grouped=False``
+    forces the padded batch to run as one (no per-team-size grouping, no chunking)."""
     t0 = CLOCK()
-    optimise_mosse(problem, SolverSettings(iterations=iterations))
-    return CLOCK() - t0
-
-
-def bucketed_seconds(problem, iterations: int) -> float:
-    """The engine's default path for mixed teams: one batch per team size, chunked
-    (``ergosense.methods.by_team_size`` with the default ``chunk_points``)."""
-    settings = SolverSettings(iterations=iterations)
-
-    def run(sub, idx):
-        x = optimise_mosse(sub, settings)[0]
-        return {"positions": x}, {}, None
-
-    t0 = CLOCK()
-    by_team_size(problem, run, settings.chunk_points)
+    optimise_mosse(problem, SolverSettings(iterations=iterations), grouped=grouped)
     return CLOCK() - t0
 
 
@@ -225,14 +212,16 @@ def main() -> None:
     n2 = cfg["w2"]
     w2 = Table(f"W2: teams of {TEAM_SIZES[0]}..{TEAM_SIZES[-1]}, {len(sizes)} setups "
                f"({per_size} per size), one padded batch vs one batch per size",
-               ["suite", "sum team sizes", "padded M", "mixed ms/iter", "per-size sum ms/iter",
-                "mixed us/agent-step-iter", "per-size us/agent-step-iter", "padding overhead",
-                f"mixed in chunks of {per_size} ms/iter", "chunked / per-size",
-                "by team size (default) ms/iter", "by team size / per-size"])
+               ["suite", "sum team sizes", "padded M", "per-size sum ms/iter",
+                "padded batch ms/iter", "padded us/agent-step-iter", "padding overhead",
+                "raw padded ms/iter", "raw us/agent-step-iter", "raw overhead",
+                f"raw in chunks of {per_size} / per-size"])
     for name, teams in suites.items():
         problem = make_problem(maps, teams, BUDGET, K=K, T=T, dtype=DTYPE)
         agent_steps = int(problem.team_sizes.sum()) * T
-        mixed, _ = per_iteration(lambda k, p=problem: solve_seconds(p, k), n2, cfg["w2_repeats"])
+        padded, _ = per_iteration(lambda k, p=problem: solve_seconds(p, k), n2, cfg["w2_repeats"])
+        raw, _ = per_iteration(lambda k, p=problem: solve_seconds(p, k, grouped=False), n2,
+                               cfg["w2_repeats"])
         split = 0.0
         for m in TEAM_SIZES:
             sub = problem.select(np.flatnonzero(sizes == m))
@@ -241,26 +230,24 @@ def main() -> None:
         chunked = 0.0
         for i in range(0, len(sizes), per_size):
             sub = problem.select(slice(i, i + per_size))
-            chunked += per_iteration(lambda k, p=sub: solve_seconds(p, k), n2,
+            chunked += per_iteration(lambda k, p=sub: solve_seconds(p, k, grouped=False), n2,
                                      cfg["w2_repeats"])[0]
-        bucketed, _ = per_iteration(lambda k, p=problem: bucketed_seconds(p, k), n2,
-                                    cfg["w2_repeats"])
-        w2.add(name, agent_steps // T, problem.max_agents, f"{1e3 * mixed:.1f}",
-               f"{1e3 * split:.1f}", f"{1e6 * mixed / agent_steps:.3f}",
-               f"{1e6 * split / agent_steps:.3f}", f"{mixed / split:.2f}",
-               f"{1e3 * chunked:.1f}", f"{chunked / split:.2f}",
-               f"{1e3 * bucketed:.1f}", f"{bucketed / split:.2f}")
+        w2.add(name, agent_steps // T, problem.max_agents, f"{1e3 * split:.1f}",
+               f"{1e3 * padded:.1f}", f"{1e6 * padded / agent_steps:.3f}",
+               f"{padded / split:.2f}", f"{1e3 * raw:.1f}", f"{1e6 * raw / agent_steps:.3f}",
+               f"{raw / split:.2f}", f"{chunked / split:.2f}")
     w2.notes += [
         f"iterations {N1}->{n2} (difference method); cost per agent-step-iteration = time / "
         "(sum of real team sizes * T * iterations)",
-        "padding overhead = mixed padded batch time / sum over sizes of the time of a batch of "
-        f"only that size (same setups); padded/real agent-steps = "
-        f"{len(sizes) * max(TEAM_SIZES) / sizes.sum():.2f}",
-        f"diagnostic: the same mixed batch solved in chunks of {per_size} consecutive setups "
-        f"(every chunk still padded to M = {max(TEAM_SIZES)}); padding overhead = "
-        "(mixed / chunked) x (chunked / per-size), i.e. batch-size (cache) effect x padding",
-        "by team size: what solve_by_team_size / the experiment runner do for a mixed batch "
-        "(one batch per size, cut to <= SolverSettings.chunk_points agent-steps)",
+        "padded batch: optimise_mosse on the mixed batch padded to M = 10, as a user calls it "
+        "(the engine solves it one team size at a time, chunked to SolverSettings.chunk_points "
+        "agent-steps; ergosense.batching); padding overhead = its time / the sum over sizes of "
+        "the time of a batch holding only the setups of that size",
+        "raw padded: the same call with grouped=False, every padded agent computed; padded/real "
+        f"agent-steps = {len(sizes) * max(TEAM_SIZES) / sizes.sum():.2f}",
+        f"raw in chunks of {per_size}: the raw padded batch solved in chunks of {per_size} "
+        "consecutive setups (every chunk still padded); raw overhead = (raw / chunked) x "
+        "(chunked / per-size), i.e. batch-size (cache) effect x padded agents",
     ]
     report.add(w2)
 

@@ -46,7 +46,7 @@ solver:
   dynamics: single_integrator
   log_every: 0
   bucket_by_team_size: true   # one batch per team size (no padding cost; same results)
-  chunk_points: 20000    # at most this many agent-steps per batch (cache-friendly; same results)
+  chunk_points: 50000    # at most this many agent-steps per batch (cache-friendly; same results)
 
 combine:
   strategy: topsis       # topsis | equal | given

@@ -37,6 +37,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
+from .batching import by_team_size, needs_grouping
 from .dynamics import boundary_penalty
 from .greedy import greedy_samples
 from .objective import coverage_terms
@@ -74,8 +75,10 @@ class Trajectory:
     record: SolveRecord
 
 
-def plain_trajectory(problem: Problem, settings: SolverSettings, *, progress=False) -> Trajectory:
-    x, v, rec = optimise_plain(problem, settings, progress=progress)
+def plain_trajectory(problem: Problem, settings: SolverSettings, *, progress=False,
+                     grouped: bool = True) -> Trajectory:
+    """The plain ergodic trajectory on ``xi'`` (:func:`ergosense.solver.optimise_plain`)."""
+    x, v, rec = optimise_plain(problem, settings, progress=progress, grouped=grouped)
     return Trajectory(x, v, rec)
 
 
@@ -218,14 +221,15 @@ def solve(
             padded batch as one.
     """
     settings = settings or SolverSettings()
-    if grouped and _needs_grouping(problem, settings):
+    if grouped and needs_grouping(problem, settings.chunk_points):
         return solve_by_team_size(problem, method, settings, trajectory=trajectory,
                                   polish_iterations=polish_iterations, progress=progress)
     names = method_names()
     if method not in names:
         raise ValueError(f"unknown method {method!r}; expected one of {names}")
     if method in TRAJECTORY_METHODS:
-        traj = trajectory or plain_trajectory(problem, settings, progress=progress)
+        traj = trajectory or plain_trajectory(problem, settings, progress=progress,
+                                              grouped=grouped)
         if method == "uniform":
             samples = uniform_samples(problem, traj.positions)
         elif method == "heuristic":
@@ -243,66 +247,13 @@ def solve(
                 f"polish_iterations must lie in [0, iterations={settings.iterations}), got {iters}"
             )
         joint = replace(settings, iterations=settings.iterations - iters)
-    x, lam, v, record = optimise_mosse(problem, joint, progress=progress,
+    x, lam, v, record = optimise_mosse(problem, joint, progress=progress, grouped=grouped,
                                        targets=sensor_targets(problem, allocation))
     samples = binary_samples(problem, x, lam, allocation)
     if polish:
         x, polish_record = _polish(problem, v, samples, settings, iters, progress)
         record.terms.update({f"polish_{k}": val for k, val in polish_record.terms.items()})
     return Plan(method, x, samples, relaxed=lam, record=record)
-
-
-def by_team_size(problem: Problem, run, chunk_points: int = 0):
-    """Run ``run(sub_problem, index)`` on each group of equal team size and reassemble.
-
-    Padding a batch to its largest team costs compute in proportion to the padded agents; solving
-    each team size as its own batch avoids that and gives the same numbers, because each setup's
-    optimisation is independent of the others in its batch (element-wise Adam, per-setup seeds).
-    With ``chunk_points > 0`` each group is further cut into batches of at most that many
-    agent-steps (``setups x M x T``), which keeps the working set in cache (large batches cost
-    more per setup) without changing any result.
-
-    ``run`` returns ``(agent_arrays, setup_arrays, history)``: tensors ``(S_g, M_g, ...)`` with an
-    agent axis (padded back with zeros, positions with the start), arrays ``(S_g,)``, and a
-    ``(n_logs, S_g)`` loss history. Returns the same three, over the whole batch.
-    """
-    sizes = problem.team_sizes.cpu().numpy()
-    groups = np.unique(sizes)
-    S, M = problem.n_setups, problem.max_agents
-    agent_out, setup_out, history = {}, {}, None
-    chunks = []
-    for g in groups:
-        members = np.flatnonzero(sizes == g)
-        step = max(1, chunk_points // (int(g) * problem.T)) if chunk_points > 0 else len(members)
-        chunks += [members[i:i + step] for i in range(0, len(members), step)]
-    for idx in chunks:
-        sub = problem.select(idx)
-        agents, per_setup, hist = run(sub, idx)
-        where = torch.as_tensor(idx, device=problem.device)
-        for k, v in agents.items():
-            if k not in agent_out:
-                full = torch.zeros((S, M, *v.shape[2:]), dtype=v.dtype, device=v.device)
-                if k == "positions":
-                    full = problem.starts[:, :, None, :].expand(S, M, v.shape[2], 2).clone()
-                agent_out[k] = full
-            agent_out[k][where, : v.shape[1]] = v
-        for k, v in per_setup.items():
-            v = np.asarray(v)
-            if k not in setup_out:  # fill for setups not (yet) written: NaN / False / -1
-                fill = {"b": False, "i": -1, "u": 0}.get(v.dtype.kind, np.nan)
-                setup_out[k] = np.full(S, fill, dtype=v.dtype if v.dtype.kind in "biu" else float)
-            setup_out[k][idx] = v
-        if hist is not None and len(hist):
-            history = np.full((len(hist), S), np.nan) if history is None else history
-            history[:, idx] = hist
-    return agent_out, setup_out, (np.zeros((0, S)) if history is None else history)
-
-
-def _needs_grouping(problem: Problem, settings: SolverSettings) -> bool:
-    sizes = problem.team_sizes
-    mixed = bool((sizes != sizes[0]).any())
-    points = problem.n_setups * problem.max_agents * problem.T
-    return mixed or (settings.chunk_points > 0 and points > settings.chunk_points)
 
 
 def solve_by_team_size(problem: Problem, method: str, settings: SolverSettings | None = None, *,

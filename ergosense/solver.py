@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from .batching import by_team_size, needs_grouping
 from .dynamics import DYNAMICS
 from .objective import ObjectiveWeights, mosse_objective, plain_objective
 from .problem import Problem
@@ -40,8 +41,8 @@ class SolverSettings:
         dynamics: a key of :data:`ergosense.dynamics.DYNAMICS`.
         seed: mixed with each setup's seed for the initial draws.
         log_every: record the per-setup loss every this many iterations (0: never).
-        chunk_points: batches solved per team size are cut into chunks of at most this many
-            agent-steps (0: no cut); see :func:`ergosense.methods.by_team_size`.
+        chunk_points: batches solved per team size are cut into near-equal chunks of at most
+            this many agent-steps (0: no cut); see :mod:`ergosense.batching`.
     """
 
     iterations: int = 300
@@ -54,7 +55,7 @@ class SolverSettings:
     dynamics: str = "single_integrator"
     seed: int = 0
     log_every: int = 0
-    chunk_points: int = 20000
+    chunk_points: int = 50000
 
     def __post_init__(self):
         check_positive_int(self.iterations, name="iterations", minimum=0)
@@ -107,6 +108,14 @@ def get_dynamics(name: str):
 def rollout(problem: Problem, v: torch.Tensor, settings: SolverSettings) -> torch.Tensor:
     """Positions ``(S, M, T, 2)`` of control parameters ``v``."""
     return get_dynamics(settings.dynamics).rollout(problem.starts, v, problem.dt, problem.u_max)
+
+
+def _rows(t: torch.Tensor | None, idx, agents: int | None = None):
+    """Rows ``idx`` of a per-setup tensor (``None`` stays ``None``), trimmed to ``agents``."""
+    if t is None:
+        return None
+    out = t[torch.as_tensor(idx, device=t.device)]
+    return out if agents is None else out[:, :agents]
 
 
 def channels_first_parameter(t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -203,12 +212,27 @@ def _run(params, groups, loss_fn, settings: SolverSettings, progress: bool, desc
 
 
 def optimise_plain(problem: Problem, settings: SolverSettings, *, progress: bool = False,
-                   init: torch.Tensor | None = None):
+                   init: torch.Tensor | None = None, grouped: bool = True):
     """Plain ergodic trajectories on ``xi'`` for every setup.
 
+    ``init`` ``(S, M, T-1, 2)``: initial control parameters (default the seeded draw).
+    ``grouped``: solve a batch of mixed team sizes, or one over ``settings.chunk_points``
+    agent-steps, one team size and chunk at a time (:mod:`ergosense.batching`: the same numbers
+    without the cost of padded agents); ``False`` runs the padded batch as one.
+
     Returns:
-        ``(positions (S, M, T, 2), v (S, M, T-1, 2), SolveRecord)``.
+        ``(positions (S, M, T, 2), v (S, M, T-1, 2), SolveRecord)``; padded agents stay at
+        their start with ``v = 0`` when grouped.
     """
+    if grouped and needs_grouping(problem, settings.chunk_points):
+        def run(sub, idx):
+            x, v, rec = optimise_plain(sub, settings, progress=progress, grouped=False,
+                                       init=_rows(init, idx, sub.max_agents))
+            return {"positions": x, "controls": v}, rec.terms, rec.history
+
+        agents, terms, history = by_team_size(problem, run, settings.chunk_points)
+        return (agents["positions"], agents["controls"],
+                SolveRecord(terms=terms, history=history, iterations=settings.iterations))
     dyn = get_dynamics(settings.dynamics)
     v = (initial_controls(problem, settings) if init is None else init.clone()).requires_grad_()
 
@@ -224,15 +248,27 @@ def optimise_plain(problem: Problem, settings: SolverSettings, *, progress: bool
 
 
 def optimise_mosse(problem: Problem, settings: SolverSettings, *, progress: bool = False,
-                   init: torch.Tensor | None = None, targets: torch.Tensor | None = None):
+                   init: torch.Tensor | None = None, targets: torch.Tensor | None = None,
+                   grouped: bool = True):
     """Joint trajectories and relaxed sensing decisions minimising J (SPEC 5).
 
     ``targets`` ``(S, N)``: per-sensor sample counts for the budget term (see
     :func:`ergosense.objective.mosse_objective`); default the team total ``n`` only.
+    ``init`` and ``grouped`` as in :func:`optimise_plain`.
 
     Returns:
         ``(positions (S, M, T, 2), lambda (S, M, T, N), v, SolveRecord)``.
     """
+    if grouped and needs_grouping(problem, settings.chunk_points):
+        def run(sub, idx):
+            x, lam, v, rec = optimise_mosse(
+                sub, settings, progress=progress, grouped=False,
+                init=_rows(init, idx, sub.max_agents), targets=_rows(targets, idx))
+            return {"positions": x, "lambda": lam, "controls": v}, rec.terms, rec.history
+
+        agents, terms, history = by_team_size(problem, run, settings.chunk_points)
+        return (agents["positions"], agents["lambda"], agents["controls"],
+                SolveRecord(terms=terms, history=history, iterations=settings.iterations))
     dyn = get_dynamics(settings.dynamics)
     v = (initial_controls(problem, settings) if init is None else init.clone()).requires_grad_()
     z = initial_logits(

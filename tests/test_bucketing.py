@@ -5,8 +5,10 @@ import pytest
 import torch
 
 import ergosense as es
+from ergosense.batching import needs_grouping, team_size_chunks
 from ergosense.combine import mo_es
 from ergosense.methods import plain_trajectory_by_team_size, solve_by_team_size
+from ergosense.solver import optimise_mosse, optimise_plain
 
 
 def _problem():
@@ -36,7 +38,7 @@ def test_by_team_size_equals_padded_batch(method):
 def test_trajectory_by_team_size_and_moes_batched_equal_per_setup():
     problem = _problem()
     settings = es.SolverSettings(iterations=10)
-    padded = es.plain_trajectory(problem, settings)
+    padded = es.plain_trajectory(problem, settings, grouped=False)
     bucketed = plain_trajectory_by_team_size(problem, settings)
     mask = problem.agent_mask
     assert torch.allclose(padded.positions[mask], bucketed.positions[mask], atol=1e-10)
@@ -46,3 +48,46 @@ def test_trajectory_by_team_size_and_moes_batched_equal_per_setup():
         alone = mo_es(problem.select([s]), candidates, settings)
         np.testing.assert_allclose(together.costs[s], alone.costs[0], rtol=1e-9)
         np.testing.assert_array_equal(together.chosen[s], alone.chosen[0])
+
+
+def test_optimisers_group_a_padded_batch_with_the_same_numbers():
+    """optimise_mosse / optimise_plain on a mixed padded batch (grouped by default) equal the
+    padded batch solved as one, with a given init and per-sensor targets passed through."""
+    problem = _problem()
+    settings = es.SolverSettings(iterations=12, log_every=4)
+    g = torch.Generator().manual_seed(1)
+    init = torch.randn(problem.n_setups, problem.max_agents, problem.T - 1, 2, generator=g,
+                       dtype=torch.float64)
+    targets = torch.tensor([[1, 2, 1], [2, 2, 1], [4, 3, 2], [3, 2, 2]])
+    mask = problem.agent_mask
+    grouped = optimise_mosse(problem, settings, init=init, targets=targets)
+    padded = optimise_mosse(problem, settings, init=init, targets=targets, grouped=False)
+    for a, b in zip(grouped[:3], padded[:3], strict=True):
+        torch.testing.assert_close(a[mask], b[mask], rtol=1e-9, atol=1e-11)
+    for key in ("loss", "coverage", "budget", "diverged"):
+        np.testing.assert_allclose(grouped[3].terms[key], padded[3].terms[key], rtol=1e-9)
+    np.testing.assert_allclose(grouped[3].history, padded[3].history, rtol=1e-9)
+    # padded agents of the grouped result: at the start, zero controls, no decisions
+    assert torch.all(grouped[1][~mask] == 0) and torch.all(grouped[2][~mask] == 0)
+    x_plain, v_plain, _ = optimise_plain(problem, settings, init=init)
+    x_ref, v_ref, _ = optimise_plain(problem, settings, init=init, grouped=False)
+    torch.testing.assert_close(x_plain[mask], x_ref[mask], rtol=1e-9, atol=1e-11)
+
+
+@pytest.mark.parametrize("chunk_points,expected", [
+    (0, [[0], [1, 3], [2]]),
+    (24, [[0], [1], [3], [2]]),   # 2 agents x 12 steps = 24 agent-steps per setup
+    (60, [[0], [1, 3], [2]]),
+])
+def test_team_size_chunks(chunk_points, expected):
+    chunks = team_size_chunks(_problem(), chunk_points)
+    assert [c.tolist() for c in chunks] == expected
+
+
+def test_team_size_chunks_are_balanced():
+    maps = np.random.default_rng(0).uniform(0.1, 1, size=(7, 2, 8, 8))
+    problem = es.make_problem(maps, np.ones((1, 2), bool), 0.3, K=3, T=10)
+    sizes = [len(c) for c in team_size_chunks(problem, chunk_points=50)]  # at most 5 setups
+    assert sizes == [4, 3]
+    assert not needs_grouping(problem.select([0]), chunk_points=1)  # one setup: never cut
+    assert needs_grouping(problem, chunk_points=50) and not needs_grouping(problem, 0)

@@ -242,7 +242,7 @@ def test_plain_padding_given_same_init():
     v_batch = initial_controls(batch, FAST).clone()
     v_batch[0, :2] = v_alone[0]
     v_batch[0, 2:] = 5.0  # padded agents: wild controls
-    xb, _, rb = optimise_plain(batch, FAST, init=v_batch)
+    xb, _, rb = optimise_plain(batch, FAST, init=v_batch, grouped=False)
     xa, _, ra = optimise_plain(alone, FAST, init=v_alone)
     torch.testing.assert_close(xb[0, :2], xa[0], atol=1e-10, rtol=0)
     assert rb.terms["loss"][0] == pytest.approx(ra.terms["loss"][0], rel=1e-10)

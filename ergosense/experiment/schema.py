@@ -77,7 +77,7 @@ class SolverConfig:
     dynamics: str = "single_integrator"
     log_every: int = 0
     bucket_by_team_size: bool = True
-    chunk_points: int = 20000
+    chunk_points: int = 50000
 
 
 @dataclass
