@@ -20,6 +20,7 @@ axis 0 runs along ``x_1`` and axis 1 along ``x_2`` (``indexing="ij"``).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -80,6 +81,11 @@ def metric_weights(K: int, dim: int = 2) -> np.ndarray:
     return (1.0 + ksq) ** (-(dim + 1) / 2.0)
 
 
+@functools.lru_cache(maxsize=64)
+def _metric_weights_tensor(K: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    return torch.as_tensor(metric_weights(K), dtype=dtype, device=device)
+
+
 def cosine_table(x: torch.Tensor, K: int, length: float) -> torch.Tensor:
     """1-D basis table ``f_k(x) = cos(k pi x / L) / h_{d,k}``.
 
@@ -124,8 +130,8 @@ class FourierBasis:
         self.domain = domain if domain is not None else Domain()
 
     def weights(self, *, dtype=torch.float64, device="cpu") -> torch.Tensor:
-        """``Lambda_k``, shape ``(K, K)``."""
-        return torch.as_tensor(metric_weights(self.K), dtype=dtype, device=device)
+        """``Lambda_k``, shape ``(K, K)`` (built once per dtype and device; do not modify)."""
+        return _metric_weights_tensor(self.K, dtype, torch.device(device))
 
     def map_coefficients(self, maps) -> np.ndarray:
         """Coefficients ``xi_k = sum_cells phi(x) F_k(x) cell_area`` of density-normalised maps.
@@ -208,41 +214,79 @@ class _PooledOuterSum(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, x1, x2, w, omega1, inv_h1, omega2, inv_h2):
-        w = w.contiguous()
-        S, C, P = w.shape
-        K = omega1.shape[0]
-        theta1 = x1.unsqueeze(1) * omega1[:, None]
-        theta2 = x2.unsqueeze(1) * omega2[:, None]
-        fx = torch.cos(theta1).mul_(inv_h1[:, None])
-        fy = torch.cos(theta2).mul_(inv_h2[:, None])
-        a = (w.unsqueeze(2) * fx.unsqueeze(1)).view(S, C * K, P)
-        ctx.save_for_backward(w, theta1, theta2, fx, fy, a, omega1 * inv_h1, omega2 * inv_h2)
-        return torch.bmm(a, fy.transpose(1, 2)).view(S, C, K, fy.shape[1])
+        raw, saved = outer_sum_forward(x1, x2, w, (omega1, inv_h1, omega2, inv_h2))
+        ctx.save_for_backward(*saved)
+        return raw
 
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, grad):
-        w, theta1, theta2, fx, fy, a, scale1, scale2 = ctx.saved_tensors
-        S, C, P = w.shape
-        K, L = fx.shape[1], fy.shape[1]
-        need_x1, need_x2, need_w = ctx.needs_input_grad[:3]
-        g = grad.reshape(S, C * K, L)
-        gx1 = gx2 = gw = None
-        if need_x2:
-            gfy = torch.bmm(g.transpose(1, 2), a)  # (S, L, P)
-            gx2 = -torch.matmul(scale2, torch.sin(theta2).mul_(gfy))
-        if need_x1 or need_w:
-            z = torch.bmm(g, fy).view(S, C, K, P)
-            if need_w:
-                gw = z[:, :, 0] * fx[:, None, 0]
-                for k in range(1, K):
-                    gw.addcmul_(z[:, :, k], fx[:, None, k])
-            if need_x1:
-                gfx = z[:, 0] * w[:, 0, None]
-                for c in range(1, C):
-                    gfx.addcmul_(z[:, c], w[:, c, None])
-                gx1 = -torch.matmul(scale1, torch.sin(theta1).mul_(gfx))
-        return gx1, gx2, gw, None, None, None, None
+        needs = ctx.needs_input_grad[:3]
+        return (*outer_sum_backward(ctx.saved_tensors, grad, needs), None, None, None, None)
+
+
+def outer_sum_forward(x1, x2, w, tables):
+    """Forward pass of :class:`_PooledOuterSum`: ``(R (S, C, K, L), tensors for the backward)``.
+
+    ``tables`` is ``(omega1, inv_h1, omega2, inv_h2)`` (:func:`axis_tables`).
+    """
+    omega1, inv_h1, omega2, inv_h2 = tables
+    w = w.contiguous()
+    S, C, P = w.shape
+    K = omega1.shape[0]
+    theta1 = x1.unsqueeze(1) * omega1[:, None]
+    theta2 = x2.unsqueeze(1) * omega2[:, None]
+    fx = torch.cos(theta1).mul_(inv_h1[:, None])
+    fy = torch.cos(theta2).mul_(inv_h2[:, None])
+    a = (w.unsqueeze(2) * fx.unsqueeze(1)).view(S, C * K, P)
+    raw = torch.bmm(a, fy.transpose(1, 2)).view(S, C, K, fy.shape[1])
+    return raw, (w, theta1, theta2, fx, fy, a, omega1 * inv_h1, omega2 * inv_h2)
+
+
+def outer_sum_backward(saved, grad, needs):
+    """Backward pass of :class:`_PooledOuterSum` for ``grad = dL/dR`` ``(S, C, K, L)``.
+
+    ``needs`` = which of ``(x1, x2, w)`` need a gradient; returns ``(gx1, gx2, gw)`` (``None``
+    where not needed).
+    """
+    w, theta1, theta2, fx, fy, a, scale1, scale2 = saved
+    S, C, P = w.shape
+    K, L = fx.shape[1], fy.shape[1]
+    need_x1, need_x2, need_w = needs
+    g = grad.reshape(S, C * K, L)
+    gx1 = gx2 = gw = None
+    if need_x2:
+        gfy = torch.bmm(g.transpose(1, 2), a)  # (S, L, P)
+        gx2 = -torch.matmul(scale2, torch.sin(theta2).mul_(gfy))
+    if need_x1 or need_w:
+        z = torch.bmm(g, fy).view(S, C, K, P)
+        if need_w:
+            gw = z[:, :, 0] * fx[:, None, 0]
+            for k in range(1, K):
+                gw.addcmul_(z[:, :, k], fx[:, None, k])
+        if need_x1:
+            gfx = z[:, 0] * w[:, 0, None]
+            for c in range(1, C):
+                gfx.addcmul_(z[:, c], w[:, c, None])
+            gx1 = -torch.matmul(scale1, torch.sin(theta1).mul_(gfx))
+    return gx1, gx2, gw
+
+
+@functools.lru_cache(maxsize=64)
+def _axis_tables(K: int, lengths: tuple[float, float], dtype: torch.dtype,
+                 device: torch.device) -> tuple[torch.Tensor, ...]:
+    tables = []
+    for length in lengths:
+        omega = torch.arange(K, dtype=dtype, device=device) * (math.pi / length)
+        tables += [omega, torch.as_tensor(1.0 / axis_norms(K, length), dtype=dtype,
+                                          device=device)]
+    return tuple(tables)
+
+
+def axis_tables(K: int, lengths: tuple[float, float], dtype, device) -> tuple[torch.Tensor, ...]:
+    """``(omega1, inv_h1, omega2, inv_h2)``, each ``(K,)``: ``omega_{d,k} = k pi / L_d`` and
+    ``1 / h_{d,k}`` (built once per size, dtype and device; do not modify)."""
+    return _axis_tables(int(K), tuple(float(x) for x in lengths), dtype, torch.device(device))
 
 
 def pooled_outer_sum(x1: torch.Tensor, x2: torch.Tensor, w: torch.Tensor, K: int,
@@ -260,9 +304,4 @@ def pooled_outer_sum(x1: torch.Tensor, x2: torch.Tensor, w: torch.Tensor, K: int
     Returns:
         ``(S, C, K, K)``.
     """
-    tables = []
-    for length in lengths:
-        omega = torch.arange(K, dtype=x1.dtype, device=x1.device) * (math.pi / length)
-        tables += [omega, torch.as_tensor(1.0 / axis_norms(K, length), dtype=x1.dtype,
-                                          device=x1.device)]
-    return _PooledOuterSum.apply(x1, x2, w, *tables)
+    return _PooledOuterSum.apply(x1, x2, w, *axis_tables(K, lengths, x1.dtype, x1.device))

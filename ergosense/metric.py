@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .basis import Domain, FourierBasis
+from .basis import Domain, FourierBasis, axis_tables, outer_sum_backward, outer_sum_forward
 
 
 def ergodic_metric(c: torch.Tensor, xi: torch.Tensor, lam: torch.Tensor) -> torch.Tensor:
@@ -20,6 +20,62 @@ def ergodic_metric(c: torch.Tensor, xi: torch.Tensor, lam: torch.Tensor) -> torc
     """
     diff = c - xi
     return (diff * diff * lam).sum(dim=(-2, -1))
+
+
+def pooled_ergodic_metric(basis: FourierBasis, positions: torch.Tensor, weights: torch.Tensor,
+                          xi: torch.Tensor) -> torch.Tensor:
+    """``Phi(c(w_c), xi_c)`` for every weight channel ``c``, in one fused autograd step.
+
+    The same numbers as ``ergodic_metric(basis.trajectory_coefficients(positions, w), xi,
+    Lambda)`` (SPEC 2, paper eq. 2), with the normalisation ``c = R / sum w`` (``c = 0`` where a
+    channel has no weight) and the metric folded into the contraction's hand-made backward:
+
+        dPhi/dR = 2 Lambda (c - xi) / sum w,
+        dPhi/dw[c, p] = sum_k dPhi/dR_k F_k(x_p) - sum_k 2 Lambda_k (c_k - xi_k) c_k / sum w,
+
+    the second term being the derivative through the normaliser ``sum_p w[c, p]``.
+
+    Args:
+        positions: ``(S, M, T, 2)``.
+        weights: ``(S, C, M, T)`` non-negative, channels first.
+        xi: ``(S, C, K, K)`` target coefficients (no gradient).
+    Returns:
+        ``(S, C)``.
+    """
+    S, M, T, _ = positions.shape
+    C = weights.shape[1]
+    if weights.shape != (S, C, M, T):
+        raise ValueError(f"weights must have shape {(S, C, M, T)}, got {tuple(weights.shape)}")
+    tables = axis_tables(basis.K, basis.domain.lengths, positions.dtype, positions.device)
+    lam = basis.weights(dtype=positions.dtype, device=positions.device)
+    return _PooledMetric.apply(positions[..., 0].reshape(S, M * T),
+                               positions[..., 1].reshape(S, M * T),
+                               weights.reshape(S, C, M * T), xi.detach(), lam, *tables)
+
+
+class _PooledMetric(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, x1, x2, w, xi, lam, *tables):
+        raw, saved = outer_sum_forward(x1, x2, w, tables)
+        total = w.sum(-1)
+        inv = torch.where(total > 0, 1.0 / torch.where(total > 0, total, 1.0), 0.0)
+        c = raw * inv[..., None, None]
+        weighted = (c - xi).mul_(lam)  # Lambda (c - xi)
+        phi = (weighted * (c - xi)).sum(dim=(-2, -1))
+        ctx.save_for_backward(c, weighted, inv, *saved)
+        return phi
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad):
+        c, weighted, inv, *saved = ctx.saved_tensors
+        dc = weighted * (2.0 * grad)[..., None, None]  # dL/dc
+        need_x1, need_x2, need_w = ctx.needs_input_grad[:3]
+        gx1, gx2, gw = outer_sum_backward(saved, dc * inv[..., None, None],
+                                          (need_x1, need_x2, need_w))
+        if need_w:
+            gw = gw - ((dc * c).sum(dim=(-2, -1)) * inv).unsqueeze(-1)
+        return (gx1, gx2, gw) + (None,) * 6  # xi, Lambda and the 4 axis tables
 
 
 def score_trajectory(

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import torch
 
 from .dynamics import boundary_penalty
-from .metric import ergodic_metric
+from .metric import pooled_ergodic_metric
 from .problem import Problem
 
 
@@ -60,13 +60,13 @@ def coverage_terms(problem: Problem, positions: torch.Tensor, lam: torch.Tensor 
     S, M, T, _ = positions.shape
     # channels-first weights (S, C, M, T): the sensors' decisions, then the plain trajectory
     ones = problem.agent_mask.to(positions.dtype)[:, None, :, None].expand(S, 1, M, T)
-    w = ones if lam is None else torch.cat([lam.permute(0, 3, 1, 2), ones], dim=1)
-    c = problem.basis.trajectory_coefficients(positions, w.permute(0, 2, 3, 1))  # (S, C, K, K)
-    lam_k = problem.basis.weights(dtype=positions.dtype, device=positions.device)
-    combined = ergodic_metric(c[:, -1], problem.xi_combined, lam_k)
+    combined_xi = problem.xi_combined[:, None]
     if lam is None:
-        return None, combined
-    return ergodic_metric(c[:, :-1], problem.xi, lam_k), combined
+        return None, pooled_ergodic_metric(problem.basis, positions, ones, combined_xi)[:, 0]
+    w = torch.cat([lam.permute(0, 3, 1, 2), ones], dim=1)
+    phi = pooled_ergodic_metric(problem.basis, positions, w,
+                                torch.cat([problem.xi, combined_xi], dim=1))  # (S, N + 1)
+    return phi[:, :-1], phi[:, -1]
 
 
 def plain_objective(problem, positions, controls, weights: ObjectiveWeights):
@@ -137,9 +137,16 @@ def mosse_objective(problem, positions, controls, lam, weights: ObjectiveWeights
     return loss, terms
 
 
-def _control_effort(controls: torch.Tensor, problem: Problem, weight: float) -> torch.Tensor:
-    """Mean ``|u|^2 / u_max^2`` over real agents and steps, ``(S,)`` (zeros if ``weight == 0``)."""
+def _control_effort(controls: torch.Tensor | None, problem: Problem,
+                    weight: float) -> torch.Tensor:
+    """Mean ``|u|^2 / u_max^2`` over real agents and steps, ``(S,)`` (zeros if ``weight == 0``).
+
+    ``controls`` ``(S, M, T-1, 2)``, or ``None`` when the term is unweighted (the solver then
+    skips computing them).
+    """
     if weight == 0:
-        return controls.new_zeros(controls.shape[0])
+        return problem.starts.new_zeros(problem.n_setups)
+    if controls is None:
+        raise ValueError(f"the control term has weight {weight}; pass the controls (S, M, T-1, 2)")
     u2 = (controls * controls).sum(-1) / problem.u_max**2 * problem.agent_mask.unsqueeze(-1)
     return u2.sum(dim=(1, 2)) / (problem.team_sizes.clamp_min(1) * controls.shape[2])

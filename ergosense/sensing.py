@@ -66,8 +66,10 @@ def relaxed_decisions(
     if temperature != 1.0:
         z = z / temperature
     # masked softmax: closed options get exp(-inf) = 0 exactly; "none" is always open, so every
-    # row has a finite maximum and the softmax is well defined
-    lam = torch.softmax(torch.where(opts, z, -math.inf), dim=1)[:, :-1]
+    # row has a finite maximum and the softmax is well defined (no mask needed if all are open)
+    if not bool(opts.all()):
+        z = torch.where(opts, z, -math.inf)
+    lam = torch.softmax(z, dim=1)[:, :-1]
     return lam.permute(0, 2, 3, 1)
 
 

@@ -110,6 +110,11 @@ def rollout(problem: Problem, v: torch.Tensor, settings: SolverSettings) -> torc
     return get_dynamics(settings.dynamics).rollout(problem.starts, v, problem.dt, problem.u_max)
 
 
+def _controls(dyn, v: torch.Tensor, problem: Problem, settings: SolverSettings):
+    """The bounded controls ``(S, M, T-1, 2)`` where the control term is weighted, else ``None``."""
+    return dyn.controls(v, problem.u_max) if settings.weights.control else None
+
+
 def _rows(t: torch.Tensor | None, idx, agents: int | None = None):
     """Rows ``idx`` of a per-setup tensor (``None`` stays ``None``), trimmed to ``agents``."""
     if t is None:
@@ -238,7 +243,7 @@ def optimise_plain(problem: Problem, settings: SolverSettings, *, progress: bool
 
     def loss_fn():
         x = dyn.rollout(problem.starts, v, problem.dt, problem.u_max)
-        return plain_objective(problem, x, dyn.controls(v, problem.u_max), settings.weights)
+        return plain_objective(problem, x, _controls(dyn, v, problem, settings), settings.weights)
 
     record = _run([v], [{"params": [v], "lr": settings.lr}], loss_fn, settings, progress,
                   "ergodic")
@@ -287,7 +292,7 @@ def optimise_mosse(problem: Problem, settings: SolverSettings, *, progress: bool
 
     def loss_fn():
         x = dyn.rollout(problem.starts, v, problem.dt, problem.u_max)
-        u = dyn.controls(v, problem.u_max)
+        u = _controls(dyn, v, problem, settings)
         ramp = settings.weights.binarise * state["it"] / max(1, settings.iterations - 1)
         return mosse_objective(problem, x, u, decisions(), settings.weights, binarise=ramp,
                                targets=targets)

@@ -8,8 +8,10 @@ import torch
 
 import ergosense.basis as basis
 import ergosense.methods as methods
+import ergosense.objective as objective
 from ergosense import SolverSettings, evaluate, make_problem
 from ergosense.maps import synthetic_maps
+from ergosense.metric import ergodic_metric
 
 
 def _reference_cosine_table(x, K, length):
@@ -101,14 +103,57 @@ def test_optimised_metrics_equal_reference_path_float32(monkeypatch):
     fast = methods.solve(problem, "mosse_equal", settings)
     calls = []
 
-    def counted(*args):
+    def counted(fb, positions, weights, xi):
+        # the two-step path in plain autograd: einsum contraction, normalisation, metric
         calls.append(1)
-        return _reference_pooled_outer_sum(*args)
+        S, C, M, T = weights.shape
+        w = weights.reshape(S, C, M * T)
+        raw = _reference_pooled_outer_sum(positions[..., 0].reshape(S, -1),
+                                          positions[..., 1].reshape(S, -1), w, fb.K,
+                                          fb.domain.lengths)
+        total = w.sum(-1)
+        c = raw * torch.where(total > 0, 1 / torch.where(total > 0, total, 1.0), 0.0)[..., None,
+                                                                                     None]
+        return ergodic_metric(c, xi, fb.weights(dtype=c.dtype))
 
-    monkeypatch.setattr(basis, "pooled_outer_sum", counted)
+    monkeypatch.setattr(objective, "pooled_ergodic_metric", counted)
     ref = methods.solve(problem, "mosse_equal", settings)
     assert len(calls) >= settings.iterations  # the reference path really ran
     torch.testing.assert_close(fast.positions, ref.positions, rtol=0, atol=1e-3)
     a = evaluate(problem, fast.positions, fast.relaxed > 0.5).combined
     b = evaluate(problem, ref.positions, ref.relaxed > 0.5).combined
     np.testing.assert_allclose(a, b, rtol=1e-2)
+
+
+def test_pooled_ergodic_metric_equals_coefficients_then_metric_float64():
+    """The fused metric (normalisation and Phi folded into the backward) against the two-step
+    autograd path, with an empty channel (c = 0) and a padded agent (zero weights)."""
+    from ergosense.metric import pooled_ergodic_metric
+
+    g = torch.Generator().manual_seed(5)
+    S, M, T, C, K = 3, 2, 9, 4, 5
+    fb = basis.FourierBasis(K, basis.Domain(1.3, 0.7))
+    pos = (torch.rand(S, M, T, 2, dtype=torch.float64, generator=g)
+           * torch.tensor([1.3, 0.7], dtype=torch.float64)).requires_grad_()
+    w = torch.rand(S, C, M, T, dtype=torch.float64, generator=g)
+    w[0, 1] = 0.0  # a channel without samples
+    w[2, :, 1] = 0.0  # a padded agent
+    w.requires_grad_()
+    xi = torch.randn(S, C, K, K, dtype=torch.float64, generator=g) * 0.1
+    out = []
+    for fused in (True, False):
+        if fused:
+            phi = pooled_ergodic_metric(fb, pos, w, xi)
+        else:
+            c = fb.trajectory_coefficients(pos, w.permute(0, 2, 3, 1))
+            phi = ergodic_metric(c, xi, fb.weights())
+        probe = torch.linspace(0.5, 2.0, phi.numel(), dtype=phi.dtype).reshape(phi.shape)
+        out.append((phi.detach(), *torch.autograd.grad((phi * probe).sum(), (pos, w))))
+    for a, b in zip(*out, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-13)
+    # gradcheck away from the empty channel (c jumps from 0 when its weight becomes positive)
+    w_pos = (w.detach() + 0.1).requires_grad_()
+    assert torch.autograd.gradcheck(
+        lambda p, ww: pooled_ergodic_metric(fb, p, ww, xi), (pos, w_pos), eps=1e-6, atol=1e-7)
+    with pytest.raises(ValueError, match="weights must have shape"):
+        pooled_ergodic_metric(fb, pos, w.permute(0, 2, 3, 1), xi)
