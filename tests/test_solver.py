@@ -175,6 +175,32 @@ def test_excursion():
     torch.testing.assert_close(e, torch.tensor([[[0.0, 0.4, 0.1, 0.0]]], dtype=torch.float64))
 
 
+def test_boundary_penalty_value_and_gradient():
+    """Against the definition (squared excursion per coordinate, mean over real agent-steps) and
+    autograd of that definition; padded agents count for nothing."""
+    from ergosense.dynamics import boundary_penalty
+
+    g = torch.Generator().manual_seed(2)
+    pos = (3.0 * torch.rand(2, 3, 7, 2, generator=g, dtype=torch.float64) - 1.0)
+    pos[0, 0, 0] = torch.tensor([0.0, 1.0], dtype=torch.float64)  # exactly on the boundary
+    pos.requires_grad_()
+    mask = torch.tensor([[1, 1, 0], [1, 1, 1]], dtype=torch.bool)
+    lengths = (2.0, 1.0)
+    pen = boundary_penalty(pos, lengths, mask)
+    upper = torch.tensor(lengths, dtype=torch.float64)
+    ref = ((torch.relu(-pos) ** 2 + torch.relu(pos - upper) ** 2).sum(dim=(2, 3))
+           * mask).sum(-1) / (mask.sum(-1) * 7)
+    torch.testing.assert_close(pen, ref, rtol=1e-14, atol=0)
+    probe = torch.tensor([0.7, -1.3], dtype=torch.float64)
+    (ga,) = torch.autograd.grad((pen * probe).sum(), pos)
+    (gb,) = torch.autograd.grad((ref * probe).sum(), pos)
+    torch.testing.assert_close(ga, gb, rtol=1e-14, atol=0)
+    assert torch.all(ga[0, 2] == 0)
+    inside = torch.full((1, 1, 4, 2), 0.5, dtype=torch.float64)
+    assert float(boundary_penalty(inside, lengths, torch.ones(1, 1, dtype=torch.bool))) == 0.0
+    assert torch.autograd.gradcheck(lambda x: boundary_penalty(x, lengths, mask), (pos,))
+
+
 # ---------------------------------------------------------------------------------------------
 # Batching and padding
 # ---------------------------------------------------------------------------------------------
