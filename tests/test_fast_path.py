@@ -94,16 +94,8 @@ def test_channels_first_logits_give_the_same_decisions_and_gradients():
     torch.testing.assert_close(out[0][1], out[1][1], rtol=1e-13, atol=1e-15)
 
 
-def test_optimised_metrics_equal_reference_path_float32(monkeypatch):
-    """Whole optimisations (float32, 60 Adam steps) through the fast path and through plain
-    autograd end at the same metrics within float32 tolerance."""
-    maps = synthetic_maps(4, grid=16, seed=2)
-    problem = make_problem(maps, np.ones((2, 3), bool), 0.3, K=6, T=25)
-    settings = SolverSettings(iterations=60)
-    fast = methods.solve(problem, "mosse_equal", settings)
-    calls = []
-
-    def counted(fb, positions, weights, xi):
+def _reference_metric(calls):
+    def metric(fb, positions, weights, xi):
         # the two-step path in plain autograd: einsum contraction, normalisation, metric
         calls.append(1)
         S, C, M, T = weights.shape
@@ -112,17 +104,46 @@ def test_optimised_metrics_equal_reference_path_float32(monkeypatch):
                                           positions[..., 1].reshape(S, -1), w, fb.K,
                                           fb.domain.lengths)
         total = w.sum(-1)
-        c = raw * torch.where(total > 0, 1 / torch.where(total > 0, total, 1.0), 0.0)[..., None,
-                                                                                     None]
-        return ergodic_metric(c, xi, fb.weights(dtype=c.dtype))
+        inv = torch.where(total > 0, 1 / torch.where(total > 0, total, 1.0), 0.0)
+        return ergodic_metric(raw * inv[..., None, None], xi, fb.weights(dtype=raw.dtype))
+    return metric
 
-    monkeypatch.setattr(objective, "pooled_ergodic_metric", counted)
+
+def _reference_boundary(positions, lengths, agent_mask):
+    upper = torch.as_tensor(lengths, dtype=positions.dtype)
+    e2 = (torch.relu(-positions) ** 2 + torch.relu(positions - upper) ** 2).sum(-1).sum(-1)
+    return (e2 * agent_mask).sum(-1) / (agent_mask.sum(-1).clamp_min(1) * positions.shape[2])
+
+
+def _standard_layout(t):
+    leaf = t.detach().clone().requires_grad_()
+    return leaf, leaf
+
+
+@pytest.mark.parametrize("dtype,atol", [(torch.float64, 1e-12), (torch.float32, 2e-5)])
+def test_optimised_plans_equal_reference_path(monkeypatch, dtype, atol):
+    """Whole optimisations (60 Adam steps) through the fast path (fused metric with hand-made
+    backward, hand-made boundary penalty, channels-first logits) and through plain autograd in
+    the standard layout end at the same plans: to round-off in float64, within float32
+    tolerance in float32."""
+    import ergosense.solver as solver
+
+    maps = synthetic_maps(4, grid=16, seed=2)
+    problem = make_problem(maps, np.ones((2, 3), bool), 0.3, K=6, T=25, dtype=dtype)
+    settings = SolverSettings(iterations=60)
+    fast = methods.solve(problem, "mosse_equal", settings)
+    calls = []
+    monkeypatch.setattr(objective, "pooled_ergodic_metric", _reference_metric(calls))
+    monkeypatch.setattr(objective, "boundary_penalty", _reference_boundary)
+    monkeypatch.setattr(solver, "channels_first_parameter", _standard_layout)
     ref = methods.solve(problem, "mosse_equal", settings)
     assert len(calls) >= settings.iterations  # the reference path really ran
-    torch.testing.assert_close(fast.positions, ref.positions, rtol=0, atol=1e-3)
-    a = evaluate(problem, fast.positions, fast.relaxed > 0.5).combined
-    b = evaluate(problem, ref.positions, ref.relaxed > 0.5).combined
-    np.testing.assert_allclose(a, b, rtol=1e-2)
+    torch.testing.assert_close(fast.positions, ref.positions, rtol=0, atol=atol)
+    torch.testing.assert_close(fast.relaxed, ref.relaxed, rtol=0, atol=atol)
+    assert torch.equal(fast.samples, ref.samples)
+    a = evaluate(problem, fast.positions, fast.samples)
+    b = evaluate(problem, ref.positions, ref.samples)
+    np.testing.assert_allclose(a.metric, b.metric, rtol=100 * atol)
 
 
 def test_pooled_ergodic_metric_equals_coefficients_then_metric_float64():
