@@ -12,10 +12,11 @@ Workloads (synthetic 64 x 64 maps, N = 3 objectives, T = 100 steps, K = 10, floa
 
 - W1: single agent carrying all 3 sensors, batches of 1, 25, 200, 800 setups.
 - W2: teams of 3..10 agents mixed in one padded batch (homogeneous and heterogeneous suites),
-  against the same setups solved as one batch per team size (no padding).
+  against the same setups solved as one batch per team size (no padding); the padded batch as
+  the engine runs it (grouped by team size, the default) and raw (``grouped=False``).
 - References: (a) the W1 setups solved one at a time (batch of one in a Python loop); (b) a
-  floor, the bare tensor work of one iteration (cosine tables + 4-channel coefficient contraction,
-  forward and backward) at batch 200 and 800.
+  floor, the bare tensor work of one iteration (cosine tables + 4-channel coefficient contraction
+  + normalisation + metric, forward and backward) at batch 200 and 800.
 - Quality: final MO-SS-E loss of 200 setups solved in one batch vs in chunks of 25.
 
 Per-iteration time is the *difference* method: ``optimise_mosse`` is timed at ``1`` and at ``n``
@@ -29,8 +30,8 @@ the time the process was descheduled (cache and memory-bandwidth contention stil
 footer prints CPU / wall for the whole run; ``--clock wall`` times wall-clock instead.
 
 Only public functions are used (``make_problem``, ``optimise_mosse``, ``SolverSettings``,
-``Problem.select``, ``FourierBasis``, ``ergodic_metric``, ``synthetic_maps``), so the benchmark
-keeps working while the internals change.
+``Problem.select``, ``pooled_ergodic_metric``, ``synthetic_maps``), so the benchmark keeps
+working while the internals change.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ configure_torch()
 
 from ergosense import SolverSettings, make_problem  # noqa: E402
 from ergosense.maps import synthetic_maps  # noqa: E402
-from ergosense.metric import ergodic_metric  # noqa: E402
+from ergosense.metric import pooled_ergodic_metric  # noqa: E402
 from ergosense.solver import optimise_mosse  # noqa: E402
 
 N_OBJ, T, K, GRID, BUDGET = 3, 100, 10, 64, 0.25
@@ -103,15 +104,14 @@ def floor_seconds(problem, reps: int, repeats: int) -> float:
     S = problem.n_setups
     g = torch.Generator().manual_seed(0)
     x = (0.1 + 0.8 * torch.rand(S, 1, T, 2, generator=g, dtype=DTYPE)).requires_grad_()
-    w = torch.rand(S, 1, T, N_OBJ + 1, generator=g, dtype=DTYPE).requires_grad_()
+    w = torch.rand(S, N_OBJ + 1, 1, T, generator=g, dtype=DTYPE).requires_grad_()
     target = torch.cat([problem.xi, problem.xi_combined[:, None]], dim=1)  # (S, 4, K, K)
-    lam_k = problem.basis.weights(dtype=DTYPE)
 
     def step():
         x.grad = None
         w.grad = None
-        c = problem.basis.trajectory_coefficients(x, w)  # cosine tables on both axes + bmm
-        ergodic_metric(c, target, lam_k).sum().backward()
+        # cosine tables on both axes + one contraction + normalisation + metric, fwd and bwd
+        pooled_ergodic_metric(problem.basis, x, w, target).sum().backward()
 
     for _ in range(5):
         step()
@@ -195,9 +195,10 @@ def main() -> None:
         f"(a): the first {len(singles)} W1 setups, each its own batch of one, in a Python loop; "
         f"difference of {N1}->{cfg['loop']} iterations over the whole loop (fixed cost per call "
         f"{loop_fixed / len(singles) * 1e3:.1f} ms, excluded)",
-        "(b): FourierBasis.trajectory_coefficients (cosine tables on both axes + contraction) of "
-        "4 channels, ergodic-metric loss, backward to positions and weights; no optimiser, "
-        "no dynamics, no sensing softmax",
+        "(b): ergosense.metric.pooled_ergodic_metric (cosine tables on both axes, the "
+        "contraction of 4 channels, normalisation, ergodic metric; the engine's own fused "
+        "kernel) forward and backward to positions and weights; no optimiser, no dynamics, "
+        "no sensing softmax",
     ]
     report.add(ref)
 
