@@ -9,9 +9,9 @@ per agent), the setups of each team size can be solved as their own batch, trimm
 
 Very large batches also cost more per agent-step (their temporaries leave the cache), so each
 team-size group is further cut into near-equal chunks of at most ``chunk_points`` agent-steps
-(``setups x M x T``). Measured on one CPU thread (``benchmarks/engine.py``), the cost per
-agent-step-iteration is flat from ~20 000 to ~100 000 agent-steps per batch and grows beyond;
-the default ``chunk_points = 50000`` sits in that range.
+(``setups x M x T``). Measured on one CPU thread (``benchmarks/README.md``), the cost per
+agent-step-iteration of one batch is flat from ~20 000 to ~50 000 agent-steps and grows by about
+40 % beyond; the default ``chunk_points = 50000`` is the top of that range.
 """
 
 from __future__ import annotations
