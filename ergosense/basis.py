@@ -83,7 +83,14 @@ def metric_weights(K: int, dim: int = 2) -> np.ndarray:
 
 @functools.lru_cache(maxsize=64)
 def _metric_weights_tensor(K: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    return torch.as_tensor(metric_weights(K), dtype=dtype, device=device)
+    with torch.inference_mode(False):  # a normal tensor even if first asked for in inference
+        return torch.as_tensor(metric_weights(K), dtype=dtype, device=device)
+
+
+def metric_weights_tensor(K: int, dtype=torch.float64, device="cpu") -> torch.Tensor:
+    """``Lambda_k`` ``(K, K)`` as a tensor, built once per size, dtype and device and shared:
+    read-only by convention (:meth:`FourierBasis.weights` hands out copies)."""
+    return _metric_weights_tensor(int(K), dtype, torch.device(device))
 
 
 def cosine_table(x: torch.Tensor, K: int, length: float) -> torch.Tensor:
@@ -130,8 +137,8 @@ class FourierBasis:
         self.domain = domain if domain is not None else Domain()
 
     def weights(self, *, dtype=torch.float64, device="cpu") -> torch.Tensor:
-        """``Lambda_k``, shape ``(K, K)`` (built once per dtype and device; do not modify)."""
-        return _metric_weights_tensor(self.K, dtype, torch.device(device))
+        """``Lambda_k``, shape ``(K, K)`` (a fresh tensor; the engine keeps a cached copy)."""
+        return metric_weights_tensor(self.K, dtype, device).clone()
 
     def map_coefficients(self, maps) -> np.ndarray:
         """Coefficients ``xi_k = sum_cells phi(x) F_k(x) cell_area`` of density-normalised maps.
@@ -276,16 +283,18 @@ def outer_sum_backward(saved, grad, needs):
 def _axis_tables(K: int, lengths: tuple[float, float], dtype: torch.dtype,
                  device: torch.device) -> tuple[torch.Tensor, ...]:
     tables = []
-    for length in lengths:
-        omega = torch.arange(K, dtype=dtype, device=device) * (math.pi / length)
-        tables += [omega, torch.as_tensor(1.0 / axis_norms(K, length), dtype=dtype,
-                                          device=device)]
+    with torch.inference_mode(False):  # normal tensors even if first asked for in inference
+        for length in lengths:
+            omega = torch.arange(K, dtype=dtype, device=device) * (math.pi / length)
+            tables += [omega, torch.as_tensor(1.0 / axis_norms(K, length), dtype=dtype,
+                                              device=device)]
     return tuple(tables)
 
 
 def axis_tables(K: int, lengths: tuple[float, float], dtype, device) -> tuple[torch.Tensor, ...]:
     """``(omega1, inv_h1, omega2, inv_h2)``, each ``(K,)``: ``omega_{d,k} = k pi / L_d`` and
-    ``1 / h_{d,k}`` (built once per size, dtype and device; do not modify)."""
+    ``1 / h_{d,k}`` (built once per size, dtype and device and shared: read-only by
+    convention)."""
     return _axis_tables(int(K), tuple(float(x) for x in lengths), dtype, torch.device(device))
 
 

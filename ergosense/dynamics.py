@@ -98,12 +98,14 @@ class _BoundaryPenalty(torch.autograd.Function):
         d = positions - torch.minimum(positions.clamp_min(0), upper)
         mask = agent_mask.to(positions.dtype)
         scale = mask / (mask.sum(-1, keepdim=True).clamp_min(1) * positions.shape[2])  # (S, M)
-        ctx.save_for_backward(d, scale)
+        ctx.save_for_backward(positions, upper, scale)
         # one reduction over the contiguous (T, 2) block per agent, then over the agents
         return ((d * d).sum(dim=(2, 3)) * scale).sum(-1)
 
     @staticmethod
-    @torch.autograd.function.once_differentiable
     def backward(ctx, grad):
-        d, scale = ctx.saved_tensors
+        # d recomputed from the positions with differentiable operations, so that the backward
+        # itself can be differentiated (Hessian-vector products) when asked with create_graph
+        positions, upper, scale = ctx.saved_tensors
+        d = positions - torch.minimum(positions.clamp_min(0), upper)
         return d * (2.0 * grad[:, None] * scale)[:, :, None, None], None, None

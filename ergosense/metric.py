@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .basis import Domain, FourierBasis, axis_tables, outer_sum_backward, outer_sum_forward
+from .basis import (
+    Domain,
+    FourierBasis,
+    axis_tables,
+    metric_weights_tensor,
+    outer_sum_backward,
+    outer_sum_forward,
+)
 
 
 def ergodic_metric(c: torch.Tensor, xi: torch.Tensor, lam: torch.Tensor) -> torch.Tensor:
@@ -38,19 +45,23 @@ def pooled_ergodic_metric(basis: FourierBasis, positions: torch.Tensor, weights:
     Args:
         positions: ``(S, M, T, 2)``.
         weights: ``(S, C, M, T)`` non-negative, channels first.
-        xi: ``(S, C, K, K)`` target coefficients (no gradient).
+        xi: ``(S, C, K, K)`` target coefficients (differentiable too, ``dPhi/dxi = -2 Lambda
+            (c - xi)``).
     Returns:
-        ``(S, C)``.
+        ``(S, C)``, in the promoted dtype of the three inputs (as autograd's type promotion
+        would give).
     """
     S, M, T, _ = positions.shape
     C = weights.shape[1]
     if weights.shape != (S, C, M, T):
         raise ValueError(f"weights must have shape {(S, C, M, T)}, got {tuple(weights.shape)}")
-    tables = axis_tables(basis.K, basis.domain.lengths, positions.dtype, positions.device)
-    lam = basis.weights(dtype=positions.dtype, device=positions.device)
+    dtype = torch.promote_types(torch.promote_types(positions.dtype, weights.dtype), xi.dtype)
+    positions, weights, xi = positions.to(dtype), weights.to(dtype), xi.to(dtype)
+    tables = axis_tables(basis.K, basis.domain.lengths, dtype, positions.device)
+    lam = metric_weights_tensor(basis.K, dtype, positions.device)
     return _PooledMetric.apply(positions[..., 0].reshape(S, M * T),
                                positions[..., 1].reshape(S, M * T),
-                               weights.reshape(S, C, M * T), xi.detach(), lam, *tables)
+                               weights.reshape(S, C, M * T), xi, lam, *tables)
 
 
 class _PooledMetric(torch.autograd.Function):
@@ -75,7 +86,8 @@ class _PooledMetric(torch.autograd.Function):
                                           (need_x1, need_x2, need_w))
         if need_w:
             gw = gw - ((dc * c).sum(dim=(-2, -1)) * inv).unsqueeze(-1)
-        return (gx1, gx2, gw) + (None,) * 6  # xi, Lambda and the 4 axis tables
+        gxi = -dc if ctx.needs_input_grad[3] else None
+        return (gx1, gx2, gw, gxi) + (None,) * 5  # Lambda and the 4 axis tables
 
 
 def score_trajectory(

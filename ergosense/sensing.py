@@ -49,6 +49,9 @@ def relaxed_decisions(
 ) -> torch.Tensor:
     """Relaxed ``lambda`` ``(S, M, T, N)`` from logits ``(S, M, T, N + 1)`` (module docstring).
 
+    With ``exclusive=True`` the result is a view of channels-first memory ``(S, N, M, T)``
+    (not contiguous; ``.contiguous()`` gives a standard-layout copy).
+
     ``exclusive=False`` relaxes the one-sensor-at-a-time constraint (an agent may measure with
     several sensors at once): ``lambda_i = sigmoid(z_i)`` independently per onboard sensor, exact 0
     for absent sensors and padded agents; the "none" logit is unused.

@@ -68,6 +68,8 @@ def test_optimisers_group_a_padded_batch_with_the_same_numbers():
         np.testing.assert_allclose(grouped[3].terms[key], padded[3].terms[key], rtol=1e-9)
     np.testing.assert_allclose(grouped[3].history, padded[3].history, rtol=1e-9)
     # padded agents of the grouped result: at the start, zero controls, no decisions
+    starts = problem.starts[:, :, None, :].expand_as(grouped[0])
+    assert torch.equal(grouped[0][~mask], starts[~mask])
     assert torch.all(grouped[1][~mask] == 0) and torch.all(grouped[2][~mask] == 0)
     x_plain, v_plain, _ = optimise_plain(problem, settings, init=init)
     x_ref, v_ref, _ = optimise_plain(problem, settings, init=init, grouped=False)

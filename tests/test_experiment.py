@@ -438,9 +438,22 @@ def test_bucketed_by_team_size_matches_unbucketed(tmp_path, method):
         pytest.skip("no solver.bucket_by_team_size switch")
     cfg = job_cfg("scenario=heterogeneous", f"method={method}", "combine.strategy=equal")
     assert cfg["solver"]["bucket_by_team_size"] is True  # the default
-    bucketed = _rows_of(cfg, tmp_path / "bucketed")
-    plain = _rows_of(job_cfg("scenario=heterogeneous", f"method={method}",
-                             "combine.strategy=equal", *unbucketed()), tmp_path / "plain")
+    import ergosense.solver as solver
+
+    agents = []  # padded team size of every batch the optimiser runs
+    original = solver._run
+
+    def spy(params, *args, **kwargs):
+        agents.append(params[0].shape[1])
+        return original(params, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(solver, "_run", spy)
+        bucketed = _rows_of(cfg, tmp_path / "bucketed")
+        split_sizes, agents[:] = sorted(set(agents)), []
+        plain = _rows_of(job_cfg("scenario=heterogeneous", f"method={method}",
+                                 "combine.strategy=equal", *unbucketed()), tmp_path / "plain")
+    assert split_sizes == [2, 3] and set(agents) == {3}  # the switch really pads to M = 3
     assert len(bucketed) == ROWS and sorted(bucketed["team_size"].unique()) == [2, 3]
     pd.testing.assert_frame_equal(bucketed[METRIC_COLS], plain[METRIC_COLS])
 

@@ -7,11 +7,13 @@ import pytest
 import torch
 
 import ergosense.basis as basis
+import ergosense.dynamics as dynamics
 import ergosense.methods as methods
 import ergosense.objective as objective
 from ergosense import SolverSettings, evaluate, make_problem
 from ergosense.maps import synthetic_maps
 from ergosense.metric import ergodic_metric
+from ergosense.sensing import option_mask
 
 
 def _reference_cosine_table(x, K, length):
@@ -115,6 +117,17 @@ def _reference_boundary(positions, lengths, agent_mask):
     return (e2 * agent_mask).sum(-1) / (agent_mask.sum(-1).clamp_min(1) * positions.shape[2])
 
 
+def _reference_decisions(logits, sensor_mask, agent_mask, temperature=1.0, exclusive=True):
+    """Masked softmax over the last axis of standard-layout logits."""
+    assert exclusive
+    opts = option_mask(sensor_mask, agent_mask).unsqueeze(2)
+    return torch.softmax(torch.where(opts, logits / temperature, -math.inf), dim=-1)[..., :-1]
+
+
+def _reference_bounded_controls(v, u_max):
+    return v * (u_max / torch.sqrt(1.0 + (v * v).sum(-1, keepdim=True)))
+
+
 def _standard_layout(t):
     leaf = t.detach().clone().requires_grad_()
     return leaf, leaf
@@ -123,9 +136,9 @@ def _standard_layout(t):
 @pytest.mark.parametrize("dtype,atol", [(torch.float64, 1e-12), (torch.float32, 2e-5)])
 def test_optimised_plans_equal_reference_path(monkeypatch, dtype, atol):
     """Whole optimisations (60 Adam steps) through the fast path (fused metric with hand-made
-    backward, hand-made boundary penalty, channels-first logits) and through plain autograd in
-    the standard layout end at the same plans: to round-off in float64, within float32
-    tolerance in float32."""
+    backward, hand-made boundary penalty, channels-first logits and softmax, |v|^2 without a
+    reduction) and through plain autograd in the standard layout end at the same plans: to
+    round-off in float64, within float32 tolerance in float32."""
     import ergosense.solver as solver
 
     maps = synthetic_maps(4, grid=16, seed=2)
@@ -136,6 +149,8 @@ def test_optimised_plans_equal_reference_path(monkeypatch, dtype, atol):
     monkeypatch.setattr(objective, "pooled_ergodic_metric", _reference_metric(calls))
     monkeypatch.setattr(objective, "boundary_penalty", _reference_boundary)
     monkeypatch.setattr(solver, "channels_first_parameter", _standard_layout)
+    monkeypatch.setattr(solver, "relaxed_decisions", _reference_decisions)
+    monkeypatch.setattr(dynamics, "bounded_controls", _reference_bounded_controls)
     ref = methods.solve(problem, "mosse_equal", settings)
     assert len(calls) >= settings.iterations  # the reference path really ran
     torch.testing.assert_close(fast.positions, ref.positions, rtol=0, atol=atol)
@@ -165,9 +180,8 @@ def test_pooled_ergodic_metric_equals_coefficients_then_metric_float64():
     for fused in (True, False):
         if fused:
             phi = pooled_ergodic_metric(fb, pos, w, xi)
-        else:
-            c = fb.trajectory_coefficients(pos, w.permute(0, 2, 3, 1))
-            phi = ergodic_metric(c, xi, fb.weights())
+        else:  # plain autograd: einsum contraction, normalisation, metric
+            phi = _reference_metric([])(fb, pos, w, xi)
         probe = torch.linspace(0.5, 2.0, phi.numel(), dtype=phi.dtype).reshape(phi.shape)
         out.append((phi.detach(), *torch.autograd.grad((phi * probe).sum(), (pos, w))))
     for a, b in zip(*out, strict=True):
@@ -178,3 +192,41 @@ def test_pooled_ergodic_metric_equals_coefficients_then_metric_float64():
         lambda p, ww: pooled_ergodic_metric(fb, p, ww, xi), (pos, w_pos), eps=1e-6, atol=1e-7)
     with pytest.raises(ValueError, match="weights must have shape"):
         pooled_ergodic_metric(fb, pos, w.permute(0, 2, 3, 1), xi)
+
+
+def test_pooled_ergodic_metric_promotes_dtypes_and_differentiates_the_targets():
+    """float32 positions with float64 targets give a float64 metric (as autograd's promotion
+    would) and a working backward; the targets get ``dPhi/dxi`` like the two-step path."""
+    from ergosense.metric import pooled_ergodic_metric
+
+    g = torch.Generator().manual_seed(6)
+    fb = basis.FourierBasis(4)
+    pos = torch.rand(2, 2, 6, 2, generator=g).requires_grad_()  # float32
+    w = torch.rand(2, 3, 2, 6, generator=g).requires_grad_()
+    xi = (0.1 * torch.randn(2, 3, 4, 4, generator=g, dtype=torch.float64)).requires_grad_()
+    phi = pooled_ergodic_metric(fb, pos, w, xi)
+    assert phi.dtype == torch.float64
+    gp, gw, gxi = torch.autograd.grad(phi.sum(), (pos, w, xi))
+    assert gp.dtype == torch.float32 and gw.dtype == torch.float32
+    ref = _reference_metric([])(fb, pos.double(), w.double(), xi)
+    rp, rw, rxi = torch.autograd.grad(ref.sum(), (pos, w, xi))
+    torch.testing.assert_close(phi, ref, rtol=1e-5, atol=1e-7)
+    torch.testing.assert_close(gxi, rxi, rtol=1e-5, atol=1e-7)
+    torch.testing.assert_close(gp, rp, rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(gw, rw, rtol=1e-4, atol=1e-5)
+
+
+def test_cached_tables_are_normal_tensors_and_weights_hands_out_copies():
+    """Tables first built under inference mode still work with autograd later, and editing the
+    tensor that ``FourierBasis.weights`` returns changes nothing else."""
+    fb = basis.FourierBasis(7, basis.Domain(1.7, 0.9))  # a size no other test uses
+    with torch.inference_mode():
+        fb.weights()
+        basis.axis_tables(7, (1.7, 0.9), torch.float64, "cpu")
+    pos = torch.rand(1, 1, 5, 2, dtype=torch.float64).requires_grad_()
+    w = torch.ones(1, 1, 5, 1, dtype=torch.float64)
+    c = fb.trajectory_coefficients(pos, w)
+    ergodic_metric(c, torch.zeros_like(c), fb.weights()).sum().backward()  # no error
+    assert pos.grad is not None
+    fb.weights().mul_(0.0)
+    assert float(fb.weights().sum()) > 0

@@ -199,6 +199,19 @@ def test_boundary_penalty_value_and_gradient():
     inside = torch.full((1, 1, 4, 2), 0.5, dtype=torch.float64)
     assert float(boundary_penalty(inside, lengths, torch.ones(1, 1, dtype=torch.bool))) == 0.0
     assert torch.autograd.gradcheck(lambda x: boundary_penalty(x, lengths, mask), (pos,))
+    # second order (Hessian-vector product) like the definition's, away from the kink at the
+    # boundary itself (where either one-sided value is a valid choice)
+    off = pos.detach().clone()
+    off[0, 0, 0] = torch.tensor([0.3, 0.4], dtype=torch.float64)
+    off.requires_grad_()
+    vec = torch.randn(pos.shape, generator=g, dtype=torch.float64)
+    hvp = []
+    for fn in (boundary_penalty, None):
+        val = fn(off, lengths, mask) if fn else ((torch.relu(-off) ** 2 + torch.relu(
+            off - upper) ** 2).sum(dim=(2, 3)) * mask).sum(-1) / (mask.sum(-1) * 7)
+        (grad,) = torch.autograd.grad(val.sum(), off, create_graph=True)
+        hvp.append(torch.autograd.grad((grad * vec).sum(), off)[0])
+    torch.testing.assert_close(hvp[0], hvp[1], rtol=1e-14, atol=0)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -18,6 +18,7 @@ folder may read and write it (two computing the same entry write identical conte
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import json
 import time
@@ -173,9 +174,10 @@ def shared_trajectory(problem: Problem, cfg: dict, settings, cache_dir, progress
     """The plain ergodic trajectory on ``xi'`` that both baselines use (cached)."""
 
     def compute():
-        fn = plain_trajectory_by_team_size if cfg["solver"]["bucket_by_team_size"] else (
-            plain_trajectory)
-        t = fn(problem, settings, progress=progress)
+        if cfg["solver"]["bucket_by_team_size"]:
+            t = plain_trajectory_by_team_size(problem, settings, progress=progress)
+        else:  # one padded batch
+            t = plain_trajectory(problem, settings, progress=progress, grouped=False)
         return {"positions": t.positions.cpu().numpy(), "controls": t.controls.cpu().numpy(),
                 **{f"term_{k}": v for k, v in t.record.terms.items()}}
 
@@ -214,7 +216,8 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, progress: bool = False
     S, B = base.n_setups, len(budgets)
     element_setup = np.repeat(np.arange(S), B)
     element_budget = np.tile(budgets, S)
-    solver_fn = solve_by_team_size if cfg["solver"]["bucket_by_team_size"] else solve
+    solver_fn = (solve_by_team_size if cfg["solver"]["bucket_by_team_size"]
+                 else functools.partial(solve, grouped=False))  # False: one padded batch
     if method in TRAJECTORY_METHODS:
         traj = shared_trajectory(base, cfg, settings, cache_dir, progress)
         expanded = base.select(element_setup).with_budget(element_budget)
