@@ -289,12 +289,9 @@ def solve_by_team_size(problem: Problem, method: str, settings: SolverSettings |
 
 def plain_trajectory_by_team_size(problem: Problem, settings: SolverSettings, *,
                                   progress: bool = False) -> Trajectory:
-    """:func:`plain_trajectory`, one batch per team size; identical results."""
+    """:func:`plain_trajectory`, one batch per team size; identical results.
 
-    def run(sub, idx):
-        t = plain_trajectory(sub, settings, progress=progress)
-        return {"positions": t.positions, "controls": t.controls}, t.record.terms, t.record.history
-
-    agents, terms, history = by_team_size(problem, run, settings.chunk_points)
-    return Trajectory(agents["positions"], agents["controls"],
-                      SolveRecord(terms=terms, history=history, iterations=settings.iterations))
+    The same as :func:`plain_trajectory` with its default ``grouped=True`` (the grouping lives in
+    :func:`ergosense.solver.optimise_plain`); kept as the name the runner's switch selects.
+    """
+    return plain_trajectory(problem, settings, progress=progress, grouped=True)

@@ -115,6 +115,23 @@ def _controls(dyn, v: torch.Tensor, problem: Problem, settings: SolverSettings):
     return dyn.controls(v, problem.u_max) if settings.weights.control else None
 
 
+def _solve_grouped(problem: Problem, settings: SolverSettings, names: tuple[str, ...],
+                   solve_chunk):
+    """An optimiser's result over ``problem``, one team size and chunk at a time.
+
+    ``solve_chunk(sub, idx)`` returns the optimiser's tuple for the sub-batch: per-agent tensors
+    named ``names`` (in order), then its :class:`SolveRecord`. Returns the same tuple for the
+    whole batch (:func:`ergosense.batching.by_team_size`).
+    """
+    def run(sub, idx):
+        *arrays, rec = solve_chunk(sub, idx)
+        return dict(zip(names, arrays, strict=True)), rec.terms, rec.history
+
+    agents, terms, history = by_team_size(problem, run, settings.chunk_points)
+    return (*(agents[n] for n in names),
+            SolveRecord(terms=terms, history=history, iterations=settings.iterations))
+
+
 def _rows(t: torch.Tensor | None, idx, agents: int | None = None):
     """Rows ``idx`` of a per-setup tensor (``None`` stays ``None``), trimmed to ``agents``."""
     if t is None:
@@ -230,14 +247,9 @@ def optimise_plain(problem: Problem, settings: SolverSettings, *, progress: bool
         their start with ``v = 0`` when grouped.
     """
     if grouped and needs_grouping(problem, settings.chunk_points):
-        def run(sub, idx):
-            x, v, rec = optimise_plain(sub, settings, progress=progress, grouped=False,
-                                       init=_rows(init, idx, sub.max_agents))
-            return {"positions": x, "controls": v}, rec.terms, rec.history
-
-        agents, terms, history = by_team_size(problem, run, settings.chunk_points)
-        return (agents["positions"], agents["controls"],
-                SolveRecord(terms=terms, history=history, iterations=settings.iterations))
+        return _solve_grouped(problem, settings, ("positions", "controls"), lambda sub, idx: (
+            optimise_plain(sub, settings, progress=progress, grouped=False,
+                           init=_rows(init, idx, sub.max_agents))))
     dyn = get_dynamics(settings.dynamics)
     v = (initial_controls(problem, settings) if init is None else init.clone()).requires_grad_()
 
@@ -265,15 +277,11 @@ def optimise_mosse(problem: Problem, settings: SolverSettings, *, progress: bool
         ``(positions (S, M, T, 2), lambda (S, M, T, N), v, SolveRecord)``.
     """
     if grouped and needs_grouping(problem, settings.chunk_points):
-        def run(sub, idx):
-            x, lam, v, rec = optimise_mosse(
-                sub, settings, progress=progress, grouped=False,
-                init=_rows(init, idx, sub.max_agents), targets=_rows(targets, idx))
-            return {"positions": x, "lambda": lam, "controls": v}, rec.terms, rec.history
-
-        agents, terms, history = by_team_size(problem, run, settings.chunk_points)
-        return (agents["positions"], agents["lambda"], agents["controls"],
-                SolveRecord(terms=terms, history=history, iterations=settings.iterations))
+        return _solve_grouped(
+            problem, settings, ("positions", "lambda", "controls"), lambda sub, idx: (
+                optimise_mosse(sub, settings, progress=progress, grouped=False,
+                               init=_rows(init, idx, sub.max_agents),
+                               targets=_rows(targets, idx))))
     dyn = get_dynamics(settings.dynamics)
     v = (initial_controls(problem, settings) if init is None else init.clone()).requires_grad_()
     z = initial_logits(
