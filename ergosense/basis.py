@@ -189,14 +189,18 @@ class FourierBasis:
                 f"got {tuple(weights.shape)}"
             )
         w = weights.permute(0, 3, 1, 2).reshape(S, C, M * T)
-        total = w.sum(dim=-1)  # (S, C)
         raw = pooled_outer_sum(
             positions[..., 0].reshape(S, M * T), positions[..., 1].reshape(S, M * T), w,
             self.K, self.domain.lengths,
         )
-        # 1 / sum(w), and 0 where sum(w) == 0 (then raw == 0 too): c = 0 for an unused channel
-        scale = torch.where(total > 0, 1.0 / torch.where(total > 0, total, 1.0), 0.0)
-        return raw * scale[..., None, None]
+        return raw * inverse_totals(w)[..., None, None]
+
+
+def inverse_totals(w: torch.Tensor) -> torch.Tensor:
+    """``1 / sum_p w[..., p]``, and 0 where the sum is 0 (then the weighted sums are 0 too, so
+    the normalised coefficients are ``c = 0`` for an unused channel). ``w`` ``(..., P)``."""
+    total = w.sum(dim=-1)
+    return torch.where(total > 0, 1.0 / torch.where(total > 0, total, 1.0), 0.0)
 
 
 class _PooledOuterSum(torch.autograd.Function):

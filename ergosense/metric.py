@@ -9,6 +9,7 @@ from .basis import (
     Domain,
     FourierBasis,
     axis_tables,
+    inverse_totals,
     metric_weights_tensor,
     outer_sum_backward,
     outer_sum_forward,
@@ -68,8 +69,7 @@ class _PooledMetric(torch.autograd.Function):
     @staticmethod
     def forward(ctx, x1, x2, w, xi, lam, *tables):
         raw, saved = outer_sum_forward(x1, x2, w, tables)
-        total = w.sum(-1)
-        inv = torch.where(total > 0, 1.0 / torch.where(total > 0, total, 1.0), 0.0)
+        inv = inverse_totals(w)
         c = raw * inv[..., None, None]
         weighted = (c - xi).mul_(lam)  # Lambda (c - xi)
         phi = (weighted * (c - xi)).sum(dim=(-2, -1))
