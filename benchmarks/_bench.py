@@ -153,14 +153,18 @@ class Report:
         for s in settings:
             print(s)
         print(flush=True)
+        self._started = (time.perf_counter(), time.process_time())  # for the footer's totals
 
     def add(self, table: Table) -> None:
         self.tables.append(table)
         print(table.text())
         print(flush=True)
 
-    def finish(self, wall: float, cpu: float) -> None:
-        """Record the run's wall and process CPU time (their ratio shows core contention)."""
+    def finish(self) -> None:
+        """Record the run's wall and process CPU time since the header was printed (their ratio
+        shows core contention)."""
+        wall = time.perf_counter() - self._started[0]
+        cpu = time.process_time() - self._started[1]
         try:
             load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
         except OSError:

@@ -41,7 +41,6 @@ def main() -> None:
     report = Report("ergosense torch.compile lever" + (" (--quick)" if args.quick else ""),
                     [f"workload: {S} synthetic single-agent setups, N={N_OBJ}, T={T}, K={K}, "
                      f"float32, budget {BUDGET}, full MO-SS-E objective, fused Adam"])
-    t_start, c_start = time.perf_counter(), time.process_time()
     maps = synthetic_maps(S, N_OBJ, GRID, seed=0)
     problem = make_problem(maps, np.ones((1, N_OBJ), dtype=bool), BUDGET, K=K, T=T,
                            dtype=torch.float32)
@@ -74,7 +73,7 @@ def main() -> None:
         per = (run(fn, 60) - run(fn, 10)) / 50
         table.add(name, f"{cold:.1f}", f"{1e3 * per:.2f}", f"{1e6 * per / S:.1f}")
     report.add(table)
-    report.finish(time.perf_counter() - t_start, time.process_time() - c_start)
+    report.finish()
     report.write(args.out)
 
 

@@ -20,8 +20,6 @@ full run).
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import torch
 from _bench import Report, Table, configure_torch, parse_args
@@ -57,7 +55,6 @@ def main() -> None:
          f"{GRID}x{GRID} maps, budget {BUDGET}, float32, full MO-SS-E objective",
          "loss: the per-setup MO-SS-E loss recorded every iteration (log_every=1)"],
     )
-    t_start, c_start = time.perf_counter(), time.process_time()
     maps = synthetic_maps(n_setups, N_OBJ, GRID, seed=0)
     problem = make_problem(maps, np.ones((1, N_OBJ), dtype=bool), BUDGET, K=K, T=T,
                            dtype=torch.float32)
@@ -81,7 +78,7 @@ def main() -> None:
                            "batch could save; without compaction a stopped setup still costs its "
                            "share of every batched operation until the batch ends")
         report.add(table)
-    report.finish(time.perf_counter() - t_start, time.process_time() - c_start)
+    report.finish()
     report.write(args.out)
 
 

@@ -150,7 +150,6 @@ def main() -> None:
          f"per-iteration time: difference of {N1} and n iterations ({args.clock} clock), each "
          f"the min over {cfg['repeats']} repeat(s) (W2: {cfg['w2_repeats']}), after a warm-up"],
     )
-    t_start, c_start = time.perf_counter(), time.process_time()
     torch.manual_seed(0)
     solve_seconds(single_agent_problem(2), 3)  # first-call warm-up of torch
 
@@ -276,7 +275,7 @@ def main() -> None:
                       "(a batch-dependent result would show differences of order the loss)")
     report.add(qual)
 
-    report.finish(time.perf_counter() - t_start, time.process_time() - c_start)
+    report.finish()
     report.write(args.out)
 
 

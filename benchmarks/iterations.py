@@ -61,7 +61,6 @@ def main() -> None:
          "+- is the standard error over setups of the per-setup mean over objectives",
          f"current default: SolverSettings().iterations = {SolverSettings().iterations}"],
     )
-    t_start, c_start = time.perf_counter(), time.process_time()
     problem = build_problem()
     budget = problem.budget.cpu().numpy()
     ergosense.solve(problem.select(slice(0, 2)), "mosse_free", SolverSettings(iterations=2))
@@ -94,7 +93,7 @@ def main() -> None:
                                "and the projection")
         report.add(table)
 
-    report.finish(time.perf_counter() - t_start, time.process_time() - c_start)
+    report.finish()
     report.write(args.out)
 
 
