@@ -27,10 +27,10 @@ from _bench import Report, Table, configure_torch, parse_args
 configure_torch()
 
 from ergosense import SolverSettings, make_problem  # noqa: E402
+from ergosense.core.objective import mosse_objective  # noqa: E402
+from ergosense.core.optimise import channels_first_parameter, initial_controls  # noqa: E402
+from ergosense.core.sensing import initial_logits, option_mask  # noqa: E402
 from ergosense.maps import synthetic_maps  # noqa: E402
-from ergosense.objective import mosse_objective  # noqa: E402
-from ergosense.sensing import initial_logits, option_mask  # noqa: E402
-from ergosense.solver import channels_first_parameter, get_dynamics, initial_controls  # noqa: E402
 
 N_OBJ, T, K, GRID, BUDGET = 3, 100, 10, 64, 0.25
 
@@ -45,14 +45,14 @@ def main() -> None:
     problem = make_problem(maps, np.ones((1, N_OBJ), dtype=bool), BUDGET, K=K, T=T,
                            dtype=torch.float32)
     settings = SolverSettings()
-    dyn = get_dynamics(settings.dynamics)
+    dyn = problem.dynamics
     opts = option_mask(problem.sensor_mask, problem.agent_mask).transpose(1, 2).unsqueeze(-1)
 
     def loss(v, z_leaf):
-        x = dyn.rollout(problem.starts, v, problem.dt, problem.u_max)
+        x = dyn.rollout(problem.start_states, v, problem.dt)
         lam = torch.softmax(torch.where(opts, z_leaf, -math.inf), dim=1)[:, :-1]
         return mosse_objective(problem, x, None, lam.permute(0, 2, 3, 1),
-                               settings.weights)[0].sum()
+                               settings.objective)[0].sum()
 
     def run(fn, n: int) -> float:
         v = initial_controls(problem, settings).requires_grad_()

@@ -26,9 +26,12 @@ from _bench import Report, Table, configure_torch, parse_args
 
 configure_torch()
 
-from ergosense import SolverSettings, make_problem  # noqa: E402
+from ergosense import (  # noqa: E402
+    SolverSettings,
+    make_problem,
+    optimise_mosse,  # noqa: E402
+)
 from ergosense.maps import synthetic_maps  # noqa: E402
-from ergosense.solver import optimise_mosse  # noqa: E402
 
 N_OBJ, T, K, GRID, BUDGET = 3, 100, 10, 64, 0.25
 RULES = [(25, 1e-2), (25, 1e-3), (50, 1e-3), (50, 1e-4)]
@@ -59,7 +62,7 @@ def main() -> None:
     problem = make_problem(maps, np.ones((1, N_OBJ), dtype=bool), BUDGET, K=K, T=T,
                            dtype=torch.float32)
     for n in counts:
-        record = optimise_mosse(problem, SolverSettings(iterations=n, log_every=1))[3]
+        record = optimise_mosse(problem, SolverSettings(iterations=n, log_every=1)).record
         history = record.history  # (n, S)
         best = np.minimum.accumulate(history, axis=0)
         final = best[-1]

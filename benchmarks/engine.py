@@ -44,10 +44,14 @@ from _bench import Report, Table, clock, configure_torch, parse_args
 
 configure_torch()
 
-from ergosense import SolverSettings, make_problem  # noqa: E402
+
+from ergosense import (  # noqa: E402
+    SolverSettings,
+    make_problem,
+    optimise_mosse,  # noqa: E402
+)
+from ergosense.core.metric import pooled_ergodic_metric  # noqa: E402
 from ergosense.maps import synthetic_maps  # noqa: E402
-from ergosense.metric import pooled_ergodic_metric  # noqa: E402
-from ergosense.solver import optimise_mosse  # noqa: E402
 
 N_OBJ, T, K, GRID, BUDGET = 3, 100, 10, 64, 0.25
 DTYPE = torch.float32
@@ -80,7 +84,7 @@ def solve_seconds(problem, iterations: int, grouped: bool = True) -> float:
     """Seconds of ``optimise_mosse(problem, SolverSettings(iterations))``; ``grouped=False``
     forces the padded batch to run as one (no per-team-size grouping, no chunking)."""
     t0 = CLOCK()
-    optimise_mosse(problem, SolverSettings(iterations=iterations), grouped=grouped)
+    optimise_mosse(problem, SolverSettings(iterations=iterations, grouped=grouped))
     return CLOCK() - t0
 
 
@@ -255,18 +259,18 @@ def main() -> None:
     its = cfg["quality_iterations"]
     p200 = big.select(slice(0, 200))
     settings = SolverSettings(iterations=its)
-    x_all, _, _, rec = optimise_mosse(p200, settings)
-    loss_all = rec.terms["loss"]
+    joint = optimise_mosse(p200, settings)
+    x_all, rec = joint.positions, joint.record
+    loss_all = rec.loss
     chunks = [optimise_mosse(p200.select(slice(i, i + 25)), settings) for i in range(0, 200, 25)]
-    loss_chunks = np.concatenate([c[3].terms["loss"] for c in chunks])
-    x_chunks = torch.cat([c[0] for c in chunks])
+    loss_chunks = np.concatenate([c.record.loss for c in chunks])
+    x_chunks = torch.cat([c.positions for c in chunks])
     diff = np.abs(loss_all - loss_chunks)
     qual = Table("Quality check: batch of 200 vs 8 chunks of 25 (final MO-SS-E loss per setup)",
                  ["iterations", "mean loss", "max abs diff", "max rel diff",
                   "max abs diff positions", "non-finite / diverged setups"])
     diverged = "n/a"  # the record's divergence flag, where the solver reports one
-    if "diverged" in rec.terms:
-        diverged = str(int(np.count_nonzero(rec.terms["diverged"])))
+    diverged = str(int(np.count_nonzero(rec.diverged)))
     qual.add(its, f"{loss_all.mean():.5f}", f"{diff.max():.3g}",
              f"{(diff / np.abs(loss_chunks)).max():.3g}",
              f"{(x_all - x_chunks).abs().max().item():.3g}",

@@ -18,7 +18,7 @@ import torch
 from ergosense import SolverSettings, make_problem
 from ergosense.combine import candidate_weights, mo_es, objective_vectors
 from ergosense.maps import synthetic_maps
-from ergosense.methods import plain_trajectory_by_team_size
+from ergosense.methods import plain_trajectory
 
 
 def main():
@@ -40,7 +40,7 @@ def main():
     t0 = time.perf_counter()
     costs = []
     for w in cand:
-        traj = plain_trajectory_by_team_size(problem.with_combined(w), settings)
+        traj = plain_trajectory(problem.with_combined(w), settings)
         costs.append(objective_vectors(problem, traj.positions))
     t_loop = time.perf_counter() - t0
     diff = np.abs(np.stack(costs, axis=1) - batched.costs).max()

@@ -39,7 +39,7 @@ def main():
     base = es.make_problem(maps, team, 1.0, seeds=np.arange(args.setups))
     settings = es.SolverSettings(iterations=args.iterations)
     t0 = time.perf_counter()
-    base, moes = combine(base, "topsis", settings=settings)    # MO-ES + TOPSIS weights per setup
+    base, moes = combine(base, "topsis", solver=settings)      # MO-ES + TOPSIS weights per setup
     print(f"MO-ES ({len(moes.candidates)} candidates x {args.setups} setups): "
           f"{time.perf_counter() - t0:.1f} s")
     rows = []

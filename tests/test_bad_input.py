@@ -21,15 +21,17 @@ from hydra.errors import MissingConfigException
 from omegaconf import OmegaConf
 
 from ergosense import SolverSettings, evaluate, make_problem, score_trajectory, solve
-from ergosense.combine import candidate_weights, combine
+from ergosense.combine import CombineSettings, candidate_weights, combine
+from ergosense.core.dynamics import make_dynamics
 from ergosense.experiment import io, runner, schema, setups
 from ergosense.maps import load_elevation, load_maps, perturb_maps
-from ergosense.sensing import project, quotas
-from ergosense.solver import get_dynamics
+from ergosense.sampling.projection import project
+from ergosense.sampling.quotas import quotas
 
 MAPS = np.random.default_rng(7).uniform(0.1, 1.0, size=(2, 8, 6))  # N = 2 objectives, 8 x 6
 TEAM = np.ones((2, 2), bool)
-CONF = (Path(__file__).resolve().parents[1] / "conf").resolve()
+from _config import CONF  # noqa: E402
+
 TINY = ["setups=2", "iterations=2", "problem.T=8", "problem.K=3", "dataset.grid=8",
         "team_sizes=[2]", "budget=[0.5]", "progress=false", "combine.strategy=equal"]
 
@@ -253,14 +255,17 @@ API_CASES = [
     pytest.param(lambda: project(lam_for(SMALL), SMALL.sensor_mask, SMALL.agent_mask,
                                  torch.tensor([17]), "free"), ValueError,
                  r"sample counts must lie in \[0, team size \* T\]", id="project-count-too-big"),
-    pytest.param(lambda: solve(SMALL, "heuristic", SolverSettings(iterations=1, dynamics="car")),
-                 ValueError, r"unknown dynamics 'car'; expected one of \['double_integrator', "
-                 r"'single_integrator'\]", id="unknown-dynamics-plain"),
-    pytest.param(lambda: solve(SMALL, "mosse_weights_polish",
-                               SolverSettings(iterations=1, dynamics="Single_Integrator")),
-                 ValueError, r"unknown dynamics 'Single_Integrator'", id="unknown-dynamics-mosse"),
-    pytest.param(lambda: get_dynamics("unicycle"), ValueError, r"unknown dynamics 'unicycle'",
+    pytest.param(lambda: problem(dynamics="car"), ValueError,
+                 r"unknown dynamics 'car'; expected one of \['double_integrator', "
+                 r"'single_integrator', 'unicycle'\]", id="unknown-dynamics"),
+    pytest.param(lambda: problem(dynamics="Single_Integrator"), ValueError,
+                 r"unknown dynamics 'Single_Integrator'", id="unknown-dynamics-case"),
+    pytest.param(lambda: make_dynamics("rover"), ValueError, r"unknown dynamics 'rover'",
                  id="unknown-dynamics-lookup"),
+    pytest.param(lambda: problem(dynamics="unicycle", omega_max=0.0), ValueError,
+                 r"omega_max must be a positive finite number, got 0\.0", id="omega-max-zero"),
+    pytest.param(lambda: make_dynamics(object()), TypeError, r"lacks \['controls', 'rollout'",
+                 id="dynamics-not-a-model"),
     pytest.param(lambda: solve(SMALL, "mosse_free_polish", SolverSettings(iterations=6),
                                polish_iterations=6), ValueError,
                  r"polish_iterations must lie in \[0, iterations=6\), got 6", id="polish-all"),
@@ -314,15 +319,17 @@ API_CASES = [
     pytest.param(lambda: perturb_maps(MAPS, 0.2, 4.0, 0, [0]), ValueError,
                  r"maps must have 4 dimensions, got shape \(2, 8, 6\)", id="perturb-ndim"),
     pytest.param(lambda: combine(SMALL, "pareto"), ValueError,
-                 r"unknown combine strategy 'pareto'; expected one of \['topsis', 'equal', "
-                 r"'given'\]", id="unknown-combine"),
+                 r"unknown combine strategy 'pareto'; expected one of \['equal', 'given', "
+                 r"'topsis'\]", id="unknown-combine"),
     pytest.param(lambda: combine(SMALL, "given"), ValueError,
                  r"combine strategy 'given' needs weights", id="combine-given-no-weights"),
-    pytest.param(lambda: combine(SMALL, "given", weights=[-1.0, 2.0]), ValueError,
-                 r"finite and non-negative", id="combine-given-negative"),
+    pytest.param(lambda: combine(SMALL, CombineSettings("given", weights=[-1.0, 2.0])),
+                 ValueError, r"finite and non-negative", id="combine-given-negative"),
     pytest.param(lambda: candidate_weights(2, kind="grid"), ValueError,
-                 r"unknown candidate kind 'grid'; expected 'lattice' or 'dirichlet'",
+                 r"unknown combine candidates 'grid'; expected one of \['lattice', 'dirichlet'",
                  id="unknown-candidates"),
+    pytest.param(lambda: CombineSettings(candidates="grid"), ValueError,
+                 r"unknown combine candidates 'grid'", id="unknown-candidates-settings"),
     # ---- experiment setups
     pytest.param(lambda: setups.team_for("swarm", 2, 3, 0, 0), ValueError,
                  r"unknown scenario 'swarm'; expected one of \['heterogeneous', 'homogeneous', "
@@ -515,7 +522,7 @@ def test_unknown_group_option_is_hydras_missing_config_error(override, match):
     pytest.param("budget=[0.5,1.5]", r"budget must be a fraction in \(0, 1\], got 1\.5",
                  id="budget"),
     pytest.param("combine.strategy=pareto", r"unknown combine strategy 'pareto'", id="combine"),
-    pytest.param("solver.dynamics=unicycle", r"unknown dynamics 'unicycle'", id="dynamics"),
+    pytest.param("problem.dynamics=rover", r"unknown dynamics 'rover'", id="dynamics"),
     pytest.param("dtype=float16", r"unknown dtype 'float16'; expected one of \['float32', "
                  r"'float64'\]", id="dtype"),
 ])

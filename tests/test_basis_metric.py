@@ -14,11 +14,10 @@ import torch
 
 import ergosense
 from ergosense import Domain, FourierBasis, make_problem, score_trajectory
-from ergosense.basis import metric_weights
-from ergosense.dynamics import SingleIntegrator
-from ergosense.metric import ergodic_metric
-from ergosense.objective import ObjectiveWeights, mosse_objective, plain_objective
-from ergosense.sensing import relaxed_decisions
+from ergosense.core.basis import metric_weights
+from ergosense.core.metric import ergodic_metric
+from ergosense.core.objective import ObjectiveSettings, mosse_objective, plain_objective
+from ergosense.core.sensing import relaxed_decisions
 
 # ---------------------------------------------------------------------------------------------
 # Independent references (SPEC 1-2), plain loops
@@ -123,7 +122,7 @@ def test_uniform_map_has_only_the_constant_coefficient(lengths):
 
 def test_lambda_weights():
     K = 7
-    lam = FourierBasis(K).weights(dtype=torch.float64).numpy()
+    lam = FourierBasis(K).metric_weights(dtype=torch.float64).numpy()
     assert lam.shape == (K, K)
     np.testing.assert_allclose(lam, np.array(ref_lambda(K)), rtol=1e-15)
     np.testing.assert_allclose(metric_weights(K), np.array(ref_lambda(K)), rtol=1e-15)
@@ -308,7 +307,7 @@ def test_metric_matches_brute_force(seed):
     # ergodic_metric directly, batched over leading axes
     c = torch.as_tensor(np.array([c_ref, xi_ref]))
     xi = torch.as_tensor(np.array(xi_ref))
-    lam = FourierBasis(K).weights()
+    lam = FourierBasis(K).metric_weights()
     phi_t = ergodic_metric(c, xi, lam)
     assert phi_t.shape == (2,)
     assert float(phi_t[0]) == pytest.approx(expected, rel=1e-10)
@@ -410,16 +409,17 @@ def _tiny_problem(teams, **kw):
 def test_gradcheck_mosse_objective(teams):
     problem = _tiny_problem(teams)
     S, M, N, T = problem.n_setups, problem.max_agents, problem.n_objectives, problem.T
-    dyn = SingleIntegrator()
-    weights = ObjectiveWeights(beta=0.1, budget=1.0, boundary=10.0, control=0.1)
+    dyn = problem.dynamics
+    weights = ObjectiveSettings(beta=0.1, budget_weight=1.0, boundary_weight=10.0,
+                                control_weight=0.1)
     gen = torch.Generator().manual_seed(2)
     v = torch.randn(S, M, T - 1, 2, generator=gen, dtype=torch.float64).requires_grad_()
     z = torch.randn(S, M, T, N + 1, generator=gen, dtype=torch.float64).requires_grad_()
 
     def loss(v, z):
-        x = dyn.rollout(problem.starts, v, problem.dt, problem.u_max)
+        x = dyn.rollout(problem.start_states, v, problem.dt)
         lam = relaxed_decisions(z, problem.sensor_mask, problem.agent_mask)
-        out, _ = mosse_objective(problem, x, dyn.controls(v, problem.u_max), lam, weights)
+        out, _ = mosse_objective(problem, x, dyn.controls(v), lam, weights)
         return out.sum()
 
     assert torch.autograd.gradcheck(loss, (v, z), eps=1e-6, atol=1e-7)
@@ -430,8 +430,8 @@ def test_gradcheck_mosse_objective_outside_domain():
     teams = [np.array([[1, 0], [1, 1]], dtype=bool)]
     problem = _tiny_problem(teams, starts=[np.array([[0.02, 0.5], [1.0, 0.88]])])
     S, M, N, T = problem.n_setups, problem.max_agents, problem.n_objectives, problem.T
-    dyn = SingleIntegrator()
-    weights = ObjectiveWeights(boundary=10.0)
+    dyn = problem.dynamics
+    weights = ObjectiveSettings(boundary_weight=10.0)
     v = torch.tensor([-3.0, 0.4]).repeat(S, M, T - 1, 1).double()
     v[:, 1] = torch.tensor([2.0, 1.5], dtype=torch.float64)
     v = (v + 0.1 * torch.randn(v.shape, generator=torch.Generator().manual_seed(3),
@@ -439,12 +439,12 @@ def test_gradcheck_mosse_objective_outside_domain():
     z = torch.zeros(S, M, T, N + 1, dtype=torch.float64, requires_grad=True)
 
     def loss(v, z):
-        x = dyn.rollout(problem.starts, v, problem.dt, problem.u_max)
+        x = dyn.rollout(problem.start_states, v, problem.dt)
         lam = relaxed_decisions(z, problem.sensor_mask, problem.agent_mask)
-        out, _ = mosse_objective(problem, x, dyn.controls(v, problem.u_max), lam, weights)
+        out, _ = mosse_objective(problem, x, dyn.controls(v), lam, weights)
         return out.sum()
 
-    x = dyn.rollout(problem.starts, v.detach(), problem.dt, problem.u_max)
+    x = dyn.rollout(problem.start_states, v.detach(), problem.dt)
     assert float(x[..., 0].min()) < 0 and float(x[..., 1].max()) > 0.9  # really outside
     assert torch.autograd.gradcheck(loss, (v, z), eps=1e-6, atol=1e-7)
 
@@ -456,14 +456,14 @@ def test_gradcheck_mosse_objective_outside_domain():
 def test_gradcheck_plain_objective(teams):
     problem = _tiny_problem(teams)
     S, M, T = problem.n_setups, problem.max_agents, problem.T
-    dyn = SingleIntegrator()
-    weights = ObjectiveWeights(boundary=10.0, control=0.2)
+    dyn = problem.dynamics
+    weights = ObjectiveSettings(boundary_weight=10.0, control_weight=0.2)
     v = torch.randn(S, M, T - 1, 2, generator=torch.Generator().manual_seed(4),
                     dtype=torch.float64).requires_grad_()
 
     def loss(v):
-        x = dyn.rollout(problem.starts, v, problem.dt, problem.u_max)
-        out, _ = plain_objective(problem, x, dyn.controls(v, problem.u_max), weights)
+        x = dyn.rollout(problem.start_states, v, problem.dt)
+        out, _ = plain_objective(problem, x, dyn.controls(v), weights)
         return out.sum()
 
     assert torch.autograd.gradcheck(loss, (v,), eps=1e-6, atol=1e-7)
@@ -473,15 +473,15 @@ def test_padded_agents_get_no_gradient():
     teams = [np.array([[1, 1]], dtype=bool), np.array([[1, 0], [0, 1], [1, 1]], dtype=bool)]
     problem = _tiny_problem(teams)
     S, M, N, T = problem.n_setups, problem.max_agents, problem.n_objectives, problem.T
-    dyn = SingleIntegrator()
+    dyn = problem.dynamics
     v = torch.randn(S, M, T - 1, 2, generator=torch.Generator().manual_seed(5),
                     dtype=torch.float64).requires_grad_()
     z = torch.randn(S, M, T, N + 1, generator=torch.Generator().manual_seed(6),
                     dtype=torch.float64).requires_grad_()
-    x = dyn.rollout(problem.starts, v, problem.dt, problem.u_max)
+    x = dyn.rollout(problem.start_states, v, problem.dt)
     lam = relaxed_decisions(z, problem.sensor_mask, problem.agent_mask)
-    out, _ = mosse_objective(problem, x, dyn.controls(v, problem.u_max), lam,
-                             ObjectiveWeights(control=0.5))
+    out, _ = mosse_objective(problem, x, dyn.controls(v), lam,
+                             ObjectiveSettings(control_weight=0.5))
     out.sum().backward()
     assert torch.all(v.grad[0, 1:] == 0)
     assert torch.all(z.grad[0, 1:] == 0)

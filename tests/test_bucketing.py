@@ -1,14 +1,15 @@
 """Solving one batch per team size gives the same plans as one padded batch."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
 
 import ergosense as es
-from ergosense.batching import needs_grouping, team_size_chunks
 from ergosense.combine import mo_es
-from ergosense.methods import plain_trajectory_by_team_size, solve_by_team_size
-from ergosense.solver import optimise_mosse, optimise_plain
+from ergosense.core.batching import needs_grouping, team_size_chunks
+from ergosense.core.optimise import optimise_mosse, optimise_plain
 
 
 def _problem():
@@ -24,8 +25,8 @@ def _problem():
 def test_by_team_size_equals_padded_batch(method):
     problem = _problem()
     settings = es.SolverSettings(iterations=15)
-    padded = es.solve(problem, method, settings, polish_iterations=5, grouped=False)
-    bucketed = solve_by_team_size(problem, method, settings, polish_iterations=5)
+    padded = es.solve(problem, method, replace(settings, grouped=False), polish_iterations=5)
+    bucketed = es.solve(problem, method, settings, polish_iterations=5)
     mask = problem.agent_mask
     assert torch.allclose(padded.positions[mask], bucketed.positions[mask], atol=1e-10)
     assert torch.equal(padded.samples, bucketed.samples)
@@ -38,8 +39,8 @@ def test_by_team_size_equals_padded_batch(method):
 def test_trajectory_by_team_size_and_moes_batched_equal_per_setup():
     problem = _problem()
     settings = es.SolverSettings(iterations=10)
-    padded = es.plain_trajectory(problem, settings, grouped=False)
-    bucketed = plain_trajectory_by_team_size(problem, settings)
+    padded = es.plain_trajectory(problem, replace(settings, grouped=False))
+    bucketed = es.plain_trajectory(problem, settings)
     mask = problem.agent_mask
     assert torch.allclose(padded.positions[mask], bucketed.positions[mask], atol=1e-10)
     candidates = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1 / 3, 1 / 3, 1 / 3]])
@@ -60,20 +61,28 @@ def test_optimisers_group_a_padded_batch_with_the_same_numbers():
                        dtype=torch.float64)
     targets = torch.tensor([[1, 2, 1], [2, 2, 1], [4, 3, 2], [3, 2, 2]])
     mask = problem.agent_mask
+    flat = replace(settings, grouped=False)
     grouped = optimise_mosse(problem, settings, init=init, targets=targets)
-    padded = optimise_mosse(problem, settings, init=init, targets=targets, grouped=False)
-    for a, b in zip(grouped[:3], padded[:3], strict=True):
+    padded = optimise_mosse(problem, flat, init=init, targets=targets)
+    for key in ("positions", "decisions", "parameters", "logits"):
+        a, b = getattr(grouped, key), getattr(padded, key)
         torch.testing.assert_close(a[mask], b[mask], rtol=1e-9, atol=1e-11)
     for key in ("loss", "coverage", "budget", "diverged"):
-        np.testing.assert_allclose(grouped[3].terms[key], padded[3].terms[key], rtol=1e-9)
-    np.testing.assert_allclose(grouped[3].history, padded[3].history, rtol=1e-9)
+        np.testing.assert_allclose(grouped.record.per_setup()[key],
+                                   padded.record.per_setup()[key], rtol=1e-9)
+    np.testing.assert_allclose(grouped.record.history, padded.record.history, rtol=1e-9)
     # padded agents of the grouped result: at the start, zero controls, no decisions
-    starts = problem.starts[:, :, None, :].expand_as(grouped[0])
-    assert torch.equal(grouped[0][~mask], starts[~mask])
-    assert torch.all(grouped[1][~mask] == 0) and torch.all(grouped[2][~mask] == 0)
-    x_plain, v_plain, _ = optimise_plain(problem, settings, init=init)
-    x_ref, v_ref, _ = optimise_plain(problem, settings, init=init, grouped=False)
-    torch.testing.assert_close(x_plain[mask], x_ref[mask], rtol=1e-9, atol=1e-11)
+    starts = problem.starts[:, :, None, :].expand_as(grouped.positions)
+    assert torch.equal(grouped.positions[~mask], starts[~mask])
+    assert torch.all(grouped.decisions[~mask] == 0) and torch.all(grouped.parameters[~mask] == 0)
+    plain = optimise_plain(problem, settings, init=init)
+    ref = optimise_plain(problem, flat, init=init)
+    torch.testing.assert_close(plain.positions[mask], ref.positions[mask], rtol=1e-9, atol=1e-11)
+    # a warm start from a grouped result continues every setup from where it ended
+    again = optimise_mosse(problem, replace(settings, iterations=0), init=grouped,
+                           targets=targets)
+    torch.testing.assert_close(again.positions[mask], grouped.positions[mask], rtol=0, atol=0)
+    torch.testing.assert_close(again.decisions[mask], grouped.decisions[mask], rtol=0, atol=0)
 
 
 @pytest.mark.parametrize("chunk_points,expected", [

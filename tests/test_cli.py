@@ -16,7 +16,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from ergosense.collect import main as collect_main
+from ergosense.cli.collect import main as collect_main
 
 pytestmark = pytest.mark.slow
 

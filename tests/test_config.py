@@ -2,38 +2,30 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 import yaml
-from hydra import compose, initialize_config_dir
+from _config import CONF, compose_cfg, resolved
 from hydra.errors import ConfigCompositionException, MissingConfigException
 from hydra.types import RunMode
-from omegaconf import OmegaConf
 
-from ergosense.experiment import schema
+from ergosense import method_names
 
-CONF = (Path(__file__).resolve().parents[1] / "conf").resolve()
-METHODS = sorted(p.stem for p in (CONF / "method").glob("*.yaml"))
+METHODS = sorted(method_names())
 DATASETS = ("synthetic", "terrain", "files")
 SCENARIOS = ("single", "homogeneous", "heterogeneous")
 TINY = ["setups=2", "iterations=5", "problem.T=10", "problem.K=4", "dataset.grid=16",
         "team_sizes=[2,3]", "budget=[0.25,0.5]"]
 
-schema.register()
-
-
-def compose_cfg(overrides=(), hydra_keys: bool = False):
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        return compose("config", overrides=list(overrides), return_hydra_config=hydra_keys)
-
-
-def resolved(overrides=()):
-    return OmegaConf.to_container(compose_cfg(overrides), resolve=True)
-
 
 def group_yaml(group: str, option: str) -> dict:
     return yaml.safe_load((CONF / group / f"{option}.yaml").read_text()) or {}
+
+
+def group_options(group: str) -> set[str]:
+    """A group's options: the method registry, else the packaged yaml files."""
+    if group == "method":
+        return set(METHODS)
+    return {p.stem for p in (CONF / group).glob("*.yaml")}
 
 
 # --------------------------------------------------------------------------- defaults
@@ -41,7 +33,7 @@ def group_yaml(group: str, option: str) -> dict:
 
 def test_default_config_values():
     cfg = resolved()
-    assert cfg["method"] == {"name": "mosse_equal_polish", "polish_iterations": None}
+    assert cfg["method"] == {"name": "mosse_systematic_polish", "polish_iterations": None}
     assert cfg["dataset"]["name"] == "synthetic"
     assert cfg["scenario"] == {"name": "single", "team_sizes": [1], "per_size": False}
     assert cfg["budget"] == [0.1, 0.25, 0.5, 0.85]
@@ -49,10 +41,10 @@ def test_default_config_values():
     assert cfg["team_sizes"] == [3, 4, 5, 6, 7, 8, 9, 10]
     assert cfg["per_size"] is False
     assert cfg["seed"] == 0 and cfg["iterations"] == 300
-    expected_problem = {"K": 10, "T": 100, "dt": 0.1, "u_max": 0.5, "domain": [1.0, 1.0]}
+    expected_problem = {"K": 10, "T": 100, "dt": 0.1, "u_max": 0.5, "domain": [1.0, 1.0],
+                        "dynamics": "single_integrator", "omega_max": 3.0}
     assert {k: cfg["problem"][k] for k in expected_problem} == expected_problem
-    assert cfg["solver"]["dynamics"] == "single_integrator"
-    assert cfg["solver"]["beta"] == pytest.approx(1e-3)
+    assert cfg["objective"]["beta"] == pytest.approx(1e-3)
     assert cfg["combine"]["strategy"] == "topsis"
     assert cfg["cache_dir"] is None and cfg["save_plans"] is True
     assert cfg["name"] == "default"
@@ -77,23 +69,20 @@ def test_scalar_budget_is_allowed():
 def test_method_group_lists_expected_options():
     mosse = {f"mosse_{p}{suffix}" for p in ("free", "equal", "weights", "systematic", "greedy")
              for suffix in ("", "_polish")}
-    assert set(METHODS) == {"uniform", "heuristic", "greedy"} | mosse
+    assert {"uniform", "heuristic", "greedy"} | mosse <= set(METHODS)
 
 
 @pytest.mark.parametrize("method", METHODS)
 def test_every_method_option_composes(method):
+    """The method group is generated from the registry: one option per registered method."""
     cfg = resolved([f"method={method}"])
     assert cfg["method"]["name"] == method
     assert set(cfg["method"]) == {"name", "polish_iterations"}
     assert cfg["method"]["polish_iterations"] is None
-    for key, value in group_yaml("method", method).items():
-        assert cfg["method"][key] == value
 
 
-def test_method_names_match_the_library():
-    from ergosense import method_names
-
-    assert set(METHODS) == set(method_names())
+def test_no_method_files_to_keep_in_step():
+    assert not (CONF / "method").exists()
 
 
 def test_polish_iterations_overridable_in_any_method():
@@ -222,7 +211,7 @@ def test_every_preset_sweeps_valid_options(preset):
     for key, values in params.items():
         assert len(values) == len(set(values)) >= 1, key
         if key in GROUPS:
-            assert set(values) <= {p.stem for p in (CONF / key).glob("*.yaml")}, key
+            assert set(values) <= group_options(key), key
         else:  # a plain key: every value must pass the typed schema
             for value in values:
                 compose_cfg([f"experiment={preset}", f"{key}={value}"])
@@ -242,8 +231,6 @@ def test_no_preset_is_a_single_run():
     cfg = compose_cfg([], hydra_keys=True)
     assert cfg.hydra.mode in (None, RunMode.RUN)
     assert cfg.hydra.sweep.dir == "multirun/default"
-    excluded = set(cfg.hydra.job.config.override_dirname.exclude_keys)
-    assert {"experiment", "progress", "threads", "name"} <= excluded
 
 
 # --------------------------------------------------------------------------- errors

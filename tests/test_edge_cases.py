@@ -6,9 +6,10 @@ import pytest
 import torch
 
 from ergosense import SolverSettings, make_problem, plain_trajectory, solve
+from ergosense.core.solver import Solver
 from ergosense.experiment.job import run_job
-from ergosense.sensing import _quotas_feasible, project, quotas
-from ergosense.solver import _run
+from ergosense.sampling.projection import project
+from ergosense.sampling.quotas import quotas, quotas_feasible
 
 
 def test_equal_quotas_met_when_an_assignment_exists():
@@ -36,22 +37,22 @@ def test_random_heterogeneous_feasible_quotas_are_met():
                       torch.tensor([n]), "equal")
         assert int(out.sum()) == n
         assert out.sum(-1).max() <= 1
-        if _quotas_feasible(mask, T, q):
+        if quotas_feasible(mask, T, q):
             assert out.sum(dim=(1, 2))[0].tolist() == q.tolist()
 
 
 def test_divergence_at_the_last_step_is_caught():
     p = torch.zeros(2, 1, requires_grad=True)
 
-    def loss_fn():
-        bad = torch.where(p[:, 0] > 0.45, torch.nan, 0.0)
-        return -p[:, 0] * torch.tensor([3.0, 3.0]) + bad, {}
+    def loss_fn(params, iteration):
+        x = params["p"]
+        bad = torch.where(x[:, 0] > 0.45, torch.nan, 0.0)
+        return -x[:, 0] * torch.tensor([3.0, 3.0]) + bad, {}
 
-    rec = _run([p], [{"params": [p], "lr": 0.1}], loss_fn, SolverSettings(iterations=5), False,
-               "toy")
-    assert np.isfinite(rec.terms["loss"]).all()
-    assert rec.terms["diverged"].all() and (rec.terms["diverged_at"] == 5).all()
-    assert torch.isfinite(p).all()
+    rec = Solver(loss_fn, SolverSettings(iterations=5)).solve({"p": p}, {"p": 0.1})
+    assert np.isfinite(rec.loss).all()
+    assert rec.diverged.all() and (rec.diverged_at == 5).all()
+    assert torch.isfinite(rec.params["p"]).all()
 
 
 def test_grouped_solve_with_a_given_logged_trajectory():
@@ -73,22 +74,12 @@ def test_polish_with_zero_iterations():
 
 
 def test_rerun_with_other_config_removes_stale_plan_files(tmp_path):
-    from pathlib import Path
+    from _config import resolved
 
-    from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
-
-    from ergosense.experiment.schema import register
-
-    register()
-    conf = Path(__file__).parents[1] / "conf"
     tiny = ["setups=1", "iterations=2", "problem.T=6", "problem.K=3", "dataset.grid=8",
             "budget=[0.5]", "method=uniform", "progress=false"]
-    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
-        first = OmegaConf.to_container(compose("config", overrides=tiny), resolve=True)
-        second = OmegaConf.to_container(
-            compose("config", overrides=[*tiny, "combine.strategy=equal", "save_plans=false"]),
-            resolve=True)
+    first = resolved(tiny)
+    second = resolved([*tiny, "combine.strategy=equal", "save_plans=false"])
     run_job(first, tmp_path, cache_dir=tmp_path / "cache")
     assert (tmp_path / "plan.npz").exists() and (tmp_path / "moes.npz").exists()
     run_job(second, tmp_path, cache_dir=tmp_path / "cache")

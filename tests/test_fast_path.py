@@ -6,14 +6,15 @@ import numpy as np
 import pytest
 import torch
 
-import ergosense.basis as basis
-import ergosense.dynamics as dynamics
+import ergosense.core.basis as basis
+import ergosense.core.dynamics as dynamics
+import ergosense.core.objective as objective
+import ergosense.core.optimise as optimise
 import ergosense.methods as methods
-import ergosense.objective as objective
 from ergosense import SolverSettings, evaluate, make_problem
+from ergosense.core.metric import ergodic_metric
+from ergosense.core.sensing import option_mask
 from ergosense.maps import synthetic_maps
-from ergosense.metric import ergodic_metric
-from ergosense.sensing import option_mask
 
 
 def _reference_cosine_table(x, K, length):
@@ -75,8 +76,8 @@ def test_cosine_table_gradient_equals_autograd_float64():
 
 
 def test_channels_first_logits_give_the_same_decisions_and_gradients():
-    from ergosense.sensing import relaxed_decisions
-    from ergosense.solver import channels_first_parameter
+    from ergosense.core.optimise import channels_first_parameter
+    from ergosense.core.sensing import relaxed_decisions
 
     g = torch.Generator().manual_seed(4)
     sensor_mask = torch.rand(3, 4, 3, generator=g) < 0.6
@@ -107,7 +108,7 @@ def _reference_metric(calls):
                                           fb.domain.lengths)
         total = w.sum(-1)
         inv = torch.where(total > 0, 1 / torch.where(total > 0, total, 1.0), 0.0)
-        return ergodic_metric(raw * inv[..., None, None], xi, fb.weights(dtype=raw.dtype))
+        return ergodic_metric(raw * inv[..., None, None], xi, fb.metric_weights(dtype=raw.dtype))
     return metric
 
 
@@ -139,7 +140,6 @@ def test_optimised_plans_equal_reference_path(monkeypatch, dtype, atol):
     backward, hand-made boundary penalty, channels-first logits and softmax, |v|^2 without a
     reduction) and through plain autograd in the standard layout end at the same plans: to
     round-off in float64, within float32 tolerance in float32."""
-    import ergosense.solver as solver
 
     maps = synthetic_maps(4, grid=16, seed=2)
     problem = make_problem(maps, np.ones((2, 3), bool), 0.3, K=6, T=25, dtype=dtype)
@@ -148,8 +148,8 @@ def test_optimised_plans_equal_reference_path(monkeypatch, dtype, atol):
     calls = []
     monkeypatch.setattr(objective, "pooled_ergodic_metric", _reference_metric(calls))
     monkeypatch.setattr(objective, "boundary_penalty", _reference_boundary)
-    monkeypatch.setattr(solver, "channels_first_parameter", _standard_layout)
-    monkeypatch.setattr(solver, "relaxed_decisions", _reference_decisions)
+    monkeypatch.setattr(optimise, "channels_first_parameter", _standard_layout)
+    monkeypatch.setattr(optimise, "relaxed_decisions", _reference_decisions)
     monkeypatch.setattr(dynamics, "bounded_controls", _reference_bounded_controls)
     ref = methods.solve(problem, "mosse_equal", settings)
     assert len(calls) >= settings.iterations  # the reference path really ran
@@ -164,7 +164,7 @@ def test_optimised_plans_equal_reference_path(monkeypatch, dtype, atol):
 def test_pooled_ergodic_metric_equals_coefficients_then_metric_float64():
     """The fused metric (normalisation and Phi folded into the backward) against the two-step
     autograd path, with an empty channel (c = 0) and a padded agent (zero weights)."""
-    from ergosense.metric import pooled_ergodic_metric
+    from ergosense.core.metric import pooled_ergodic_metric
 
     g = torch.Generator().manual_seed(5)
     S, M, T, C, K = 3, 2, 9, 4, 5
@@ -197,7 +197,7 @@ def test_pooled_ergodic_metric_equals_coefficients_then_metric_float64():
 def test_pooled_ergodic_metric_promotes_dtypes_and_differentiates_the_targets():
     """float32 positions with float64 targets give a float64 metric (as autograd's promotion
     would) and a working backward; the targets get ``dPhi/dxi`` like the two-step path."""
-    from ergosense.metric import pooled_ergodic_metric
+    from ergosense.core.metric import pooled_ergodic_metric
 
     g = torch.Generator().manual_seed(6)
     fb = basis.FourierBasis(4)
@@ -218,15 +218,15 @@ def test_pooled_ergodic_metric_promotes_dtypes_and_differentiates_the_targets():
 
 def test_cached_tables_are_normal_tensors_and_weights_hands_out_copies():
     """Tables first built under inference mode still work with autograd later, and editing the
-    tensor that ``FourierBasis.weights`` returns changes nothing else."""
+    tensor that ``FourierBasis.metric_weights`` returns changes nothing else."""
     fb = basis.FourierBasis(7, basis.Domain(1.7, 0.9))  # a size no other test uses
     with torch.inference_mode():
-        fb.weights()
+        fb.metric_weights()
         basis.axis_tables(7, (1.7, 0.9), torch.float64, "cpu")
     pos = torch.rand(1, 1, 5, 2, dtype=torch.float64).requires_grad_()
     w = torch.ones(1, 1, 5, 1, dtype=torch.float64)
     c = fb.trajectory_coefficients(pos, w)
-    ergodic_metric(c, torch.zeros_like(c), fb.weights()).sum().backward()  # no error
+    ergodic_metric(c, torch.zeros_like(c), fb.metric_weights()).sum().backward()  # no error
     assert pos.grad is not None
-    fb.weights().mul_(0.0)
-    assert float(fb.weights().sum()) > 0
+    fb.metric_weights().mul_(0.0)
+    assert float(fb.metric_weights().sum()) > 0

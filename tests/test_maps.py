@@ -333,7 +333,7 @@ def test_resample_conserves_mean_and_is_nonnegative():
 
 @pytest.mark.parametrize(("src", "dst"), [((202, 172), (64, 64)), ((13, 40), (64, 7))])
 def test_resample_equals_banded_matrix_product(src, dst):
-    from ergosense.maps.terrain import _resample_matrix
+    from ergosense.maps.dem import _resample_matrix
 
     a = np.random.default_rng(1).random((2, *src))
     m1, m2 = _resample_matrix(src[0], dst[0]), _resample_matrix(src[1], dst[1])

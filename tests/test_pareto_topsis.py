@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ergosense.pareto import dirichlet_weights, pareto_mask, simplex_lattice
-from ergosense.topsis import select_weights, topsis_closeness, topsis_select
+from ergosense.combine.pareto import dirichlet_weights, pareto_mask, simplex_lattice
+from ergosense.combine.topsis import select_weights, topsis_closeness, topsis_select
 
 # ---------------------------------------------------------------------------------------------
 # Independent pure-Python references (plain loops, no NumPy vectorisation)

@@ -12,9 +12,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ergosense import SolverSettings, make_problem, random_starts, sample_count, solve
-from ergosense.basis import Domain, FourierBasis
-from ergosense.methods import density_at, heuristic_samples, uniform_samples
-from ergosense.sensing import initial_logits, option_mask, project, quotas, relaxed_decisions
+from ergosense.core.basis import Domain, FourierBasis
+from ergosense.core.sensing import initial_logits, option_mask, relaxed_decisions
+from ergosense.sampling.baselines import density_at, heuristic_samples, uniform_samples
+from ergosense.sampling.projection import project
+from ergosense.sampling.quotas import quotas
 
 RNG = np.random.default_rng(12345)
 MAPS3 = RNG.uniform(0.1, 1.0, size=(3, 8, 6))
@@ -628,9 +630,9 @@ def test_starts_inside_non_square_domain_accepted():
 
 def test_solve_rejects_unknown_method_and_dynamics():
     p = make_problem(MAPS3, TEAM, 0.5, K=3, T=5)
-    with pytest.raises(ValueError, match=r"unknown method 'random'; expected one of"):
-        solve(p, "random", SolverSettings(iterations=1))
-    with pytest.raises(ValueError, match=r"unknown dynamics 'unicycle'; expected one of"):
-        solve(p, "uniform", SolverSettings(iterations=1, dynamics="unicycle"))
-    with pytest.raises(ValueError, match=r"unknown dynamics"):
-        solve(p, "mosse_free", SolverSettings(iterations=1, dynamics="unicycle"))
+    with pytest.raises(ValueError, match=r"unknown method 'mosse_nope'; expected one of"):
+        solve(p, "mosse_nope", SolverSettings(iterations=1))
+    with pytest.raises(ValueError, match=r"unknown dynamics 'car'; expected one of"):
+        make_problem(MAPS3, TEAM, 0.5, K=3, T=5, dynamics="car")
+    with pytest.raises(TypeError, match="dynamics"):  # a problem's part, not a solver setting
+        SolverSettings(iterations=1, dynamics="unicycle")

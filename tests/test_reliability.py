@@ -9,25 +9,22 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
-from omegaconf import OmegaConf
 
 import ergosense
 from ergosense import SolverSettings, evaluate, make_problem, method_names, solve
-from ergosense.basis import FourierBasis
-from ergosense.experiment import runner, schema
-from ergosense.methods import solve_by_team_size
-from ergosense.solver import _run
+from ergosense.core.basis import FourierBasis
+from ergosense.core.solver import Solver
+from ergosense.experiment import runner
 
 METHODS = method_names()
-CONF = Path(__file__).resolve().parents[1] / "conf"
+from _config import resolved  # noqa: E402
+
 PROPERTY = settings(max_examples=40, deadline=None, derandomize=True, database=None,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 CHEAP = settings(max_examples=40, deadline=None, derandomize=True, database=None)
@@ -142,7 +139,7 @@ def test_every_method_gives_a_valid_plan_on_random_problems(problem, method, ite
     event(f"one_sensor_at_a_time={problem.one_sensor_at_a_time}")
     plan = solve(problem, method, SolverSettings(iterations=iterations))
     assert_valid_plan(problem, plan, excursion_tol=0.05)
-    terms = plan.record.terms
+    terms = plan.per_setup()
     assert np.isfinite(terms["loss"]).all()
     assert not terms["diverged"].any() and (terms["diverged_at"] == -1).all()
 
@@ -154,7 +151,7 @@ def test_each_method_gives_a_valid_plan_on_random_problems(method, problem, iter
     """The property above for every method explicitly (the drawn method above is biased)."""
     plan = solve(problem, method, SolverSettings(iterations=iterations))
     assert_valid_plan(problem, plan, excursion_tol=0.05)
-    assert not plan.record.terms["diverged"].any()
+    assert not plan.per_setup()["diverged"].any()
 
 
 @CHEAP
@@ -230,7 +227,7 @@ def test_extreme_maps_give_finite_plans(kind):
     for method in METHODS:
         plan = solve(problem, method, SolverSettings(iterations=10))
         assert_valid_plan(problem, plan, excursion_tol=0.05)
-        assert np.isfinite(plan.record.terms["loss"]).all(), method
+        assert np.isfinite(plan.per_setup()["loss"]).all(), method
 
 
 @pytest.mark.parametrize("u_max", [1e-6, 1e2])
@@ -245,7 +242,7 @@ def test_extreme_learning_rates_and_speeds_give_finite_plans(lr, u_max):
     for method in ["uniform", "heuristic", "mosse_free_polish", "mosse_weights"]:
         plan = solve(problem, method, sets)
         assert_valid_plan(problem, plan, excursion_tol=None)
-        terms = plan.record.terms
+        terms = plan.per_setup()
         assert (np.isfinite(terms["loss"]) | terms["diverged"]).all(), method
 
 
@@ -256,16 +253,16 @@ TARGET = torch.tensor([[0.3, 0.1], [-0.2, 0.4], [0.9, -0.7]], dtype=torch.float6
 
 
 def toy_run(rows, iterations, nan_from=None, nan_below=None):
-    """Adam through ``_run`` on ``loss_s = |p_s - target_s|^2`` for setups ``rows``.
+    """Adam through :class:`Solver` on ``loss_s = |p_s - target_s|^2`` for setups ``rows``.
 
     ``nan_from=k``: the second row's loss is NaN from iteration ``k`` on (its gradient stays
     finite). ``nan_below=c``: the second row's loss is NaN wherever ``p[1, 0] < c``.
     """
-    p = START[rows].clone().requires_grad_()
     target = TARGET[rows]
     calls = [0]
 
-    def loss_fn():
+    def loss_fn(params, iteration):
+        p = params["p"]
         loss = ((p - target) ** 2).sum(-1)
         off = torch.zeros_like(loss)
         if nan_from is not None and calls[0] >= nan_from:
@@ -275,9 +272,9 @@ def toy_run(rows, iterations, nan_from=None, nan_below=None):
         calls[0] += 1
         return loss + off, {"square": loss.detach()}
 
-    record = _run([p], [{"params": [p], "lr": 0.1}], loss_fn, SolverSettings(iterations=iterations),
-                  False, "toy")
-    return p.detach(), record
+    record = Solver(loss_fn, SolverSettings(iterations=iterations)).solve(
+        {"p": START[rows].clone()}, {"p": 0.1})
+    return record.params["p"], record
 
 
 def test_diverged_setup_is_flagged_frozen_and_isolated():
@@ -286,9 +283,9 @@ def test_diverged_setup_is_flagged_frozen_and_isolated():
     alone, alone_record = toy_run([0, 2], iters)
     # the other setups end bitwise as without the diverging one
     assert torch.equal(params[[0, 2]], alone[[0, 1]])
-    np.testing.assert_array_equal(record.terms["loss"][[0, 2]], alone_record.terms["loss"])
-    np.testing.assert_array_equal(record.terms["diverged"], [False, True, False])
-    np.testing.assert_array_equal(record.terms["diverged_at"], [-1, k, -1])
+    np.testing.assert_array_equal(record.loss[[0, 2]], alone_record.loss)
+    np.testing.assert_array_equal(record.diverged, [False, True, False])
+    np.testing.assert_array_equal(record.diverged_at, [-1, k, -1])
     # the diverging setup is held at its last iterate with a finite loss: p_{k-1}, the iterate
     # after k - 1 Adam steps of its own clean path
     assert torch.isfinite(params).all()
@@ -299,23 +296,20 @@ def test_diverged_setup_is_held_at_its_last_finite_iterate():
     # setup 1 walks from 0.5 towards -0.2; its loss is NaN once p[1, 0] < 0.05, which first
     # happens at iterate 5 (p_4[1, 0] ~ 0.107, p_5[1, 0] ~ 0.015)
     params, record = toy_run([0, 1, 2], 12, nan_below=0.05)
-    assert record.terms["diverged_at"][1] == 5
+    assert record.diverged_at[1] == 5
     last_finite = toy_run([0, 1, 2], 4)[0][1]
     assert torch.equal(params[1], last_finite)
-    assert np.isfinite(record.terms["loss"]).all()
+    assert np.isfinite(record.loss).all()
 
 
 def compose_cell(overrides):
-    schema.register()
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=list(overrides))
-    return OmegaConf.to_container(cfg, resolve=True)
+    return resolved(overrides)
 
 
 def test_run_cell_reports_a_setup_the_solver_flagged_as_diverged(monkeypatch):
     """Element 0's loss is NaN wherever its trajectory differs from its first iterate, so the
     guard freezes it at iteration 1 on its initial (finite) iterate."""
-    import ergosense.solver as solver_module
+    import ergosense.core.optimise as solver_module
 
     original = solver_module.mosse_objective
     first = {}
@@ -373,8 +367,8 @@ def test_rerun_gives_bitwise_identical_plans(method):
     assert (a.relaxed is None) == (b.relaxed is None)
     if a.relaxed is not None:
         assert torch.equal(a.relaxed, b.relaxed)
-    for key, value in a.record.terms.items():
-        np.testing.assert_array_equal(value, b.record.terms[key], err_msg=key)
+    for key, value in a.per_setup().items():
+        np.testing.assert_array_equal(value, b.per_setup()[key], err_msg=key)
 
 
 def assert_same_on_real_agents(problem, full, other, s_full, s_other, atol):
@@ -397,7 +391,7 @@ def test_setup_result_does_not_depend_on_its_batch(dtype, exclusive, method):
     agree within 1e-5 in float32 and 1e-10 in float64 (reduction order over padded points may
     differ in the last bits); binary samples are identical."""
     problem = mixed_batch(dtype, exclusive)
-    full = solve(problem, method, FAST, grouped=False)  # the padded batch itself
+    full = solve(problem, method, replace(FAST, grouped=False))  # the padded batch itself
     for s in range(problem.n_setups):
         sub = problem.select([s])
         one = solve(sub, method, FAST)
@@ -416,19 +410,19 @@ def test_setup_result_does_not_depend_on_its_batch(dtype, exclusive, method):
 
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("chunk_points", [0, 25], ids=["one-batch-per-size", "chunked"])
-def test_solve_by_team_size_equals_solve(method, chunk_points):
+def test_grouped_solve_equals_padded_solve(method, chunk_points):
     """Same numbers on real agents (float32 tolerance 1e-5), identical samples, same losses,
     whether each team size is one batch or cut into chunks of at most 25 agent-steps (here one
     setup per chunk)."""
     problem = mixed_batch(torch.float32, True, sizes=(3, 1, 3, 2))
     sets = replace(FAST, chunk_points=chunk_points)
-    full = solve(problem, method, sets, grouped=False)
-    grouped = solve_by_team_size(problem, method, sets)
+    full = solve(problem, method, replace(sets, grouped=False))
+    grouped = solve(problem, method, sets)
     for s in range(problem.n_setups):
         assert_same_on_real_agents(problem, full, grouped, s, s, TOL[torch.float32])
-    np.testing.assert_allclose(grouped.record.terms["loss"], full.record.terms["loss"],
+    np.testing.assert_allclose(grouped.per_setup()["loss"], full.per_setup()["loss"],
                                rtol=1e-5)
-    np.testing.assert_array_equal(grouped.record.terms["diverged"], full.record.terms["diverged"])
+    np.testing.assert_array_equal(grouped.per_setup()["diverged"], full.per_setup()["diverged"])
 
 
 # --------------------------------------------------------------------------- sweep cell

@@ -2,21 +2,19 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
 
 from ergosense import SolverSettings, evaluate, make_problem, score_trajectory, solve
-from ergosense.basis import metric_weights
-from ergosense.dynamics import DoubleIntegrator, SingleIntegrator, bounded_controls, excursion
+from ergosense.core.basis import metric_weights
+from ergosense.core.boundary import excursion
+from ergosense.core.dynamics import DoubleIntegrator, SingleIntegrator, bounded_controls
+from ergosense.core.optimise import initial_controls, optimise_mosse, optimise_plain
+from ergosense.core.sensing import initial_logits
 from ergosense.methods import plain_trajectory
-from ergosense.sensing import initial_logits
-from ergosense.solver import (
-    get_dynamics,
-    initial_controls,
-    optimise_mosse,
-    optimise_plain,
-)
 
 RNG = np.random.default_rng(2024)
 MAPS3 = RNG.uniform(0.1, 1.0, size=(3, 10, 8))
@@ -80,7 +78,7 @@ def test_initial_controls_not_exactly_zero():
     assert torch.all(torch.linalg.vector_norm(u, dim=-1) > 0)
     assert 0.35 < float(v.std()) < 0.65
     # the initial rollout moves: no agent is parked at its start
-    x = get_dynamics("single_integrator").rollout(p.starts, v, p.dt, p.u_max)
+    x = p.dynamics.rollout(p.start_states, v, p.dt)
     assert torch.all((x[:, :, 1:] - x[:, :, :1]).abs().sum(dim=(-1, -2)) > 0)
 
 
@@ -123,11 +121,11 @@ def test_solved_steps_are_bounded(method):
 
 
 def test_single_integrator_rollout():
-    dyn = SingleIntegrator()
+    dyn = SingleIntegrator(u_max=0.5)
     start = torch.tensor([[[0.2, 0.3]]], dtype=torch.float64)
     v = torch.randn(1, 1, 9, 2, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
-    x = dyn.rollout(start, 10 * v, 0.1, 0.5)
-    u = dyn.controls(10 * v, 0.5)
+    x = dyn.rollout(start, 10 * v, 0.1)
+    u = dyn.controls(10 * v)
     ref = [start[0, 0]]
     for t in range(9):
         ref.append(ref[-1] + u[0, 0, t] * 0.1)
@@ -135,12 +133,15 @@ def test_single_integrator_rollout():
 
 
 def test_double_integrator_rollout_bounded_and_consistent():
-    dyn = DoubleIntegrator()
     dt, u_max = 0.1, 0.5
+    dyn = DoubleIntegrator(u_max=u_max)
     start = torch.tensor([[[0.5, 0.5], [0.1, 0.9]]], dtype=torch.float64)
     v = 1e3 * torch.randn(1, 2, 14, 2, generator=torch.Generator().manual_seed(1),
                           dtype=torch.float64)
-    x = dyn.rollout(start, v, dt, u_max)
+    states = dyn.rollout(dyn.initial_states(start, [0]), v, dt)
+    assert states.shape == (1, 2, 15, 4)
+    x = states[..., :2]
+    torch.testing.assert_close(states[:, :, 1:, 2:], x.diff(dim=2) / dt, atol=1e-12, rtol=0)
     assert x.shape == (1, 2, 15, 2)
     assert torch.equal(x[:, :, 0], start)
     vel = x.diff(dim=2) / dt  # xdot_{t+1}, t = 0 .. T-2
@@ -159,8 +160,9 @@ def test_double_integrator_rollout_bounded_and_consistent():
 
 
 def test_double_integrator_solve_runs():
-    p = make_problem(MAPS3, np.ones((2, 3), bool), 0.3, K=4, T=15, dtype=torch.float64)
-    plan = solve(p, "mosse_free", SolverSettings(iterations=20, dynamics="double_integrator"))
+    p = make_problem(MAPS3, np.ones((2, 3), bool), 0.3, K=4, T=15, dtype=torch.float64,
+                     dynamics="double_integrator")
+    plan = solve(p, "mosse_free", SolverSettings(iterations=20))
     vel = plan.positions.diff(dim=2) / p.dt
     assert float(torch.linalg.vector_norm(vel.diff(dim=2), dim=-1).max()) <= p.u_max * p.dt * (
         1 + 1e-9
@@ -178,7 +180,7 @@ def test_excursion():
 def test_boundary_penalty_value_and_gradient():
     """Against the definition (squared excursion per coordinate, mean over real agent-steps) and
     autograd of that definition; padded agents count for nothing."""
-    from ergosense.dynamics import boundary_penalty
+    from ergosense.core.boundary import boundary_penalty
 
     g = torch.Generator().manual_seed(2)
     pos = (3.0 * torch.rand(2, 3, 7, 2, generator=g, dtype=torch.float64) - 1.0)
@@ -234,7 +236,7 @@ def test_batched_equals_loop_same_team_size(method):
 @pytest.mark.parametrize("method", METHODS)
 def test_batched_equals_loop_mixed_team_sizes(method):
     p = mixed_problem()
-    full = solve(p, method, FAST, grouped=False)  # the padded batch itself
+    full = solve(p, method, replace(FAST, grouped=False))  # the padded batch itself
     for s in range(3):
         assert_same_plan(full, solve(p.select([s]), method, FAST), s)
 
@@ -249,7 +251,8 @@ def test_padding_changes_nothing(method):
     alone = make_problem(MAPS3, [two], 0.4, K=4, T=20, dtype=torch.float64, seeds=[9],
                          starts=[starts2])
     assert batch.max_agents == 4 and alone.max_agents == 2
-    assert_same_plan(solve(batch, method, FAST, grouped=False), solve(alone, method, FAST), 0)
+    assert_same_plan(solve(batch, method, replace(FAST, grouped=False)),
+                     solve(alone, method, FAST), 0)
 
 
 def test_initial_controls_independent_of_padding():
@@ -281,10 +284,10 @@ def test_plain_padding_given_same_init():
     v_batch = initial_controls(batch, FAST).clone()
     v_batch[0, :2] = v_alone[0]
     v_batch[0, 2:] = 5.0  # padded agents: wild controls
-    xb, _, rb = optimise_plain(batch, FAST, init=v_batch, grouped=False)
-    xa, _, ra = optimise_plain(alone, FAST, init=v_alone)
-    torch.testing.assert_close(xb[0, :2], xa[0], atol=1e-10, rtol=0)
-    assert rb.terms["loss"][0] == pytest.approx(ra.terms["loss"][0], rel=1e-10)
+    b = optimise_plain(batch, replace(FAST, grouped=False), init=v_batch)
+    a = optimise_plain(alone, FAST, init=v_alone)
+    torch.testing.assert_close(b.positions[0, :2], a.positions[0], atol=1e-10, rtol=0)
+    assert b.record.loss[0] == pytest.approx(a.record.loss[0], rel=1e-10)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -380,22 +383,23 @@ def test_optimiser_reduces_plain_loss():
     traj = plain_trajectory(p, SolverSettings(iterations=100, log_every=1))
     hist = traj.record.history
     assert hist.shape == (100, 2)
-    final = traj.record.terms["loss"]
+    final = traj.record.loss
     assert np.all(final < 0.7 * hist[0])
     assert np.all(final <= hist.min(0) + 1e-6)
     assert traj.record.iterations == 100
-    assert set(traj.record.terms) >= {"loss", "combined", "boundary", "control"}
+    assert set(traj.record.per_setup()) >= {"loss", "combined", "boundary", "control"}
 
 
 def test_mosse_relaxed_count_close_to_budget_and_loss_drops():
     p = make_problem(MAPS3, [np.ones((2, 3), bool), np.array([[1, 0, 1], [0, 1, 0]], bool)],
                      [0.25, 0.5], K=4, T=30, dtype=torch.float64)
-    x, lam, v, rec = optimise_mosse(p, SolverSettings(iterations=300, log_every=10))
+    joint = optimise_mosse(p, SolverSettings(iterations=300, log_every=10))
+    lam, rec = joint.decisions, joint.record
     n = p.n_samples.numpy()
     relaxed = rec.terms["relaxed_samples"]
     assert np.all(np.abs(relaxed - n) < 0.2 * n), (relaxed, n)
     np.testing.assert_allclose(lam.sum(dim=(1, 2, 3)).numpy(), relaxed, rtol=1e-10)
-    assert np.all(rec.terms["loss"] < rec.history[0])
+    assert np.all(rec.loss < rec.history[0])
     assert torch.all(lam[1, 0, :, 1] == 0) and torch.all(lam[1, 1, :, [0, 2]] == 0)
 
 
@@ -403,9 +407,7 @@ def test_max_excursion_small_after_optimisation():
     starts = [np.array([[0.01, 0.01], [0.99, 0.5]]), np.array([[0.5, 0.99]])]
     p = make_problem(MAPS3, [np.ones((2, 3), bool), np.ones((1, 3), bool)], 0.3, K=4, T=30,
                      dtype=torch.float64, starts=starts)
-    x0 = get_dynamics("single_integrator").rollout(
-        p.starts, initial_controls(p, SolverSettings()), p.dt, p.u_max
-    )
+    x0 = p.dynamics.rollout(p.start_states, initial_controls(p, SolverSettings()), p.dt)
     assert float((excursion(x0, (1.0, 1.0)) * p.agent_mask[..., None]).max()) > 0.02
     for method in ("uniform", "mosse_free"):
         plan = solve(p, method, SolverSettings(iterations=150))
@@ -421,6 +423,6 @@ def test_polish_keeps_samples_and_moves_trajectory():
     pol = solve(p, "mosse_equal_polish", FAST, polish_iterations=10)
     assert torch.equal(base.samples, pol.samples)
     assert not torch.equal(base.positions, pol.positions)
-    assert "polish_loss" in pol.record.terms
+    assert "polish_loss" in pol.per_setup()
     steps = torch.linalg.vector_norm(pol.positions.diff(dim=2), dim=-1)
     assert float(steps.max()) <= p.u_max * p.dt * (1 + 1e-12)

@@ -1,1 +1,2 @@
-"""Experiment layer: setups, cells, jobs and their files (the Hydra app: ``ergosense.app``)."""
+"""Experiment layer: setups, cells, jobs and their files (the Hydra app is
+:mod:`ergosense.cli.app`)."""

@@ -25,14 +25,11 @@ import pandas as pd
 import torch
 
 from .. import __version__
+from .config import job_hash
 from .io import write_json, write_npz, write_table
-from .runner import config_hash, run_cell
+from .runner import run_cell
 
 log = logging.getLogger("ergosense")
-
-RESULT_KEYS = ("method", "dataset", "scenario", "problem", "solver", "combine", "prior", "budget",
-               "setups", "seed", "iterations", "dtype", "device")
-
 
 def code_version() -> str:
     """Package version plus the git commit of the source tree, when there is one."""
@@ -50,10 +47,6 @@ def code_version() -> str:
         return __version__
 
 
-def job_hash(cfg: dict) -> str:
-    return config_hash({k: cfg[k] for k in RESULT_KEYS})
-
-
 def finished(output_dir: Path, digest: str) -> bool:
     """True if ``output_dir`` holds the results of a config with hash ``digest``."""
     pq = output_dir / "results.parquet"
@@ -66,8 +59,13 @@ def finished(output_dir: Path, digest: str) -> bool:
     return len(rows) > 0 and bool((rows["config_hash"] == digest).all())
 
 
-def run_job(cfg: dict, output_dir: Path, *, cache_dir: Path | None = None) -> str:
-    """Run the cell of ``cfg`` into ``output_dir``; returns ``"done"`` or ``"skipped"``."""
+def run_job(cfg: dict, output_dir: Path, *, cache_dir: Path | None = None, callbacks=(),
+            overrides=None) -> str:
+    """Run the cell of ``cfg`` into ``output_dir``; returns ``"done"`` or ``"skipped"``.
+
+    ``callbacks``: solver callbacks (the app's progress bar); ``overrides``: the command-line
+    overrides that made ``cfg``, recorded in ``job.json``.
+    """
     output_dir = Path(output_dir)
     digest = job_hash(cfg)
     cell = f"{cfg['dataset']['name']}/{cfg['scenario']['name']}/{cfg['method']['name']}"
@@ -83,13 +81,13 @@ def run_job(cfg: dict, output_dir: Path, *, cache_dir: Path | None = None) -> st
         (output_dir / stale).unlink(missing_ok=True)
     provenance = {"config_hash": digest, "code_version": code_version(),
                   "torch_version": torch.__version__, "host": platform.node()}
-    result = run_cell(cfg, cache_dir=cache_dir, progress=bool(cfg["progress"]),
-                      provenance=provenance)
+    result = run_cell(cfg, cache_dir=cache_dir, callbacks=callbacks, provenance=provenance)
     if cfg["save_plans"]:
         write_npz(output_dir / "plan.npz", result.plan)
         if result.moes:
             write_npz(output_dir / "moes.npz", result.moes)
-    write_json(output_dir / "job.json", {"config": cfg, **provenance})
+    write_json(output_dir / "job.json",
+               {"config": cfg, "overrides": list(overrides or []), **provenance})
     write_table(result.rows, output_dir / "results")
     wall = float(result.rows["wall_time_s"].iloc[0])
     log.info("cell %s: %d rows in %.1f s -> %s", cell, len(result.rows), wall, output_dir)

@@ -1,37 +1,122 @@
-"""Typed config schema (Hydra ConfigStore): a wrong key or a wrong type fails at composition.
+"""The typed config schema (Hydra ConfigStore), derived from the library's own definitions.
 
-Every option of a config group shares its group's schema, and every key of the group is declared
-in the schema, so any key can be overridden across a sweep of that group.
+A default is written once: the groups ``solver``, ``objective``, ``combine`` are built field by
+field from :class:`~ergosense.core.solver.SolverSettings`,
+:class:`~ergosense.core.objective.ObjectiveSettings` and
+:class:`~ergosense.combine.CombineSettings`; ``problem`` from the keyword defaults of
+:func:`~ergosense.make_problem`; the dataset keys from the map builders' keyword defaults.
+Only what exists nowhere in the library (the experiment's own keys: setups, budgets, scenarios,
+the prior) is defined here. A wrong key or a wrong type fails at composition.
+
+The ``method`` group has one entry per registered method (:func:`register_methods`), generated
+from :mod:`ergosense.methods` (built-ins and plugins alike).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
 from dataclasses import dataclass, field
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
+from omegaconf import OmegaConf
+
+from ..combine import CombineSettings
+from ..core.objective import ObjectiveSettings
+from ..core.problem import make_problem
+from ..core.solver import SolverSettings
+from ..maps import synthetic_maps, terrain_maps
+from ..methods import method_names
+from .naming import job_dir_name
+
+DEFAULT_METHOD = "mosse_systematic_polish"
+_SIMPLE = {"int": int, "float": float, "bool": bool, "str": str}
+
+
+def _config_type(annotation, default):
+    """The OmegaConf type of a library field: its simple annotation, else from its default."""
+    name = annotation if isinstance(annotation, str) else getattr(annotation, "__name__", "")
+    if name in _SIMPLE:
+        return _SIMPLE[name]
+    if isinstance(default, bool | int | float | str):
+        return type(default)
+    if isinstance(default, list | tuple) and default:
+        return list[type(default[0])]
+    return Any
+
+
+def _field(annotation, default):
+    """A dataclass field of the config type with ``default`` (lists copied per instance)."""
+    typ = _config_type(annotation, default)
+    if isinstance(default, list | tuple):
+        value = list(default)
+        return typ, field(default_factory=lambda: list(value))
+    return typ, field(default=default)
+
+
+def from_dataclass(name: str, cls, exclude=()) -> type:
+    """A config dataclass with ``cls``'s fields and defaults, minus ``exclude``."""
+    fields = []
+    for f in dataclasses.fields(cls):
+        if f.name in exclude:
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        fields.append((f.name, *_field(f.type, default)))
+    return dataclasses.make_dataclass(name, fields)
+
+
+def from_signature(name: str, func, keys, rename=None) -> type:
+    """A config dataclass with the keyword defaults ``keys`` of ``func`` (``rename``: config
+    name -> parameter name)."""
+    params = inspect.signature(func).parameters
+    rename = rename or {}
+    fields = []
+    for key in keys:
+        p = params[rename.get(key, key)]
+        fields.append((key, *_field(p.annotation, p.default)))
+    return dataclasses.make_dataclass(name, fields)
+
+
+def default_of(func, name: str):
+    """The keyword default of parameter ``name`` of ``func``."""
+    value = inspect.signature(func).parameters[name].default
+    return list(value) if isinstance(value, tuple) else value
+
+
+SolverConfig = from_dataclass("SolverConfig", SolverSettings,
+                              exclude=("iterations", "seed", "objective"))
+ObjectiveConfig = from_dataclass("ObjectiveConfig", ObjectiveSettings)
+CombineConfig = from_dataclass("CombineConfig", CombineSettings)
+ProblemConfig = from_signature(
+    "ProblemConfig", make_problem,
+    ("K", "T", "dt", "u_max", "omega_max", "dynamics", "domain", "one_sensor_at_a_time"))
 
 
 @dataclass
 class MethodConfig:
-    name: str = "mosse_equal_polish"
-    polish_iterations: Any = None  # int, or None for the solver's iteration count
+    name: str = DEFAULT_METHOD
+    polish_iterations: Any = None  # int, or None for iterations // 3
 
 
 @dataclass
 class DatasetConfig:
+    """Every dataset's keys (each option sets ``name``; any key can be swept across options)."""
+
     name: str = "synthetic"
-    grid: int = 64
-    n_maps: int = 3
+    grid: int = default_of(synthetic_maps, "grid")
+    n_maps: int = default_of(synthetic_maps, "n_maps")
     # synthetic
-    n_peaks: list[int] = field(default_factory=lambda: [1, 3])
-    width: list[float] = field(default_factory=lambda: [0.05, 0.15])
-    margin: float = 0.1
-    # terrain
-    window: float = 0.5
-    sun_azimuth: list[float] = field(default_factory=lambda: [90.0, 270.0])
-    sun_elevation: list[float] = field(default_factory=lambda: [15.0, 45.0])
-    n_entropy_samples: int = 15
+    n_peaks: list[int] = field(default_factory=lambda: default_of(synthetic_maps, "n_peaks"))
+    width: list[float] = field(default_factory=lambda: default_of(synthetic_maps, "width"))
+    margin: float = default_of(synthetic_maps, "margin")
+    # terrain (and files with an elevation model)
+    window: float = default_of(terrain_maps, "window")
+    sun_azimuth: list[float] = field(
+        default_factory=lambda: default_of(terrain_maps, "sun_azimuth"))
+    sun_elevation: list[float] = field(
+        default_factory=lambda: default_of(terrain_maps, "sun_elevation"))
+    n_entropy_samples: int = default_of(terrain_maps, "n_entropy_samples")
     # files
     paths: list[str] = field(default_factory=list)
     elevation_path: Any = None
@@ -48,46 +133,11 @@ class ScenarioConfig:
 
 
 @dataclass
-class ProblemConfig:
-    K: int = 10
-    T: int = 100
-    dt: float = 0.1
-    u_max: float = 0.5
-    domain: list[float] = field(default_factory=lambda: [1.0, 1.0])
-    one_sensor_at_a_time: bool = True
-
-
-@dataclass
 class PriorConfig:
-    noise: float = 0.0
-    length: float = 4.0
+    """An inaccurate prior: plan on perturbed maps (:func:`ergosense.maps.perturb_maps`)."""
 
-
-@dataclass
-class SolverConfig:
-    lr: float = 0.05
-    lr_sensing: float = 0.1
-    init_scale: float = 0.5
-    logit_noise: float = 0.1
-    temperature: float = 1.0
-    beta: float = 1e-3
-    budget_weight: float = 10.0
-    boundary_weight: float = 1e3
-    control_weight: float = 0.0
-    dynamics: str = "single_integrator"
-    log_every: int = 0
-    bucket_by_team_size: bool = True
-    chunk_points: int = 50000
-
-
-@dataclass
-class CombineConfig:
-    strategy: str = "topsis"
-    candidates: str = "lattice"
-    step: float = 0.25
-    count: int = 15
-    weights: Any = None
-    criteria_weights: Any = None
+    noise: float = 0.0     # std of the smooth log-multiplier (0: exact prior)
+    length: float = 4.0    # smoothing length of the perturbation, in grid cells
 
 
 @dataclass
@@ -97,6 +147,7 @@ class Config:
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     problem: ProblemConfig = field(default_factory=ProblemConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)
+    objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
     combine: CombineConfig = field(default_factory=CombineConfig)
     prior: PriorConfig = field(default_factory=PriorConfig)
     name: str = "default"
@@ -104,8 +155,8 @@ class Config:
     setups: int = 25
     team_sizes: list[int] = field(default_factory=lambda: [3, 4, 5, 6, 7, 8, 9, 10])
     per_size: bool = False
-    seed: int = 0
-    iterations: int = 300
+    seed: int = SolverSettings.seed
+    iterations: int = SolverSettings.iterations
     device: str = "cpu"
     dtype: str = "float32"
     threads: int = 1
@@ -114,6 +165,18 @@ class Config:
     cache_dir: Any = None
 
 
+def register_methods(cs: ConfigStore | None = None) -> None:
+    """One ``method/<name>`` config per registered method."""
+    cs = cs or ConfigStore.instance()
+    for name in method_names():
+        cs.store(group="method", name=name, node=MethodConfig(name=name))
+
+
 def register() -> None:
+    """Store the schema and the method group (call after plugins are imported), and the
+    ``ergosense_job_dir`` resolver of the sweep folder names (:mod:`.naming`)."""
     cs = ConfigStore.instance()
     cs.store(name="schema", node=Config)
+    register_methods(cs)
+    OmegaConf.register_new_resolver("ergosense_job_dir", lambda o: job_dir_name(list(o)),
+                                    replace=True)

@@ -2,8 +2,8 @@
 
 Setup ``s`` of a cell is fully determined by the config's ``seed`` and ``s``: its maps come from the
 dataset with setup id ``s``, its team from ``default_rng([seed, s, 2])`` and its starts from
-``default_rng([seed, s, 1])`` (via :func:`ergosense.problem.random_starts`). Every method and budget
-therefore sees the same setups.
+``default_rng([seed, s, 1])`` (via :func:`ergosense.core.problem.random_starts`). Every method and
+budget therefore sees the same setups.
 
 Scenarios (paper Sec. III-B):
 
@@ -25,10 +25,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..basis import Domain
+from ..core.basis import Domain
+from ..core.problem import random_starts
+from ..core.validation import check_choice, check_positive_int
 from ..maps import TERRAIN_OBJECTIVES, load_elevation, load_maps, synthetic_maps, terrain_maps
-from ..problem import random_starts
-from ..validation import check_choice, check_positive_int
 
 SCENARIOS = ("single", "homogeneous", "heterogeneous")
 DATASETS = ("synthetic", "terrain", "files")

@@ -5,9 +5,25 @@ the cell centre ``((i + 0.5) L1 / G1, (j + 0.5) L2 / G2)``; a set of maps is ``(
 batch ``(S, N, G1, G2)``.
 """
 
+from ergosense.maps.dem import (
+    DEM,
+    METRES_PER_DEGREE,
+    TERRAIN_OBJECTIVES,
+    dem_window,
+    load_dem,
+    resample,
+)
+from ergosense.maps.entropy import (
+    entropy_map,
+    gp_posterior_variance,
+    predictive_entropy,
+    threshold_entropy,
+)
 from ergosense.maps.figure import plot_maps
 from ergosense.maps.files import load_elevation, load_maps
 from ergosense.maps.perturb import perturb_maps
+from ergosense.maps.shade import cast_shadow, shade_map
+from ergosense.maps.slope import slope_angle, slope_map, terrain_gradient
 from ergosense.maps.synthetic import (
     SyntheticInfo,
     cell_centres,
@@ -15,25 +31,7 @@ from ergosense.maps.synthetic import (
     setup_rng,
     synthetic_maps,
 )
-from ergosense.maps.terrain import (
-    DEM,
-    METRES_PER_DEGREE,
-    TERRAIN_OBJECTIVES,
-    TerrainInfo,
-    cast_shadow,
-    dem_window,
-    entropy_map,
-    gp_posterior_variance,
-    load_dem,
-    predictive_entropy,
-    resample,
-    shade_map,
-    slope_angle,
-    slope_map,
-    terrain_gradient,
-    terrain_maps,
-    threshold_entropy,
-)
+from ergosense.maps.terrain import TerrainInfo, terrain_maps
 
 __all__ = [
     "DEM",

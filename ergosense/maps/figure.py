@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from ergosense.validation import check_maps
+from ergosense.core.validation import check_maps
 
 __all__ = ["plot_maps"]
 

@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from ergosense.maps.terrain import DEM, METRES_PER_DEGREE, _check_cell, _check_elevation
-from ergosense.validation import check_maps
+from ergosense.core.validation import check_maps
+from ergosense.maps.dem import DEM, METRES_PER_DEGREE, _check_cell, _check_elevation
 
 __all__ = ["MAP_EXTENSIONS", "load_elevation", "load_maps"]
 
@@ -210,7 +210,7 @@ def _read_geotiff(path: Path, band: int) -> DEM:
 def load_elevation(
     path, dx: float | None = None, dy: float | None = None, *, layout: str = "ij", band: int = 1
 ) -> DEM:
-    """An elevation model from a file, as a :class:`~ergosense.maps.terrain.DEM` (ij convention).
+    """An elevation model from a file, as a :class:`~ergosense.maps.dem.DEM` (ij convention).
 
     * ``.npy`` / ``.npz`` / text: a 2-D elevation grid in metres (for ``.npz`` the array named
       ``elevation``, else the only array). ``dx`` and ``dy`` (cell sizes in metres along the

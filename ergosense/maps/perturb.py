@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from ..validation import check_maps, check_non_negative
+from ..core.validation import check_maps, check_non_negative
 
 
 def perturb_maps(maps, noise: float, length: float, seed: int, setup_ids) -> np.ndarray:

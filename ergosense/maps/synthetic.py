@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ergosense.validation import check_maps
+from ergosense.core.validation import check_maps
 
 __all__ = ["SyntheticInfo", "cell_centres", "gaussian_peaks", "setup_rng", "synthetic_maps"]
 

@@ -1,2 +1,0 @@
-name: mosse_equal_polish
-polish_iterations: null   # taken out of `iterations`; null: iterations // 3

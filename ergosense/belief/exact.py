@@ -1,0 +1,269 @@
+"""Batched exact Gaussian-process regression (float64), the reference for the reduced-rank belief.
+
+For each batch element ``b``, training inputs ``X_b`` ``(n, F)`` with a mask of the real ones,
+targets ``y_b`` ``(n,)``, prior means ``m_b`` at the training and query inputs, and the
+squared-exponential kernel with automatic relevance determination (SE-ARD),
+
+    k(a, a') = s_f^2 exp(-|(a - a') / l|^2 / 2),
+
+(or Matern-5/2 in the same scaled distance ``r = |(a - a') / l|``,
+``k = s_f^2 (1 + sqrt(5) r + 5 r^2 / 3) exp(-sqrt(5) r)``), the latent (noise-free) posterior at a
+query ``x`` is
+
+    K       = k(X, X) + (s_n^2 + eps s_f^2) I,                 eps = 1e-10 (jitter),
+    E[f(x)] = m(x) + k(x, X) K^-1 (y - m(X)),
+    Var[f(x)] = k(x, x) - k(x, X) K^-1 k(X, x)                 (clipped at 0),
+
+computed with a batched Cholesky factor ``K = L L^T``: ``Var = k(x, x) - |L^-1 k(X, x)|^2``.
+Padded training points (mask False) contribute nothing: their rows and columns of ``K`` are those
+of the identity, their residuals and cross-covariances are 0, so any values they hold (NaN
+included) are ignored. Cost per element: ``O(n^3 / 3)`` for the factor and ``O(n^2 Q)`` for the
+variances at ``Q`` queries, which are processed in chunks to bound the memory.
+
+This is the direct ``O(n^3)`` counterpart of the reduced-rank approximation of Solin & Sarkka,
+"Hilbert space methods for reduced-rank Gaussian process regression", Statistics and Computing
+2020 (:mod:`ergosense.belief.reduced_rank`), whose kernel tends to this one inside the domain.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+__all__ = ["exact_posterior", "kernel_matrix", "posterior_variance"]
+
+_KERNELS = ("se", "matern52")
+_JITTER = 1e-10
+_CHUNK = 1 << 22
+
+
+def _as_f64(value, name: str, shape_hint: str) -> torch.Tensor:
+    t = torch.as_tensor(value)
+    if t.is_complex() or t.dtype == torch.bool:
+        raise ValueError(f"{name} must be a real tensor {shape_hint}, got dtype {t.dtype}")
+    return t.to(torch.float64)
+
+
+def _hyper(value, B: int, name: str, *, zero_ok: bool = False) -> torch.Tensor:
+    """A scalar or ``(B,)`` variance as ``(B,)`` float64, checked finite and positive."""
+    t = torch.as_tensor(value, dtype=torch.float64).detach().cpu()
+    if t.ndim > 1 or (t.ndim == 1 and t.shape[0] not in (1, B)):
+        raise ValueError(
+            f"{name} must be a scalar or have shape ({B},), got shape {tuple(t.shape)}"
+        )
+    bad = ~torch.isfinite(t) | ((t < 0) if zero_ok else (t <= 0))
+    if bool(bad.any()):
+        what = "finite numbers >= 0" if zero_ok else "positive finite numbers"
+        shown = t.item() if t.ndim == 0 else t[bad][0].item()
+        raise ValueError(f"{name} must be {what}, got {shown!r}")
+    return t.expand(B).clone()
+
+
+def _length_scale(value, B: int, F: int) -> torch.Tensor:
+    """``l`` as ``(B, F)`` float64 from a scalar, ``(F,)`` or ``(B, F)``."""
+    t = torch.as_tensor(value, dtype=torch.float64).detach().cpu()
+    if t.ndim == 0 or (t.ndim == 1 and t.shape[0] in (1, F)):
+        t = t.reshape(1, -1).expand(B, F)
+    elif not (t.ndim == 2 and t.shape[0] in (1, B) and t.shape[1] in (1, F)):
+        raise ValueError(
+            f"length_scale must be a scalar, ({F},) or ({B}, {F}), got shape {tuple(t.shape)}"
+        )
+    t = t.expand(B, F)
+    bad = ~torch.isfinite(t) | (t <= 0)
+    if bool(bad.any()):
+        raise ValueError(f"length_scale must be positive finite numbers, got {t[bad][0].item()!r}")
+    return t.clone()
+
+
+def _scaled_sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``|a_p - b_q|^2`` ``(B, P, Q)`` feature by feature (no cancellation of a Gram product)."""
+    d2 = (a[:, :, None, 0] - b[:, None, :, 0]).square()
+    for f in range(1, a.shape[2]):
+        d2.add_((a[:, :, None, f] - b[:, None, :, f]).square())
+    return d2
+
+
+def _kernel(a, b, ell, sf2, kernel: str) -> torch.Tensor:
+    d2 = _scaled_sq_dist(a / ell[:, None, :], b / ell[:, None, :])
+    if kernel == "se":
+        return sf2[:, None, None] * torch.exp(-0.5 * d2)
+    r5 = torch.sqrt(5.0 * d2)
+    return sf2[:, None, None] * (1.0 + r5 + r5.square() / 3.0) * torch.exp(-r5)
+
+
+def _check_kernel(kernel) -> str:
+    if not isinstance(kernel, str) or kernel not in _KERNELS:
+        raise ValueError(f"unknown kernel {kernel!r}; expected one of {list(_KERNELS)}")
+    return kernel
+
+
+def kernel_matrix(a, b, *, length_scale, signal_var, kernel: str = "se") -> torch.Tensor:
+    """Batched kernel matrix ``k(a_p, b_q)`` (SE-ARD or Matern-5/2-ARD, module docstring).
+
+    Args:
+        a: ``(B, P, F)``; b: ``(B, Q, F)`` inputs.
+        length_scale: ``l``, a scalar, ``(F,)`` or ``(B, F)``.
+        signal_var: ``s_f^2``, a scalar or ``(B,)``.
+        kernel: ``"se"`` or ``"matern52"``.
+
+    Returns:
+        ``(B, P, Q)`` float64.
+    """
+    _check_kernel(kernel)
+    a = _as_f64(a, "a", "(B, P, F)")
+    b = _as_f64(b, "b", "(B, Q, F)")
+    if a.ndim != 3 or b.ndim != 3 or a.shape[0] != b.shape[0] or a.shape[2] != b.shape[2]:
+        raise ValueError(
+            f"a and b must have shapes (B, P, F) and (B, Q, F), got {tuple(a.shape)} and "
+            f"{tuple(b.shape)}"
+        )
+    B, _, F = a.shape
+    ell = _length_scale(length_scale, B, F).to(a.device)
+    sf2 = _hyper(signal_var, B, "signal_var").to(a.device)
+    return _kernel(a, b, ell, sf2, kernel)
+
+
+def exact_posterior(train_x, train_y, train_mask, query_x, *, length_scale, signal_var,
+                    noise_var, mean_train=None, mean_query=None, kernel: str = "se",
+                    jitter: float = _JITTER) -> tuple[torch.Tensor, torch.Tensor]:
+    """Batched exact GP posterior mean and latent variance (module docstring), float64.
+
+    Args:
+        train_x: ``(B, n, F)`` training inputs (``n`` may be 0).
+        train_y: ``(B, n)`` targets.
+        train_mask: ``(B, n)`` bool, True for real training points; ``None``: all real.
+        query_x: ``(B, Q, F)`` query inputs.
+        length_scale: ``l``, a scalar, ``(F,)`` or ``(B, F)``.
+        signal_var: ``s_f^2``, a scalar or ``(B,)``.
+        noise_var: ``s_n^2 >= 0``, a scalar or ``(B,)``.
+        mean_train: ``(B, n)`` prior mean at the training inputs, or ``None`` for 0.
+        mean_query: ``(B, Q)`` prior mean at the queries, or ``None`` for 0.
+        kernel: ``"se"`` (default) or ``"matern52"``.
+        jitter: ``eps``, added as ``eps s_f^2`` to the diagonal of ``K``.
+
+    Returns:
+        ``(mean (B, Q), var (B, Q))`` float64 on the device of ``train_x``; ``var`` is the
+        latent variance (add ``s_n^2`` for the predictive variance of an observation).
+    """
+    _check_kernel(kernel)
+    tx = _as_f64(train_x, "train_x", "(B, n, F)")
+    qx = _as_f64(query_x, "query_x", "(B, Q, F)")
+    if tx.ndim != 3:
+        raise ValueError(f"train_x must have shape (B, n, F), got {tuple(tx.shape)}")
+    B, n, F = tx.shape
+    device = tx.device
+    if qx.ndim != 3 or qx.shape[0] != B or qx.shape[2] != F:
+        raise ValueError(
+            f"query_x must have shape ({B}, Q, {F}) to match train_x, got {tuple(qx.shape)}"
+        )
+    qx = qx.to(device)
+    Q = qx.shape[1]
+    ty = _as_f64(train_y, "train_y", "(B, n)").to(device)
+    if tuple(ty.shape) != (B, n):
+        raise ValueError(f"train_y must have shape ({B}, {n}), got {tuple(ty.shape)}")
+    if train_mask is None:
+        mask = torch.ones(B, n, dtype=torch.bool, device=device)
+    else:
+        mask = torch.as_tensor(train_mask)
+        if mask.dtype != torch.bool:
+            raise ValueError(
+                f"train_mask must be a bool tensor (True = real point), got dtype {mask.dtype}"
+            )
+        if tuple(mask.shape) != (B, n):
+            raise ValueError(f"train_mask must have shape ({B}, {n}), got {tuple(mask.shape)}")
+        mask = mask.to(device)
+    mt = None
+    if mean_train is not None:
+        mt = _as_f64(mean_train, "mean_train", "(B, n)").to(device)
+        if tuple(mt.shape) != (B, n):
+            raise ValueError(f"mean_train must have shape ({B}, {n}), got {tuple(mt.shape)}")
+    mq = torch.zeros(B, Q, dtype=torch.float64, device=device)
+    if mean_query is not None:
+        mq = _as_f64(mean_query, "mean_query", "(B, Q)").to(device)
+        if tuple(mq.shape) != (B, Q):
+            raise ValueError(f"mean_query must have shape ({B}, {Q}), got {tuple(mq.shape)}")
+        if not bool(torch.isfinite(mq).all()):
+            raise ValueError("mean_query contains NaN/inf; expected finite values")
+    ell = _length_scale(length_scale, B, F).to(device)
+    sf2 = _hyper(signal_var, B, "signal_var").to(device)
+    sn2 = _hyper(noise_var, B, "noise_var", zero_ok=True).to(device)
+    if not (isinstance(jitter, int | float) and math.isfinite(jitter) and jitter >= 0):
+        raise ValueError(f"jitter must be a finite number >= 0, got {jitter!r}")
+    if not bool(torch.isfinite(qx).all()):
+        raise ValueError("query_x contains NaN/inf; expected finite inputs")
+    live = tx[mask]
+    if not bool(torch.isfinite(live).all()):
+        raise ValueError("train_x contains NaN/inf at unmasked points; expected finite inputs")
+    if not bool(torch.isfinite(ty[mask]).all()):
+        raise ValueError("train_y contains NaN/inf at unmasked points; expected finite targets")
+    if mt is not None and not bool(torch.isfinite(mt[mask]).all()):
+        raise ValueError("mean_train contains NaN/inf at unmasked points; expected finite values")
+
+    var = sf2[:, None].expand(B, Q).clone()
+    if n == 0 or Q == 0 or not bool(mask.any()):
+        return mq.clone(), var
+    zero = torch.zeros((), dtype=torch.float64, device=device)
+    tx = torch.where(mask[..., None], tx, zero)
+    resid = torch.where(mask, ty - (mt if mt is not None else zero), zero)
+    w = mask.to(torch.float64)
+    K = _kernel(tx, tx, ell, sf2, kernel) * (w[:, :, None] * w[:, None, :])
+    diag = torch.where(mask, (sn2 + jitter * sf2)[:, None], torch.ones((), dtype=torch.float64))
+    K.diagonal(dim1=1, dim2=2).add_(diag)
+    L = torch.linalg.cholesky(K)
+    alpha = torch.cholesky_solve(resid[..., None], L)  # (B, n, 1)
+    mean = mq.clone()
+    step = max(1, _CHUNK // max(1, B * n))
+    for q0 in range(0, Q, step):
+        kq = _kernel(tx, qx[:, q0 : q0 + step], ell, sf2, kernel) * w[..., None]  # (B, n, q)
+        mean[:, q0 : q0 + step] += (kq * alpha).sum(dim=1)
+        v = torch.linalg.solve_triangular(L, kq, upper=False)
+        var[:, q0 : q0 + step] -= v.square().sum(dim=1)
+    return mean, var.clamp_min_(0.0)
+
+
+def posterior_variance(query, train, *, length_scale, signal_var: float = 1.0,
+                       noise_var: float = 1e-2) -> np.ndarray:
+    """Latent posterior variance of a zero-mean GP with an SE (RBF) kernel, one input set.
+
+    ``k(a, b) = s_f^2 exp(-|(a - b) / l|^2 / 2)``;
+    ``var(x) = k(x, x) - k_x^T (K + (s_n^2 + 1e-10 s_f^2) I)^-1 k_x`` with ``K = k(X, X)`` over
+    the training inputs, clipped at 0. It does not depend on the observed values, so no targets
+    are needed. :func:`exact_posterior` with ``B = 1``.
+
+    Args:
+        query: ``(Q, F)`` inputs (a single point may be given as ``(F,)``).
+        train: ``(n, F)`` training inputs (``n`` may be 0).
+        length_scale: scalar or ``(F,)`` kernel length scales ``l``.
+        signal_var: ``s_f^2``; noise_var: observation noise ``s_n^2``.
+
+    Returns:
+        ``(Q,)`` float64 numpy variances in ``[0, s_f^2]``.
+    """
+    q = np.atleast_2d(np.asarray(query, dtype=np.float64))
+    if q.ndim != 2:
+        raise ValueError(f"query must have shape (Q, F), got {q.shape}")
+    F = q.shape[1]
+    x = np.asarray(train, dtype=np.float64)
+    if x.size % max(F, 1) or (x.ndim == 2 and x.shape[1] != F):
+        raise ValueError(f"train must have shape (n, {F}) to match query, got {x.shape}")
+    x = x.reshape(-1, F)
+    ell = np.asarray(length_scale, dtype=np.float64)
+    if ell.ndim > 1 or (ell.ndim == 1 and ell.shape[0] not in (1, F)):
+        raise ValueError(f"length_scale must be a scalar or ({F},), got shape {ell.shape}")
+    ell = np.broadcast_to(ell, (F,))
+    if not np.all(np.isfinite(ell) & (ell > 0)):
+        raise ValueError(f"length_scale must be positive, got {length_scale!r}")
+    if not (math.isfinite(float(signal_var)) and float(signal_var) > 0):
+        raise ValueError(f"signal_var must be positive, got {signal_var!r}")
+    if not (math.isfinite(float(noise_var)) and float(noise_var) >= 0):
+        raise ValueError(f"noise_var must be >= 0, got {noise_var!r}")
+    if x.shape[0] == 0:
+        return np.full(q.shape[0], float(signal_var))
+    _, var = exact_posterior(
+        torch.from_numpy(x)[None], torch.zeros(1, x.shape[0], dtype=torch.float64), None,
+        torch.from_numpy(q)[None], length_scale=torch.from_numpy(ell.copy()),
+        signal_var=float(signal_var), noise_var=float(noise_var),
+    )
+    return var[0].numpy()

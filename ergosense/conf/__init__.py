@@ -1,0 +1,1 @@
+"""The Hydra configs of the ``ergosense`` app (packaged with the library)."""

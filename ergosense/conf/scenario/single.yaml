@@ -1,0 +1,2 @@
+# One agent carrying every sensor.
+name: single

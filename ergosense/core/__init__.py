@@ -1,0 +1,1 @@
+"""The engine core: basis, metric, dynamics, boundary, problem, sensing, objective, solver."""

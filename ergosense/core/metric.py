@@ -1,0 +1,133 @@
+"""The ergodic metric (paper eq. 2, SPEC 2) and a public scorer for user trajectories."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from .basis import (
+    Domain,
+    FourierBasis,
+    axis_tables,
+    inverse_totals,
+    metric_weights_tensor,
+    outer_sum_backward,
+    outer_sum_forward,
+)
+
+
+def ergodic_metric(c: torch.Tensor, xi: torch.Tensor, Lambda: torch.Tensor) -> torch.Tensor:
+    """``Phi(c, xi) = sum_k Lambda_k (c_k - xi_k)^2`` (paper eq. 2). Lower is better.
+
+    Args:
+        c: trajectory coefficients ``(..., K, K)``.
+        xi: map coefficients, broadcastable to ``c``.
+        Lambda: ``Lambda_k`` of shape ``(K, K)`` (SPEC 1).
+    Returns:
+        tensor of shape ``(...)``.
+    """
+    diff = c - xi
+    return (diff * diff * Lambda).sum(dim=(-2, -1))
+
+
+def pooled_ergodic_metric(basis: FourierBasis, positions: torch.Tensor, weights: torch.Tensor,
+                          xi: torch.Tensor) -> torch.Tensor:
+    """``Phi(c(w_c), xi_c)`` for every weight channel ``c``, in one fused autograd step.
+
+    The same numbers as ``ergodic_metric(basis.trajectory_coefficients(positions, w), xi,
+    Lambda)`` (SPEC 2, paper eq. 2), with the normalisation ``c = R / sum w`` (``c = 0`` where a
+    channel has no weight) and the metric folded into the contraction's hand-made backward:
+
+        dPhi/dR = 2 Lambda (c - xi) / sum w,
+        dPhi/dw[c, p] = sum_k dPhi/dR_k F_k(x_p) - sum_k 2 Lambda_k (c_k - xi_k) c_k / sum w,
+
+    the second term being the derivative through the normaliser ``sum_p w[c, p]``.
+
+    Args:
+        positions: ``(S, M, T, 2)``.
+        weights: ``(S, C, M, T)`` non-negative, channels first.
+        xi: ``(S, C, K, K)`` target coefficients (differentiable too, ``dPhi/dxi = -2 Lambda
+            (c - xi)``).
+    Returns:
+        ``(S, C)``, in the promoted dtype of the three inputs (as autograd's type promotion
+        would give).
+    """
+    S, M, T, _ = positions.shape
+    C = weights.shape[1]
+    if weights.shape != (S, C, M, T):
+        raise ValueError(f"weights must have shape {(S, C, M, T)}, got {tuple(weights.shape)}")
+    dtype = torch.promote_types(torch.promote_types(positions.dtype, weights.dtype), xi.dtype)
+    positions, weights, xi = positions.to(dtype), weights.to(dtype), xi.to(dtype)
+    tables = axis_tables(basis.K, basis.domain.lengths, dtype, positions.device)
+    Lambda = metric_weights_tensor(basis.K, dtype, positions.device)
+    return _PooledMetric.apply(positions[..., 0].reshape(S, M * T),
+                               positions[..., 1].reshape(S, M * T),
+                               weights.reshape(S, C, M * T), xi, Lambda, *tables)
+
+
+class _PooledMetric(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, x1, x2, w, xi, Lambda, *tables):
+        raw, saved = outer_sum_forward(x1, x2, w, tables)
+        inv = inverse_totals(w)
+        c = raw * inv[..., None, None]
+        weighted = (c - xi).mul_(Lambda)  # Lambda (c - xi)
+        phi = (weighted * (c - xi)).sum(dim=(-2, -1))
+        ctx.save_for_backward(c, weighted, inv, *saved)
+        return phi
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad):
+        c, weighted, inv, *saved = ctx.saved_tensors
+        dc = weighted * (2.0 * grad)[..., None, None]  # dL/dc
+        need_x1, need_x2, need_w = ctx.needs_input_grad[:3]
+        gx1, gx2, gw = outer_sum_backward(saved, dc * inv[..., None, None],
+                                          (need_x1, need_x2, need_w))
+        if need_w:
+            gw = gw - ((dc * c).sum(dim=(-2, -1)) * inv).unsqueeze(-1)
+        gxi = -dc if ctx.needs_input_grad[3] else None
+        return (gx1, gx2, gw, gxi) + (None,) * 5  # Lambda and the 4 axis tables
+
+
+def score_trajectory(
+    points,
+    map_grid,
+    *,
+    domain: Domain | tuple[float, float] = (1.0, 1.0),
+    K: int = 10,
+    weights=None,
+) -> float:
+    """Ergodic metric of given points against a map, for scoring one's own trajectories.
+
+    ``Phi(c(w), xi)`` with ``c_k(w) = sum_p w_p F_k(x_p) / sum_p w_p`` (SPEC 2) and ``xi`` the
+    coefficients of ``map_grid`` normalised to a density (SPEC 1). Computed in float64.
+
+    Args:
+        points: ``(P, 2)`` positions in the domain (a team's positions flattened over agents and
+            time are pooled exactly as in SPEC 2).
+        map_grid: ``(G1, G2)`` non-negative map, ``[i, j]`` at cell centre
+            ``((i + 0.5) L1 / G1, (j + 0.5) L2 / G2)``.
+        domain: a :class:`Domain` or ``(L1, L2)``.
+        K: wave numbers per axis.
+        weights: optional ``(P,)`` non-negative per-point weights (default 1).
+    Returns:
+        the metric as a float (``sum_k Lambda_k xi_k^2`` if all weights are zero).
+    """
+    if not isinstance(domain, Domain):
+        domain = Domain(*domain)
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 1:
+        raise ValueError(f"points must have shape (P, 2) with P >= 1, got {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise ValueError("points contain NaN/inf; expected finite positions")
+    w = np.ones(len(pts)) if weights is None else np.asarray(weights, dtype=np.float64)
+    if w.shape != (len(pts),):
+        raise ValueError(f"weights must have shape ({len(pts)},), got {w.shape}")
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise ValueError("weights must be finite and non-negative")
+    basis = FourierBasis(K, domain)
+    xi = torch.as_tensor(basis.map_coefficients(map_grid))
+    pos = torch.as_tensor(pts).reshape(1, 1, -1, 2)
+    c = basis.trajectory_coefficients(pos, torch.as_tensor(w).reshape(1, 1, -1, 1))[0, 0]
+    return float(ergodic_metric(c, xi, basis.metric_weights()))

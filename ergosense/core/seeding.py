@@ -1,0 +1,20 @@
+"""Per-setup seeds: every random draw of a setup comes from its own seed and a stream number.
+
+``setup_seed(settings_seed, setup_seed, stream)`` mixes the solver's seed, the setup's seed and a
+stream (``numpy.random.SeedSequence``), so a setup's draws never depend on the other setups of
+its batch. Streams in use: 0 initial control parameters, 1 initial sensing logits, 2 the
+heuristic's Gumbel keys, 3 random-waypoint paths, 4 random samples.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+STREAMS = {"controls": 0, "logits": 1, "heuristic": 2, "waypoints": 3, "random_samples": 4}
+
+
+def setup_seed(settings_seed: int, setup_seed: int, stream: int | str) -> int:
+    """A 32-bit seed for one setup's draws from ``stream`` (an int or a :data:`STREAMS` name)."""
+    s = STREAMS[stream] if isinstance(stream, str) else int(stream)
+    return int(np.random.SeedSequence([int(settings_seed), int(setup_seed), s])
+               .generate_state(1)[0])

@@ -1,0 +1,57 @@
+"""A shared, file-locked cache of per-cell results (``.npz``), safe across processes and machines.
+
+Entries are named by a hash of exactly the config that determines their content
+(:func:`ergosense.experiment.config.cell_key`), written atomically, so any number of processes or
+machines sharing the folder may read and write it (two computing the same entry write identical
+content).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import zipfile
+from pathlib import Path
+
+from .config import config_hash
+from .io import read_npz, write_npz
+
+
+def cached(cache_dir: Path | None, name: str, key: dict, compute) -> dict:
+    """``compute()`` (a dict of arrays) memoised in ``cache_dir/<name>-<hash>.npz``.
+
+    An advisory lock (``fcntl.flock`` on ``<entry>.lock``) makes concurrent jobs of a sweep that
+    need the same entry compute it once: the others wait, then read it. Where locking is not
+    available the jobs compute it independently (same content, atomic replace).
+    """
+    if cache_dir is None:
+        return compute()
+    path = Path(cache_dir) / f"{name}-{config_hash(key)}.npz"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with _locked(path.with_suffix(".lock")):
+        if path.exists():
+            try:
+                return read_npz(path)
+            except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
+                pass  # unreadable (e.g. a damaged copy): recompute and replace
+        arrays = compute()
+        write_npz(path, arrays)
+    return arrays
+
+
+@contextlib.contextmanager
+def _locked(lock_path: Path):
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        yield
+        return
+    with open(lock_path, "a") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX)
+        except OSError:  # file system without locks
+            yield
+            return
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)

@@ -1,0 +1,85 @@
+"""Systematic rounding of relaxed decisions to exactly ``n`` binary samples."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from .projection import project_one, project_one_shared
+from .quotas import quotas
+
+
+def systematic(
+    lam: torch.Tensor, sensor_mask: torch.Tensor, agent_mask: torch.Tensor, n: torch.Tensor,
+    exclusive: bool = True,
+) -> torch.Tensor:
+    """Systematic rounding of relaxed decisions ``lam`` ``(S, M, T, N)`` to exactly ``n`` samples.
+
+    Top-value rounding keeps the largest ``lambda`` and so concentrates each sensor's samples
+    where its relaxed weight peaks; the coverage terms, though, depend on each sensor's whole
+    ``lambda``-weighted distribution. Systematic rounding keeps that distribution: sensor ``i``
+    gets ``q_i`` samples (``n`` split by relaxed mass ``sum lambda_i``, largest remainder), and,
+    with the team's slots ordered by time then agent and ``C_i`` the running sum of ``lambda_i``
+    scaled to ``q_i``, its ``j``-th sample goes to the slot where ``C_i`` crosses ``j + 1/2``.
+    Samples that collide (two sensors, or one sensor twice, on one slot under one sensor at a
+    time) take the nearest free slot that carries the sensor, in crossing order.
+    Only a setup's real agents take part (padded agents are dropped before the slots are
+    ordered), so padding a team changes nothing.
+    """
+    S, M, T, N = lam.shape
+    score = lam.detach().double().clamp_min(0).cpu().numpy()
+    onboard = (sensor_mask & agent_mask.unsqueeze(-1)).cpu().numpy()  # (S, M, N)
+    real = agent_mask.cpu().numpy()
+    counts = n.cpu().numpy()
+    out = np.zeros((S, M, T, N), dtype=bool)
+    for s in range(S):
+        agents = np.flatnonzero(real[s])
+        out[s, agents] = _systematic_one(score[s, agents], onboard[s, agents], int(counts[s]),
+                                         exclusive)
+    return torch.as_tensor(out, device=lam.device)
+
+
+def _systematic_one(score: np.ndarray, onboard: np.ndarray, n: int, exclusive: bool):
+    """One setup's real agents: ``score`` ``(M, T, N)``, ``onboard`` ``(M, N)``; returns bool
+    ``(M, T, N)`` with ``n`` samples (:func:`systematic`)."""
+    M, T, N = score.shape
+    # slots in (time, agent) order: (T * M, N)
+    w = np.where(onboard[:, None, :], score, 0.0).transpose(1, 0, 2).reshape(T * M, N)
+    carried = onboard.any(axis=0)
+    mass = np.where(carried, w.sum(0), 0.0)
+    if mass.sum() <= 0:
+        mass = carried.astype(np.float64)
+        w = np.where(np.tile(onboard, (T, 1)), 1.0, 0.0)
+    q = quotas(np.array([n]), onboard[None], np.ones((1, M), dtype=bool), "weights",
+               mass[None])[0]
+    can = np.tile(onboard, (T, 1))  # (T * M, N) slot carries sensor
+    targets = []  # (crossing position, sensor, preferred slot)
+    for i in np.flatnonzero(q):
+        wi = np.where(can[:, i], w[:, i], 0.0)
+        if wi.sum() <= 0:
+            wi = can[:, i].astype(np.float64)
+        cum = np.cumsum(wi) / wi.sum() * q[i]
+        marks = np.arange(q[i]) + 0.5
+        slots = np.searchsorted(cum, marks)
+        targets += [(float(mk / q[i]), int(i), int(sl))
+                    for mk, sl in zip(marks, slots, strict=True)]
+    taken = np.zeros((T * M, N), dtype=bool)
+    busy = np.zeros(T * M, dtype=bool)
+    for _, i, slot in sorted(targets):
+        free = can[:, i] & ~taken[:, i] & (~busy if exclusive else True)
+        cand = np.flatnonzero(free)
+        if cand.size == 0:
+            continue
+        best = cand[np.argmin(np.abs(cand - slot) * 2 + (cand < slot))]  # nearest, ties later
+        taken[best, i] = True
+        busy[best] = True
+    out = taken.reshape(T, M, N).transpose(1, 0, 2)  # (T * M, N) -> (M, T, N)
+    short = n - int(out.sum())
+    if short > 0:  # every quota met where a slot was free; top up with the best free slots
+        free_score = np.where(onboard[:, None, :] & ~out, score, -np.inf)
+        if exclusive:
+            free_score = np.where(out.any(-1, keepdims=True), -np.inf, free_score)
+        extra = project_one(free_score, short, None) if exclusive else \
+            project_one_shared(free_score, short, None)
+        out = out | extra
+    return out

@@ -1,0 +1,310 @@
+"""Collecting sweeps: gathering finished jobs, paper-layout tables, paired tests, figures."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from _jobs import N_OBJ, PNG, ROWS
+from scipy import stats
+
+from ergosense.cli.collect import main as collect_main
+from ergosense.experiment import io
+from ergosense.report import collect as report_collect
+from ergosense.report import figures, tables
+
+# =========================================================================== collect
+
+
+@pytest.fixture()
+def partial_sweep(jobs, tmp_path):
+    """Two finished jobs and a third interrupted one (temp junk and a plan, no results)."""
+    sweep = tmp_path / "sweep"
+    for method in ("mosse_free", "uniform"):
+        shutil.copytree(jobs[method]["dir"], sweep / f"method={method}")
+    broken = sweep / "method=heuristic"
+    broken.mkdir()
+    (broken / ".results.parquet.k3j2x9.tmp").write_bytes(b"PAR1\x00\x00garbage")
+    shutil.copy(jobs["uniform"]["dir"] / "plan.npz", broken / "plan.npz")
+    return sweep
+
+
+def test_gather_reads_only_finished_jobs(partial_sweep, jobs):
+    dirs = report_collect.job_dirs([partial_sweep])
+    assert [d.name for d in dirs] == ["method=mosse_free", "method=uniform"]
+    df = report_collect.gather([partial_sweep])
+    assert len(df) == 2 * ROWS
+    assert set(df["method"]) == {"mosse_free", "uniform"}
+    assert not df.duplicated(report_collect.ROW_KEY).any()
+    assert {Path(j).name for j in df["job_dir"]} == {"method=mosse_free", "method=uniform"}
+
+
+def test_gather_keeps_newest_copy_of_a_cell(partial_sweep, tmp_path):
+    newer = tmp_path / "sweep2" / "method=uniform"
+    shutil.copytree(partial_sweep / "method=uniform", newer)
+    rows = pd.read_parquet(newer / "results.parquet")
+    rows["metric"] = 42.0
+    rows.to_parquet(newer / "results.parquet", index=False)
+    old = partial_sweep / "method=uniform" / "results.parquet"
+    os.utime(old, (time.time() - 100, time.time() - 100))
+    df = report_collect.gather([partial_sweep, tmp_path / "sweep2"])
+    assert len(df) == 2 * ROWS
+    assert (df.loc[df["method"] == "uniform", "metric"] == 42.0).all()
+
+
+def test_gather_errors(tmp_path):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        report_collect.gather([tmp_path / "missing"])
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="no finished job"):
+        report_collect.gather([tmp_path / "empty"])
+
+
+def test_collect_partial_sweep(partial_sweep, tmp_path):
+    out = tmp_path / "out"
+    written = report_collect.collect([partial_sweep], out, figures=False)
+    for key in ("results_parquet", "results_csv", "tables_md", "tables_tex", "comparisons"):
+        assert written[key].exists() and written[key].stat().st_size > 0
+    df = pd.read_parquet(out / "results.parquet")
+    assert len(df) == 2 * ROWS and "job_dir" not in df.columns
+    comp = pd.read_csv(out / "comparisons.csv")
+    assert set(zip(comp["method_a"], comp["method_b"], strict=True)) == {("mosse_free",
+                                                                          "uniform")}
+    assert len(comp) == 2 * (N_OBJ + 0)  # budgets x objectives (no objective-mean rows)
+    md = (out / "tables.md").read_text()
+    assert "heterogeneous / synthetic" in md and "mosse_free" in md and "uniform" in md
+    assert not any(p.name.startswith(".") for p in out.iterdir())
+
+
+def test_collect_cli(partial_sweep, tmp_path, capsys):
+    out = tmp_path / "collected"
+    assert collect_main([str(partial_sweep), "--out", str(out)]) == 0
+    for name in ("tables.md", "tables.tex", "comparisons.csv", "results.parquet", "results.csv"):
+        assert (out / name).stat().st_size > 0, name
+    pngs = sorted(out.glob("*.png"))
+    assert {"metric_vs_budget.png", "maps_synthetic.png", "pareto_synthetic.png"} <= {
+        p.name for p in pngs}
+    assert any(p.name.startswith("trajectories_synthetic_") for p in pngs)
+    for p in pngs:
+        assert p.read_bytes()[:8] == PNG
+    printed = capsys.readouterr().out
+    assert "tables_md" in printed
+
+
+def test_recollect_into_a_folder_inside_the_sweep(partial_sweep):
+    """Regression: a previous collect output inside the sweep was read back as a job (its rows
+    won the de-duplication) and the re-collect silently dropped the plan/Pareto figures."""
+    first = report_collect.collect([partial_sweep], partial_sweep / "summary")
+    again = report_collect.collect([partial_sweep], partial_sweep / "summary")
+    assert sorted(again) == sorted(first)
+    df = report_collect.gather([partial_sweep])
+    assert len(df) == 2 * ROWS
+    assert {Path(j).name for j in df["job_dir"]} == {"method=mosse_free", "method=uniform"}
+
+
+def test_collect_cli_missing_sweep(tmp_path, capsys):
+    missing = tmp_path / "nowhere"
+    assert collect_main([str(missing), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "ergosense-collect" in err and str(missing) in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_collect_cli_empty_sweep(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    assert collect_main([str(tmp_path / "empty"), "--out", str(tmp_path / "out")]) == 2
+    assert "no finished job" in capsys.readouterr().err
+
+
+# =========================================================================== tables
+
+T975_2 = 4.302652729911275  # t_{0.975} with 2 degrees of freedom (3 setups)
+
+
+@pytest.fixture()
+def hand_df():
+    """2 methods x 2 budgets x 2 objectives x 3 setups; objective 0 is named 'zeta'."""
+    rows = []
+    values = {  # (method, budget, objective_index) -> metrics of setups 0, 1, 2
+        ("alpha", 0.1, 0): [1.0, 2.0, 3.0], ("beta", 0.1, 0): [2.0, 2.5, 4.5],
+        ("alpha", 0.5, 0): [0.5, 0.7, 0.6], ("beta", 0.5, 0): [0.2, 0.4, 0.3],
+        ("alpha", 0.1, 1): [3.0, 3.0, 3.0], ("beta", 0.1, 1): [1.0, 5.0, 2.0],
+        ("alpha", 0.5, 1): [0.9, 1.1, 1.3], ("beta", 0.5, 1): [1.0, 1.0, 1.6],
+    }
+    names = {0: "zeta", 1: "alpha_obj"}
+    for (method, budget, i), metrics in values.items():
+        for setup, m in enumerate(metrics):
+            rows.append({"dataset": "d", "scenario": "s", "method": method, "budget": budget,
+                         "setup": setup, "objective": names[i], "objective_index": i,
+                         "metric": m})
+    return pd.DataFrame(rows), values
+
+
+def test_summarise_mean_and_t_interval(hand_df):
+    df, values = hand_df
+    summary = tables.summarise(df)
+    assert len(summary) == 8
+    for (method, budget, i), metrics in values.items():
+        row = summary[(summary["method"] == method) & (summary["budget"] == budget)
+                      & (summary["objective_index"] == i)].iloc[0]
+        x = np.array(metrics)
+        mean = x.sum() / 3
+        sd = np.sqrt(((x - mean) ** 2).sum() / 2)
+        half = T975_2 * sd / np.sqrt(3)
+        assert row["n"] == 3
+        assert row["mean"] == pytest.approx(mean, rel=1e-12)
+        assert row["std"] == pytest.approx(sd, rel=1e-12, abs=1e-15)
+        assert row["ci_half"] == pytest.approx(half, rel=1e-9, abs=1e-15)
+        assert row["ci_low"] == pytest.approx(mean - half, rel=1e-9, abs=1e-15)
+        assert row["ci_high"] == pytest.approx(mean + half, rel=1e-9, abs=1e-15)
+    # a hand check of one cell: [1, 2, 3] -> mean 2, sd 1, half 4.3027 / sqrt(3)
+    row = summary[(summary["method"] == "alpha") & (summary["budget"] == 0.1)
+                  & (summary["objective_index"] == 0)].iloc[0]
+    assert row["ci_half"] == pytest.approx(2.4841377, rel=1e-6)
+
+
+def test_summarise_single_setup_has_no_interval(hand_df):
+    df, _ = hand_df
+    summary = tables.summarise(df[df["setup"] == 0])
+    assert (summary["n"] == 1).all() and summary["ci_half"].isna().all()
+
+
+def test_paper_table_layout(hand_df):
+    df, values = hand_df
+    summary = tables.summarise(df)
+    mean, half = tables.paper_table(summary, "d", "s", methods=["beta", "alpha", "gamma"])
+    assert list(mean.index) == ["beta", "alpha"]  # given order, unknown methods dropped
+    assert list(mean.columns) == [("zeta", 10), ("zeta", 50), ("alpha_obj", 10),
+                                  ("alpha_obj", 50)]  # objective_index order, not alphabetical
+    assert list(half.columns) == list(mean.columns) and list(half.index) == list(mean.index)
+    assert mean.loc["alpha", ("zeta", 10)] == pytest.approx(2.0)
+    assert mean.loc["beta", ("alpha_obj", 10)] == pytest.approx(8.0 / 3)
+    assert half.loc["alpha", ("alpha_obj", 10)] == pytest.approx(0.0, abs=1e-12)
+    default_mean, _ = tables.paper_table(summary, "d", "s")
+    assert list(default_mean.index) == ["alpha", "beta"]
+    with pytest.raises(ValueError, match="'nope'"):
+        tables.paper_table(summary, "nope", "s")
+
+
+def _best_by_column(values):
+    """Method with the lowest mean per (objective_index, budget)."""
+    best = {}
+    for (method, budget, i), metrics in values.items():
+        m = np.mean(metrics)
+        if (i, budget) not in best or m < best[(i, budget)][1]:
+            best[(i, budget)] = (method, m)
+    return best
+
+
+def test_markdown_bolds_lowest_mean(hand_df):
+    df, values = hand_df
+    mean, half = tables.paper_table(tables.summarise(df), "d", "s")
+    md = tables.to_markdown(mean, half, title="T", digits=3)
+    lines = [line for line in md.splitlines() if line.startswith("| ")]
+    header = [c.strip() for c in lines[0].strip("|").split("|")]
+    assert header == ["method", "zeta 10%", "zeta 50%", "alpha_obj 10%", "alpha_obj 50%"]
+    body = {}
+    for line in lines[1:]:
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        body[cells[0]] = cells[1:]
+    best = _best_by_column(values)
+    for col, (i, b) in enumerate([(0, 0.1), (0, 0.5), (1, 0.1), (1, 0.5)]):
+        for method in ("alpha", "beta"):
+            cell = body[method][col]
+            assert cell.startswith("**") == (best[(i, b)][0] == method), (method, col, cell)
+            assert f"{np.mean(values[(method, b, i)]):.3f}" in cell
+            assert "±" in cell
+    assert md.startswith("**T**")
+
+
+def test_latex_bolds_best_cells(hand_df):
+    df, values = hand_df
+    mean, half = tables.paper_table(tables.summarise(df), "d", "s")
+    tex = tables.to_latex(mean, half, caption="cap", digits=3)
+    assert r"\pm" in tex and r"\begin{table}" in tex and "cap" in tex
+    best = _best_by_column(values)
+    assert tex.count(r"\textbf{") == len(best)
+    for (i, b), (method, m) in best.items():
+        hw = half.loc[method, (["zeta", "alpha_obj"][i], int(round(b * 100)))]
+        assert rf"\textbf{{{m:.3f} $\pm$ {hw:.3f}}}" in tex
+    assert "alpha obj" in tex  # underscores escaped away in headers
+
+
+def test_paired_comparisons_match_scipy(hand_df):
+    df, values = hand_df
+    comp = tables.paired_comparisons(df, [("beta", "alpha"), ("beta", "missing")])
+    assert len(comp) == 4 and set(comp["method_a"]) == {"beta"}
+    for (_, b, i) in [k for k in values if k[0] == "beta"]:
+        row = comp[(comp["budget"] == b) & (comp["objective_index"] == i)].iloc[0]
+        a_vals, b_vals = np.array(values[("beta", b, i)]), np.array(values[("alpha", b, i)])
+        d = a_vals - b_vals
+        assert row["n"] == 3
+        assert row["mean_diff"] == pytest.approx(d.mean())
+        assert row["win_rate_a"] == pytest.approx(np.sum(d < 0) / 3)
+        assert row["p_value"] == pytest.approx(stats.wilcoxon(a_vals, b_vals).pvalue)
+    # by hand: budget 0.5, zeta: beta wins all 3 setups
+    row = comp[(comp["budget"] == 0.5) & (comp["objective_index"] == 0)].iloc[0]
+    assert row["win_rate_a"] == 1.0 and row["p_value"] == pytest.approx(0.25)
+
+
+def test_paired_comparisons_zero_differences_and_too_few_pairs(hand_df):
+    df, _ = hand_df
+    twin = df[df["method"] == "alpha"].assign(method="twin")
+    comp = tables.paired_comparisons(pd.concat([df, twin]), [("twin", "alpha")])
+    assert (comp["p_value"] == 1.0).all() and (comp["mean_diff"] == 0).all()
+    assert (comp["win_rate_a"] == 0).all()
+    one = pd.concat([df, twin])
+    one = one[one["setup"] == 0]
+    comp = tables.paired_comparisons(one, [("beta", "alpha")])
+    assert (comp["n"] == 1).all() and comp["p_value"].isna().all()
+
+
+def test_render_all_includes_objective_mean(hand_df):
+    df, _ = hand_df
+    other = df.assign(scenario="s2")
+    md, tex = tables.render_all(pd.concat([df, other]), ["alpha", "beta"], digits=2)
+    assert md.count("| method |") == 2 and tex.count(r"\begin{table}") == 2
+    assert "s / d" in md and "s2 / d" in md
+    assert "mean 10%" in md and "mean 50%" in md
+    with_mean = tables.with_objective_mean(df)
+    m = with_mean[(with_mean["objective"] == "mean") & (with_mean["method"] == "alpha")
+                  & (with_mean["budget"] == 0.1) & (with_mean["setup"] == 0)]
+    assert m["metric"].item() == pytest.approx((1.0 + 3.0) / 2)
+    assert (with_mean.loc[with_mean["objective"] == "mean", "objective_index"] == 2).all()
+
+
+# =========================================================================== figures
+
+
+def _assert_png(path: Path):
+    assert path.exists() and path.stat().st_size > 1000
+    assert path.read_bytes()[:8] == PNG
+
+
+def test_plot_plan(jobs, tmp_path):
+    plan = io.read_npz(jobs["mosse_free"]["dir"] / "plan.npz")
+    for e in range(len(plan["element_setup"])):
+        fig = figures.plot_plan(plan, e)
+        path = tmp_path / f"plan{e}.png"
+        fig.savefig(path)
+        _assert_png(path)
+
+
+def test_plot_plans_metric_pareto(jobs, tmp_path):
+    plans = {m: io.read_npz(jobs[m]["dir"] / "plan.npz") for m in ("mosse_free", "uniform")}
+    figures.plot_plans(plans, 0.5, 1, tmp_path / "plans.png")
+    _assert_png(tmp_path / "plans.png")
+    with pytest.raises(ValueError, match="no element"):
+        figures.plot_plans(plans, 0.85, 0, None)
+    df = pd.concat([jobs[m]["rows"] for m in ("mosse_free", "uniform")])
+    figures.plot_metric_vs_budget(df, tmp_path / "sub" / "budget.png")
+    _assert_png(tmp_path / "sub" / "budget.png")
+    moes = io.read_npz(jobs["mosse_free"]["dir"] / "moes.npz")
+    names = [str(n) for n in plans["uniform"]["objective_names"]]
+    figures.plot_pareto(moes, 1, names, tmp_path / "pareto.png")
+    _assert_png(tmp_path / "pareto.png")
