@@ -191,8 +191,8 @@ def test_paper_preset():
     assert params["scenario"].split(",") == ["single", "homogeneous", "heterogeneous"]
     methods = params["method"].split(",")
     assert set(methods) <= set(METHODS)
-    assert {"uniform", "heuristic", "greedy", "mosse_free", "mosse_equal", "mosse_systematic",
-            "mosse_systematic_polish"} == set(methods)
+    assert {"uniform", "heuristic", "lawnmower", "random", "greedy", "mosse_free", "mosse_equal",
+            "mosse_systematic", "mosse_systematic_polish"} == set(methods)
     assert cfg.hydra.sweep.dir == "multirun/paper"
 
 

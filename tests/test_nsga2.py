@@ -7,19 +7,14 @@ outside the hull are dominated.
 
 from __future__ import annotations
 
-import importlib.util
 import itertools
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
-_PATH = Path(__file__).resolve().parents[1] / "ergosense" / "combine" / "nsga2.py"
-_spec = importlib.util.spec_from_file_location("_ergosense_combine_nsga2", _PATH)
-nsga2 = importlib.util.module_from_spec(_spec)
-sys.modules[_spec.name] = nsga2
-_spec.loader.exec_module(nsga2)
+import ergosense as es
+from ergosense.combine import CombineSettings, combine, nsga2
 
 N = 3
 
@@ -320,3 +315,32 @@ def test_bad_hypervolume_arguments_raise():
         nsga2.reference_point([costs], [np.zeros(2, dtype=bool)])
     with pytest.raises(ValueError, match="setup must be an integer >= 0"):
         nsga2.setup_seed_sequence(0, -1)
+
+
+def _moes_problem():
+    maps = np.random.default_rng(4).uniform(0.1, 1.0, size=(3, 3, 12, 12))
+    return es.make_problem(maps, np.ones((1, 3), bool), 0.3, K=4, T=15, seeds=[5, 6, 7])
+
+
+def test_combine_with_nsga2_candidates_is_seeded_and_batch_invariant():
+    """``combine.candidates = nsga2`` through the engine: every candidate on the simplex, the
+    TOPSIS choice among them; the same seed gives the same front; a setup alone == in a batch."""
+    p = _moes_problem()
+    solver = es.SolverSettings(iterations=8)
+    settings = CombineSettings(candidates="nsga2", pop_size=6, generations=2)
+    combined, res = combine(p, settings, solver=solver)
+    assert res.candidates.shape[0] == 3 and res.valid.any(1).all()
+    w = res.candidates[res.valid]
+    np.testing.assert_allclose(w.sum(-1), 1.0, rtol=1e-12)
+    for s in range(3):
+        np.testing.assert_array_equal(res.chosen[s], res.candidates[s, res.chosen_index[s]])
+    torch.testing.assert_close(combined.combine_weights,
+                               torch.as_tensor(res.chosen, dtype=combined.dtype))
+    _, again = combine(p, settings, solver=solver)
+    np.testing.assert_array_equal(again.costs, res.costs)
+    _, other = combine(p, settings, solver=es.SolverSettings(iterations=8, seed=1))
+    assert not np.array_equal(other.candidates, res.candidates, equal_nan=True)
+    _, alone = combine(p.select([1]), settings, solver=solver)
+    n = int(alone.valid[0].sum())
+    np.testing.assert_allclose(alone.costs[0, :n], res.costs[1, :n], rtol=1e-6)
+    np.testing.assert_array_equal(alone.candidates[0, :n], res.candidates[1, :n])

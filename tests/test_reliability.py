@@ -139,9 +139,10 @@ def test_every_method_gives_a_valid_plan_on_random_problems(problem, method, ite
     event(f"one_sensor_at_a_time={problem.one_sensor_at_a_time}")
     plan = solve(problem, method, SolverSettings(iterations=iterations))
     assert_valid_plan(problem, plan, excursion_tol=0.05)
-    terms = plan.per_setup()
-    assert np.isfinite(terms["loss"]).all()
-    assert not terms["diverged"].any() and (terms["diverged_at"] == -1).all()
+    if plan.record is not None:  # geometric baselines optimise nothing
+        terms = plan.per_setup()
+        assert np.isfinite(terms["loss"]).all()
+        assert not terms["diverged"].any() and (terms["diverged_at"] == -1).all()
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -151,7 +152,7 @@ def test_each_method_gives_a_valid_plan_on_random_problems(method, problem, iter
     """The property above for every method explicitly (the drawn method above is biased)."""
     plan = solve(problem, method, SolverSettings(iterations=iterations))
     assert_valid_plan(problem, plan, excursion_tol=0.05)
-    assert not plan.per_setup()["diverged"].any()
+    assert plan.record is None or not plan.per_setup()["diverged"].any()
 
 
 @CHEAP
@@ -227,7 +228,7 @@ def test_extreme_maps_give_finite_plans(kind):
     for method in METHODS:
         plan = solve(problem, method, SolverSettings(iterations=10))
         assert_valid_plan(problem, plan, excursion_tol=0.05)
-        assert np.isfinite(plan.per_setup()["loss"]).all(), method
+        assert plan.record is None or np.isfinite(plan.per_setup()["loss"]).all(), method
 
 
 @pytest.mark.parametrize("u_max", [1e-6, 1e2])
@@ -420,9 +421,12 @@ def test_grouped_solve_equals_padded_solve(method, chunk_points):
     grouped = solve(problem, method, sets)
     for s in range(problem.n_setups):
         assert_same_on_real_agents(problem, full, grouped, s, s, TOL[torch.float32])
-    np.testing.assert_allclose(grouped.per_setup()["loss"], full.per_setup()["loss"],
-                               rtol=1e-5)
-    np.testing.assert_array_equal(grouped.per_setup()["diverged"], full.per_setup()["diverged"])
+    assert (grouped.record is None) == (full.record is None)
+    if full.record is not None:
+        np.testing.assert_allclose(grouped.per_setup()["loss"], full.per_setup()["loss"],
+                                   rtol=1e-5)
+        np.testing.assert_array_equal(grouped.per_setup()["diverged"],
+                                      full.per_setup()["diverged"])
 
 
 # --------------------------------------------------------------------------- sweep cell

@@ -31,7 +31,7 @@ def ergodic_metric(c: torch.Tensor, xi: torch.Tensor, Lambda: torch.Tensor) -> t
 
 
 def pooled_ergodic_metric(basis: FourierBasis, positions: torch.Tensor, weights: torch.Tensor,
-                          xi: torch.Tensor) -> torch.Tensor:
+                          xi: torch.Tensor, groups=None) -> torch.Tensor:
     """``Phi(c(w_c), xi_c)`` for every weight channel ``c``, in one fused autograd step.
 
     The same numbers as ``ergodic_metric(basis.trajectory_coefficients(positions, w), xi,
@@ -42,6 +42,11 @@ def pooled_ergodic_metric(basis: FourierBasis, positions: torch.Tensor, weights:
         dPhi/dw[c, p] = sum_k dPhi/dR_k F_k(x_p) - sum_k 2 Lambda_k (c_k - xi_k) c_k / sum w,
 
     the second term being the derivative through the normaliser ``sum_p w[c, p]``.
+
+    ``groups`` (``(C,)`` ints, default one group per channel) lets channels share a normaliser:
+    ``c_c = R_c / Z_{g(c)}`` with ``Z_g = sum_{c' in g} sum_p w[c', p]`` (the paper's eq. 8
+    pools the sensors' decisions this way, SPEC 5); then the normaliser term of ``dPhi/dw[c', p]``
+    is ``- sum_{c in g(c')} sum_k 2 Lambda_k (c_k - xi_k) c_k / Z_{g(c')}``.
 
     Args:
         positions: ``(S, M, T, 2)``.
@@ -60,19 +65,29 @@ def pooled_ergodic_metric(basis: FourierBasis, positions: torch.Tensor, weights:
     positions, weights, xi = positions.to(dtype), weights.to(dtype), xi.to(dtype)
     tables = axis_tables(basis.K, basis.domain.lengths, dtype, positions.device)
     Lambda = metric_weights_tensor(basis.K, dtype, positions.device)
+    pool = None
+    if groups is not None:
+        g = torch.as_tensor(groups, device=positions.device)
+        if g.shape != (C,):
+            raise ValueError(f"groups must have shape ({C},), got {tuple(g.shape)}")
+        pool = (g[:, None] == g[None, :]).to(dtype)  # (C, C): channels sharing a normaliser
     return _PooledMetric.apply(positions[..., 0].reshape(S, M * T),
                                positions[..., 1].reshape(S, M * T),
-                               weights.reshape(S, C, M * T), xi, Lambda, *tables)
+                               weights.reshape(S, C, M * T), xi, Lambda, pool, *tables)
 
 
 class _PooledMetric(torch.autograd.Function):
     @staticmethod
-    def forward(ctx, x1, x2, w, xi, Lambda, *tables):
+    def forward(ctx, x1, x2, w, xi, Lambda, pool, *tables):
         raw, saved = outer_sum_forward(x1, x2, w, tables)
-        inv = inverse_totals(w)
+        if pool is None:
+            inv = inverse_totals(w)
+        else:  # shared normalisers: Z_c = sum over the channels of c's group
+            inv = inverse_totals((w.sum(-1) @ pool).unsqueeze(-1))
         c = raw * inv[..., None, None]
         weighted = (c - xi).mul_(Lambda)  # Lambda (c - xi)
         phi = (weighted * (c - xi)).sum(dim=(-2, -1))
+        ctx.pool = pool
         ctx.save_for_backward(c, weighted, inv, *saved)
         return phi
 
@@ -85,9 +100,12 @@ class _PooledMetric(torch.autograd.Function):
         gx1, gx2, gw = outer_sum_backward(saved, dc * inv[..., None, None],
                                           (need_x1, need_x2, need_w))
         if need_w:
-            gw = gw - ((dc * c).sum(dim=(-2, -1)) * inv).unsqueeze(-1)
+            through_norm = (dc * c).sum(dim=(-2, -1)) * inv  # (S, C)
+            if ctx.pool is not None:
+                through_norm = through_norm @ ctx.pool
+            gw = gw - through_norm.unsqueeze(-1)
         gxi = -dc if ctx.needs_input_grad[3] else None
-        return (gx1, gx2, gw, gxi) + (None,) * 5  # Lambda and the 4 axis tables
+        return (gx1, gx2, gw, gxi) + (None,) * 6  # Lambda, pool and the 4 axis tables
 
 
 def score_trajectory(

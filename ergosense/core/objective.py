@@ -20,6 +20,15 @@ quadratic penalty that pulls the relaxed sample count ``sum lambda`` towards the
 ``n = round(b M T)``; the projection then keeps exactly ``n``. The plain objective is
 ``Phi(c(1), xi') + boundary + control``.
 
+The L1 term: for ``lambda >= 0``, ``sum |lambda| = sum lambda``, and the budget term pins that sum
+to ``n``; so ``beta * sum lambda / (M T)`` is nearly the constant ``beta b`` and promotes no
+sparsity. It only moves the budget term's optimum to ``sum lambda / n - 1 = -beta b / (2 rho)``
+(``-2.5e-5`` at the defaults and ``b = 0.5``). It is kept as the paper writes it.
+
+Normalisation (``ObjectiveSettings.normalisation``): ``per_sensor`` divides sensor ``i``'s sums
+by ``sum lambda_i`` (eq. 7); ``pooled`` divides by the total over all sensors (eq. 8), which makes
+each term see its sensor's share of the samples (:func:`coverage_terms`).
+
 Integrality: the coverage terms of fractional ``lambda`` can match a map with weights no binary
 choice has, so the relaxed optimum can round badly (most visibly on near-uniform, mutually
 similar maps). The optional entropy term, ramped linearly from 0 at the start to ``binarise`` at
@@ -35,7 +44,9 @@ import torch
 from .boundary import boundary_penalty
 from .metric import pooled_ergodic_metric
 from .problem import Problem
-from .validation import check_non_negative
+from .validation import check_choice, check_non_negative
+
+NORMALISATIONS = ("per_sensor", "pooled")
 
 
 @dataclass(frozen=True)
@@ -48,6 +59,8 @@ class ObjectiveSettings:
         boundary_weight: weight of the boundary penalty.
         control_weight: weight of the mean normalised control effort.
         binarise: final weight of the decision-entropy term (ramped from 0; 0 = off).
+        normalisation: how each sensor's statistic is normalised (:func:`coverage_terms`):
+            ``per_sensor`` (eq. 7's ``c(gamma, lambda_i)``, the default) or ``pooled`` (eq. 8).
     """
 
     beta: float = 1e-3
@@ -55,18 +68,29 @@ class ObjectiveSettings:
     boundary_weight: float = 1e3
     control_weight: float = 0.0
     binarise: float = 0.0
+    normalisation: str = "per_sensor"
 
     def __post_init__(self):
         for name in ("beta", "budget_weight", "boundary_weight", "control_weight", "binarise"):
             check_non_negative(getattr(self, name), name=f"objective.{name}")
+        check_choice(self.normalisation, NORMALISATIONS, name="objective.normalisation")
 
 
-def coverage_terms(problem: Problem, positions: torch.Tensor, lam: torch.Tensor | None):
+def coverage_terms(problem: Problem, positions: torch.Tensor, lam: torch.Tensor | None,
+                   normalisation: str = "per_sensor"):
     """Metrics of the sensors' samples and of the whole trajectory, in one contraction.
+
+    ``per_sensor`` (SPEC 2, 5; the metric every result reports): sensor ``i``'s statistic is
+    ``c_k(lambda_i) = sum_{m,t} lambda_i F_k / sum_{m,t} lambda_i``. ``pooled`` (paper eq. 8):
+    ``c_k = sum_{m,t} lambda_i F_k / sum_{j,m,t} lambda_j`` — every sensor divided by the
+    decisions of all sensors, so ``c_0`` of sensor ``i`` is its share of the samples (times
+    ``F_0``) and a sensor's term sees the scale of its own ``lambda_i``. The plain trajectory's
+    statistic is always normalised by itself.
 
     Args:
         positions: ``(S, M, T, 2)``.
         lam: ``(S, M, T, N)`` decisions, or ``None`` for the plain trajectory only.
+        normalisation: ``per_sensor`` or ``pooled``.
     Returns:
         ``(per_sensor (S, N) or None, combined (S,))``.
     """
@@ -77,8 +101,11 @@ def coverage_terms(problem: Problem, positions: torch.Tensor, lam: torch.Tensor 
     if lam is None:
         return None, pooled_ergodic_metric(problem.basis, positions, ones, combined_xi)[:, 0]
     w = torch.cat([lam.permute(0, 3, 1, 2), ones], dim=1)
+    N = lam.shape[-1]
+    groups = None if normalisation == "per_sensor" else [0] * N + [1]
     phi = pooled_ergodic_metric(problem.basis, positions, w,
-                                torch.cat([problem.xi, combined_xi], dim=1))  # (S, N + 1)
+                                torch.cat([problem.xi, combined_xi], dim=1),
+                                groups=groups)  # (S, N + 1)
     return phi[:, :-1], phi[:, -1]
 
 
@@ -119,7 +146,7 @@ def mosse_objective(problem, positions, controls, lam, settings: ObjectiveSettin
     sensors with ``q_i > 0``, which also stops a sensor from keeping perfect relaxed coverage with
     a vanishing ``lambda_i`` (each coverage term is blind to the scale of its ``lambda_i``).
     """
-    per_sensor, combined = coverage_terms(problem, positions, lam)
+    per_sensor, combined = coverage_terms(problem, positions, lam, settings.normalisation)
     coverage = per_sensor.sum(-1)
     steps = problem.team_sizes.to(lam.dtype) * problem.T
     total = lam.sum(dim=(1, 2, 3))

@@ -283,7 +283,7 @@ def polish(problem: Problem, init, samples: torch.Tensor,
 
     def loss_fn(params, iteration):
         x = _rollout(problem, params["v"])
-        per_sensor, combined = coverage_terms(problem, x, lam)
+        per_sensor, combined = coverage_terms(problem, x, lam, settings.objective.normalisation)
         boundary = boundary_penalty(x, problem.domain.lengths, problem.agent_mask)
         loss = per_sensor.sum(-1) + combined + weight * boundary
         return loss, {"coverage": per_sensor.sum(-1), "combined": combined, "boundary": boundary}

@@ -148,7 +148,7 @@ class Problem:
 
     def with_combined(self, weights) -> Problem:
         """The same problem with ``xi' = sum_i w_i xi_i``; ``weights`` ``(S, N)`` or ``(N,)``."""
-        w = torch.as_tensor(np.asarray(weights, dtype=np.float64), dtype=self.dtype)
+        w = torch.as_tensor(np.array(weights, dtype=np.float64), dtype=self.dtype)
         w = _check_weights(w.to(self.device), self.n_setups, self.n_objectives)
         return replace(
             self,

@@ -40,7 +40,7 @@ from .config import (
 )
 from .setups import Setups, make_setups
 
-MOES_FIELDS = ("chosen", "candidates", "costs", "pareto", "closeness", "chosen_index")
+MOES_FIELDS = ("chosen", "candidates", "costs", "pareto", "closeness", "chosen_index", "valid")
 
 
 def build_problem(setups: Setups, cfg: dict, maps=None) -> Problem:
@@ -172,6 +172,9 @@ def result_rows(cfg, method, setups, base, expanded, element_setup, element_budg
     rows["dynamics"] = str(p["dynamics"])
     rows["iterations"] = cfg["iterations"]
     rows["combine_strategy"] = cfg["combine"]["strategy"]
+    rows["combine_candidates"] = cfg["combine"]["candidates"]
+    rows["normalisation"] = cfg["objective"]["normalisation"]
+    rows["beta"] = float(cfg["objective"]["beta"])
     rows["prior_noise"] = float(cfg["prior"]["noise"])
     rows["one_sensor_at_a_time"] = bool(p["one_sensor_at_a_time"])
     rows["seed"] = cfg["seed"]

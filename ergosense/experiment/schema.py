@@ -117,12 +117,15 @@ class DatasetConfig:
     sun_elevation: list[float] = field(
         default_factory=lambda: default_of(terrain_maps, "sun_elevation"))
     n_entropy_samples: int = default_of(terrain_maps, "n_entropy_samples")
-    # files
+    # files (the files option sets window: 1.0, the whole maps)
     paths: list[str] = field(default_factory=list)
     elevation_path: Any = None
     dx: Any = None
     dy: Any = None
     objective_names: Any = None
+    # DEM-derived layers after the user maps (files with elevation_path; terrain): a list among
+    # entropy, shade, slope; None = all three with an elevation model, none without
+    derived: Any = None
 
 
 @dataclass

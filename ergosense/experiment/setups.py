@@ -2,8 +2,9 @@
 
 Setup ``s`` of a cell is fully determined by the config's ``seed`` and ``s``: its maps come from the
 dataset with setup id ``s``, its team from ``default_rng([seed, s, 2])`` and its starts from
-``default_rng([seed, s, 1])`` (via :func:`ergosense.core.problem.random_starts`). Every method and
-budget therefore sees the same setups.
+``default_rng([seed, s, 1])`` (via :func:`ergosense.core.problem.random_starts`); the terrain and
+files datasets draw each setup's window from ``default_rng([seed, s])``. Every method and budget
+therefore sees the same setups.
 
 Scenarios (paper Sec. III-B):
 
@@ -28,7 +29,8 @@ import numpy as np
 from ..core.basis import Domain
 from ..core.problem import random_starts
 from ..core.validation import check_choice, check_positive_int
-from ..maps import TERRAIN_OBJECTIVES, load_elevation, load_maps, synthetic_maps, terrain_maps
+from ..maps import TERRAIN_OBJECTIVES, load_elevation, synthetic_maps, terrain_maps
+from ..maps.files import derived_layers, file_maps
 
 SCENARIOS = ("single", "homogeneous", "heterogeneous")
 DATASETS = ("synthetic", "terrain", "files")
@@ -91,11 +93,54 @@ def setup_plan(setups: int, team_sizes, per_size: bool) -> tuple[np.ndarray, np.
     return ids, np.array([sizes[s % len(sizes)] for s in ids])
 
 
+_TERRAIN_KEYS = ("sun_azimuth", "sun_elevation", "n_entropy_samples")
+
+
+def _given(dataset, keys) -> dict:
+    """The keys of ``dataset`` that are present and not ``None`` (the map builders' keyword
+    defaults apply to the others)."""
+    out = {}
+    for key in keys:
+        value = dataset.get(key)
+        if value is not None:
+            out[key] = tuple(value) if isinstance(value, list) else value
+    return out
+
+
 def dataset_maps(dataset, ids: np.ndarray, seed: int, domain) -> tuple[np.ndarray, tuple, dict]:
     """Maps ``(S, N, G1, G2)``, objective names and metadata for setup ``ids``.
 
     ``dataset`` is a mapping with ``name`` in ``synthetic``, ``terrain``, ``files`` and that
-    dataset's keys (see ``conf/dataset/*.yaml``).
+    dataset's keys (see ``conf/dataset/*.yaml``):
+
+    * ``synthetic``: :func:`~ergosense.maps.synthetic_maps`.
+    * ``terrain``: :func:`~ergosense.maps.terrain_maps` on the packaged DEM; ``derived`` (a list
+      among ``entropy``, ``shade``, ``slope``; ``None``: all three) selects and orders the
+      layers.
+    * ``files``: :func:`~ergosense.maps.files.file_maps` with the user maps ``paths``, the
+      elevation model ``elevation_path`` (read by :func:`~ergosense.maps.load_elevation` with
+      ``dx``, ``dy``), ``derived``, ``grid`` and ``window`` (the ``files`` option sets
+      ``window: 1.0``). Each setup cuts one random window (a fraction ``window`` of each side,
+      offset drawn from ``default_rng([seed, setup])``) shared by all its layers and resamples it
+      to ``grid``; the objectives are the user maps in order, then the ``derived`` layers (default:
+      all three with ``elevation_path``, none without). With ``window = 1`` and no elevation model
+      every setup gets the whole user maps exactly as read (no resampling, ``grid`` unused). With
+      an elevation model the user maps must have the DEM's grid shape, and ``window`` applies to
+      the DEM: with the ``files`` default 1.0 every setup uses the whole DEM. Changed behaviour:
+      ``files`` with ``elevation_path`` formerly used the terrain default window 0.5; set
+      ``dataset.window=0.5`` for those windows.
+
+    ``objective_names`` (optional) names every objective, or for ``files`` only the user maps
+    (then followed by the derived names). Default names: ``objective_<n>`` for ``synthetic`` and
+    for ``files`` without an elevation model, the terrain layer names for
+    ``terrain``, and for ``files`` with an elevation model the user maps' file stems (see
+    :func:`~ergosense.maps.load_maps`) followed by the derived names.
+
+    Metadata (saved in ``plan.npz`` as ``info_<key>``, one row per setup): for ``terrain`` and for
+    ``files`` with derived layers ``window_offset``, ``window_cells`` (DEM cells),
+    ``sun_azimuth``, ``sun_elevation``, ``shadow_fraction``; for ``files`` without derived layers
+    ``window_offset`` and ``window_cells`` (source cells; ``(0, 0)`` and the whole grid for whole
+    maps).
     """
     name = check_choice(dataset["name"], DATASETS, name="dataset")
     if name == "synthetic":
@@ -106,40 +151,70 @@ def dataset_maps(dataset, ids: np.ndarray, seed: int, domain) -> tuple[np.ndarra
         )
         names = tuple(f"objective_{i + 1}" for i in range(maps.shape[1]))
         return maps, _names(dataset, names), {}
-    if name == "terrain" or (name == "files" and dataset.get("elevation_path")):
-        kwargs = {}
-        if name == "files":
-            dem = load_elevation(dataset["elevation_path"], dx=dataset.get("dx"),
-                                 dy=dataset.get("dy"))
-            kwargs = {"elevation": dem.elevation, "dx": dem.dx_m, "dy": dem.dy_m}
+    if name == "terrain":
         maps, info = terrain_maps(
             ids, grid=dataset["grid"], window=dataset["window"],
             sun_azimuth=tuple(dataset["sun_azimuth"]),
             sun_elevation=tuple(dataset["sun_elevation"]),
-            n_entropy_samples=dataset["n_entropy_samples"], seed=seed, return_info=True, **kwargs,
+            n_entropy_samples=dataset["n_entropy_samples"], seed=seed, return_info=True,
         )
-        return maps, _names(dataset, TERRAIN_OBJECTIVES), _info_arrays(info)
+        names = TERRAIN_OBJECTIVES
+        if dataset.get("derived") is not None:
+            names = derived_layers(dataset["derived"])
+            if not names:
+                raise ValueError("dataset 'terrain' needs at least one derived layer, got []")
+            maps = maps[:, [TERRAIN_OBJECTIVES.index(n) for n in names]]
+        return maps, _names(dataset, names), _info_arrays(info)
     paths = list(dataset.get("paths") or [])
-    if not paths:
+    elevation_path = dataset.get("elevation_path")
+    if not paths and not elevation_path:
         raise ValueError("dataset 'files' needs `paths` (map files) or `elevation_path` (a DEM)")
-    stack = load_maps(paths)
-    maps = np.broadcast_to(stack, (len(ids), *stack.shape)).copy()
-    names = tuple(f"objective_{i + 1}" for i in range(stack.shape[0]))
-    return maps, _names(dataset, names), {}
+    dem = None
+    if elevation_path:
+        dem = load_elevation(elevation_path, dx=dataset.get("dx"), dy=dataset.get("dy"))
+    given = dataset.get("objective_names")
+    maps, names, infos = file_maps(
+        ids, paths, elevation=dem, derived=dataset.get("derived"), seed=seed,
+        names=list(given) if given else None, return_info=True,
+        **_given(dataset, ("grid", "window", *_TERRAIN_KEYS)),
+    )
+    if not given and dem is None:
+        names = tuple(f"objective_{i + 1}" for i in range(maps.shape[1]))
+    return maps, names, _files_info_arrays(infos)
 
 
 def _names(dataset, default: tuple) -> tuple:
     names = dataset.get("objective_names")
-    return tuple(names) if names else tuple(default)
+    if not names:
+        return tuple(default)
+    names = tuple(str(n) for n in names)
+    if len(names) != len(default):
+        raise ValueError(
+            f"objective_names {list(names)} have {len(names)} entries; expected {len(default)} "
+            f"(one per objective of dataset {dataset['name']!r})"
+        )
+    return names
+
+
+_TERRAIN_INFO = ("window_offset", "window_cells", "sun_azimuth", "sun_elevation",
+                 "shadow_fraction")
 
 
 def _info_arrays(infos) -> dict:
     """Per-setup terrain metadata (a list of dataclasses) as numeric arrays, for the saved plan."""
     out = {}
-    for key in ("window_offset", "window_cells", "sun_azimuth", "sun_elevation",
-                "shadow_fraction"):
+    for key in _TERRAIN_INFO:
         out[key] = np.asarray([getattr(info, key) for info in infos], dtype=np.float64)
     return out
+
+
+def _files_info_arrays(infos) -> dict:
+    """Per-setup :class:`~ergosense.maps.files.FilesInfo` as numeric arrays: the windows, and the
+    terrain metadata when layers were derived from a DEM."""
+    if infos[0].terrain is not None:
+        return _info_arrays([info.terrain for info in infos])
+    return {key: np.asarray([getattr(info, key) for info in infos], dtype=np.float64)
+            for key in ("window_offset", "window_cells")}
 
 
 def make_setups(dataset, scenario, *, setups: int, seed: int, domain) -> Setups:

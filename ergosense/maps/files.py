@@ -16,6 +16,11 @@ Orientation: arrays and text files are read in the project's ij convention, i.e.
 NaN cells (common at raster borders) are never propagated: in maps they are set to 0 (no
 interest) and in elevations filled with the nearest valid cell's value, each with a
 ``warnings.warn`` naming the file and the count.
+
+Per-setup maps (:func:`file_maps`): each setup cuts one random window of the user maps (or of a
+co-registered elevation model) shared by all its layers and resamples it to the output grid;
+DEM-derived layers (``entropy``, ``shade``, ``slope``, as in
+:func:`~ergosense.maps.terrain.terrain_maps`) can follow the user maps.
 """
 
 from __future__ import annotations
@@ -24,15 +29,34 @@ import math
 import os
 import warnings
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from scipy import ndimage
 
 from ergosense.core.validation import check_maps
-from ergosense.maps.dem import DEM, METRES_PER_DEGREE, _check_cell, _check_elevation
+from ergosense.maps.dem import (
+    DEM,
+    METRES_PER_DEGREE,
+    TERRAIN_OBJECTIVES,
+    _check_cell,
+    _check_elevation,
+    dem_window,
+    resample,
+)
+from ergosense.maps.synthetic import _grid_shape, _setup_ids, setup_rng
+from ergosense.maps.terrain import TerrainInfo, terrain_maps
 
-__all__ = ["MAP_EXTENSIONS", "load_elevation", "load_maps"]
+__all__ = [
+    "MAP_EXTENSIONS",
+    "FilesInfo",
+    "derived_layers",
+    "file_maps",
+    "load_elevation",
+    "load_maps",
+    "random_window",
+]
 
 _TEXT = (".csv", ".txt", ".dat", ".tsv")
 _GEOTIFF = (".tif", ".tiff")
@@ -74,26 +98,27 @@ def _read_text(path: Path) -> np.ndarray:
     return arr
 
 
-def _read_arrays(path: Path) -> list[tuple[str, np.ndarray]]:
-    """The arrays in ``path`` as ``(label, array)`` pairs, in file order."""
+def _read_arrays(path: Path) -> list[tuple[str, str | None, np.ndarray]]:
+    """The arrays in ``path`` as ``(label, key, array)``, in file order (``key``: the ``.npz``
+    array name, else ``None``)."""
     _check_file(path)
     ext = path.suffix.lower()
     if ext == ".npy":
         try:
-            return [(str(path), np.load(path, allow_pickle=False))]
+            return [(str(path), None, np.load(path, allow_pickle=False))]
         except (OSError, ValueError, EOFError) as exc:
             raise ValueError(f"cannot read {path} as .npy: {exc}") from exc
     if ext == ".npz":
         try:
             with np.load(path, allow_pickle=False) as data:
-                items = [(f"{path}[{key!r}]", data[key]) for key in data.files]
+                items = [(f"{path}[{key!r}]", key, data[key]) for key in data.files]
         except (OSError, ValueError, EOFError) as exc:
             raise ValueError(f"cannot read {path} as .npz: {exc}") from exc
         if not items:
             raise ValueError(f"{path} contains no arrays; expected one map per array")
         return items
     if ext in _TEXT:
-        return [(str(path), _read_text(path))]
+        return [(str(path), None, _read_text(path))]
     raise ValueError(
         f"unknown map file extension {path.suffix!r} for {path}; expected one of "
         f"{', '.join(MAP_EXTENSIONS)}"
@@ -110,16 +135,36 @@ def _nan_to_zero(arr: np.ndarray, label: str) -> np.ndarray:
     return arr
 
 
-def load_maps(paths_or_path) -> np.ndarray:
+def _layer_names(path: Path, items: list[tuple[str | None, int]]) -> list[str]:
+    """Names of the layers of one file; ``items`` holds ``(npz key or None, layer count)``.
+
+    A file holding one layer is named by its stem (``maps/heat.npy`` -> ``heat``). Otherwise the
+    ``.npz`` key is appended when the archive holds several arrays (``heat_day``), and a 1-based
+    index when an array is a stack of several layers (``heat_1``, ``heat_day_2``).
+    """
+    if sum(n for _, n in items) == 1:
+        return [path.stem]
+    names = []
+    for key, n in items:
+        base = path.stem if key is None or len(items) == 1 else f"{path.stem}_{key}"
+        names.extend([base] if n == 1 else [f"{base}_{k + 1}" for k in range(n)])
+    return names
+
+
+def load_maps(paths_or_path, *, return_names: bool = False):
     """Objective maps from one or several files, stacked in the given order.
 
     Args:
         paths_or_path: a path or an iterable of paths (``.npy``, ``.npz``, ``.csv``, ``.txt``,
             ``.dat``, ``.tsv``; see the module docstring for layouts and orientation).
+        return_names: also return one name per map, from the file names (:func:`_layer_names`:
+            the file's stem for a file with one map, suffixed by the ``.npz`` key and/or a
+            1-based index for a file with several). Names may repeat across files.
 
     Returns:
         ``(N, G1, G2)`` float64 maps, validated by ``check_maps`` (finite, non-negative, each map
-        with positive mass). NaN cells become 0 with a warning.
+        with positive mass). NaN cells become 0 with a warning. With ``return_names`` the pair
+        ``(maps, names)``, ``names`` a tuple of ``N`` strings.
 
     Raises:
         FileNotFoundError: a path does not exist.
@@ -128,8 +173,10 @@ def load_maps(paths_or_path) -> np.ndarray:
     """
     maps: list[np.ndarray] = []
     labels: list[str] = []
+    names: list[str] = []
     for path in _as_paths(paths_or_path):
-        for label, raw in _read_arrays(path):
+        counts: list[tuple[str | None, int]] = []
+        for label, key, raw in _read_arrays(path):
             arr = np.asarray(raw)
             if np.issubdtype(arr.dtype, np.complexfloating):
                 raise ValueError(f"{label} has complex dtype {arr.dtype}; expected real numbers")
@@ -147,11 +194,14 @@ def load_maps(paths_or_path) -> np.ndarray:
             check_maps(stack, name=label, ndim=3)
             maps.extend(stack)
             labels.extend([label] * stack.shape[0])
+            counts.append((key, stack.shape[0]))
+        names.extend(_layer_names(path, counts))
     shapes = {m.shape for m in maps}
     if len(shapes) > 1:
         listing = "; ".join(f"{lab}: {m.shape}" for lab, m in zip(labels, maps, strict=True))
         raise ValueError(f"maps of one set must share a grid shape, got {listing}")
-    return check_maps(np.stack(maps), name="maps", ndim=3)
+    stacked = check_maps(np.stack(maps), name="maps", ndim=3)
+    return (stacked, tuple(names)) if return_names else stacked
 
 
 def _fill_nan_nearest(z: np.ndarray, label: str) -> np.ndarray:
@@ -255,7 +305,7 @@ def load_elevation(
         except (OSError, EOFError) as exc:
             raise ValueError(f"cannot read {path} as .npz: {exc}") from exc
     elif ext in (".npy", *_TEXT):
-        z = _read_arrays(path)[0][1]
+        z = _read_arrays(path)[0][2]
     else:
         raise ValueError(
             f"unknown elevation file extension {path.suffix!r} for {path}; expected one of "
@@ -276,3 +326,261 @@ def load_elevation(
     if layout == "raster":
         z = _raster_to_ij(z)
     return DEM(_check_elevation(z, name=str(path)), dx, dy, str(path))
+
+
+# ------------------------------------------------------------------------------------------
+# Per-setup windows of user maps, mixed with DEM-derived layers
+# ------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FilesInfo:
+    """The window of one setup of :func:`file_maps`.
+
+    Attributes:
+        setup: setup id.
+        window_offset: ``(i0, j0)`` first cell of the window in the source grid (ij convention).
+        window_cells: ``(W1, W2)`` window size in source cells.
+        source_shape: ``(H1, H2)`` the grid the window is cut from (the user maps' or the DEM's).
+        terrain: the :class:`~ergosense.maps.terrain.TerrainInfo` of the DEM-derived layers (same
+            window; sun angles, entropy sample sites), or ``None`` when none are derived.
+    """
+
+    setup: int
+    window_offset: tuple[int, int]
+    window_cells: tuple[int, int]
+    source_shape: tuple[int, int]
+    terrain: TerrainInfo | None = None
+
+
+def _window_fraction(window) -> np.ndarray:
+    """``window`` as a ``(2,)`` array of side fractions in ``(0, 1]``."""
+    try:
+        frac = np.broadcast_to(np.asarray(window, dtype=np.float64), (2,))
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"window must be a fraction in (0, 1] (or a pair), got {window!r}"
+        ) from None
+    if np.any(~np.isfinite(frac)) or np.any(frac <= 0) or np.any(frac > 1):
+        raise ValueError(f"window must be a fraction in (0, 1] (or a pair), got {window!r}")
+    return frac
+
+
+def random_window(shape, window, seed: int, setup: int):
+    """The window of setup ``setup`` in a ``(H1, H2)`` grid: ``((i0, j0), (W1, W2))``.
+
+    ``W_d = max(2, round(window_d * H_d))`` cells at a uniform random offset, ``i0`` then ``j0``
+    drawn first from ``setup_rng(seed, setup)`` (``default_rng([seed, setup])``). This is the rule
+    and the stream of :func:`~ergosense.maps.terrain.terrain_maps`, so a setup's window is the
+    same whether it is cut from user maps or from a DEM of the same grid shape.
+
+    Args:
+        shape: ``(H1, H2)`` source grid, each at least 2 cells.
+        window: side fraction in ``(0, 1]``, or a pair per axis.
+        seed, setup: non-negative ints.
+    """
+    h1, h2 = (int(n) for n in shape)
+    frac = _window_fraction(window)
+    w1, w2 = (max(2, round(f * n)) for f, n in zip(frac, (h1, h2), strict=True))
+    if w1 > h1 or w2 > h2:
+        raise ValueError(f"a window needs a grid of at least 2 x 2 cells, got shape {(h1, h2)}")
+    rng = setup_rng(seed, setup)
+    i0 = int(rng.integers(0, h1 - w1 + 1))
+    j0 = int(rng.integers(0, h2 - w2 + 1))
+    return (i0, j0), (w1, w2)
+
+
+def derived_layers(derived, *, elevation: bool = True) -> tuple[str, ...]:
+    """The DEM-derived layers to keep, in the requested order.
+
+    Args:
+        derived: ``None`` (every layer of :data:`TERRAIN_OBJECTIVES` when there is an elevation
+            model, none otherwise), a name, or a list of distinct names among
+            :data:`TERRAIN_OBJECTIVES` (``entropy``, ``shade``, ``slope``).
+        elevation: whether an elevation model is given.
+
+    Raises:
+        ValueError: an unknown or repeated name, or a non-empty list without an elevation model.
+    """
+    if derived is None:
+        return tuple(TERRAIN_OBJECTIVES) if elevation else ()
+    names = (derived,) if isinstance(derived, str) else tuple(derived)
+    for name in names:
+        if name not in TERRAIN_OBJECTIVES:
+            raise ValueError(
+                f"unknown derived layer {name!r} in derived={list(names)}; expected names among "
+                f"{list(TERRAIN_OBJECTIVES)}"
+            )
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise ValueError(
+            f"derived={list(names)} repeats {repeated}; expected each layer at most once"
+        )
+    if names and not elevation:
+        raise ValueError(
+            f"derived layers {list(names)} need an elevation model to derive them from; "
+            "expected an elevation model or derived=[]"
+        )
+    return names
+
+
+def _unique(names) -> tuple[str, ...]:
+    """``names`` with repeats suffixed in order (``a, a`` -> ``a, a_2``)."""
+    out: list[str] = []
+    for name in names:
+        new, k = name, 1
+        while new in out:
+            k += 1
+            new = f"{name}_{k}"
+        out.append(new)
+    return tuple(out)
+
+
+def _objective_names(names, user: tuple, derived: tuple) -> tuple[str, ...]:
+    if names is None:
+        return _unique((*user, *derived))
+    names = tuple(str(n) for n in names)
+    if len(names) == len(user):
+        names = (*names, *derived)
+    elif len(names) != len(user) + len(derived):
+        raise ValueError(
+            f"objective names {list(names)} have {len(names)} entries; expected "
+            f"{len(user)} (one per user map) or {len(user) + len(derived)} (one per objective: "
+            f"{len(user)} user maps then {list(derived)})"
+        )
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise ValueError(
+            f"objective names {list(names)} repeat {repeated}; expected distinct names"
+        )
+    return names
+
+
+def file_maps(
+    setups,
+    paths=None,
+    *,
+    elevation: DEM | None = None,
+    derived=None,
+    grid=64,
+    window=1.0,
+    seed: int = 0,
+    names=None,
+    return_info: bool = False,
+    **terrain_kwargs,
+):
+    """Per-setup objective maps from user map files and/or an elevation model (SPEC 9).
+
+    The objectives are the user maps of ``paths`` (:func:`load_maps`, in order) followed by the
+    layers of ``derived`` computed from ``elevation`` by
+    :func:`~ergosense.maps.terrain.terrain_maps` (in ``derived`` order).
+
+    Windows: setup ``s`` cuts one window (:func:`random_window`: a fraction ``window`` of each side
+    of the source grid, offset drawn from ``setup_rng(seed, s)``) shared by all its layers; every
+    user map is cropped to it (:func:`~ergosense.maps.dem.dem_window`) and resampled to ``grid``
+    (:func:`~ergosense.maps.dem.resample`: area averages when shrinking, linear interpolation
+    when growing; the window's extent is mapped onto the search domain). With derived layers the
+    window is the one :func:`terrain_maps` draws from the DEM (the same rule and stream, so it is
+    also the window :func:`random_window` gives), and the derived layers come from that window
+    exactly as for the ``terrain`` dataset (sun angles and entropy sample sites drawn next from
+    the same stream).
+
+    * Only ``paths`` and ``window == 1`` (the default): every setup gets the whole user maps as
+      read, with no resampling; ``grid`` is not used.
+    * Only ``paths`` and ``window < 1``: per-setup windows of the user maps, resampled to ``grid``.
+    * ``elevation`` (with or without ``paths``): the source grid is the DEM's; user maps must be
+      co-registered with it (same ``(H1, H2)`` shape: cell ``[i, j]`` of a map covers cell
+      ``[i, j]`` of the DEM) and are always resampled to ``grid``. With ``window == 1`` the window
+      is the whole DEM (the ``terrain`` dataset's default is 0.5).
+
+    Args:
+        setups: a count ``S`` or an iterable of non-negative setup ids.
+        paths: map files (see :func:`load_maps`), or ``None`` / empty for none.
+        elevation: a :class:`~ergosense.maps.dem.DEM` (see :func:`load_elevation`), or ``None``.
+        derived: DEM-derived layers, see :func:`derived_layers` (default: all three with an
+            elevation model, none without).
+        grid: ``G`` or ``(G1, G2)`` output grid (unused for whole user maps without a DEM).
+        window: window side as a fraction of the source extent, in ``(0, 1]`` (or a pair).
+        seed: non-negative base seed.
+        names: objective names, either one per user map (the derived layers keep their names)
+            or one per objective; default the user maps' names from :func:`load_maps` followed by
+            the derived names, a repeated name suffixed ``_2``, ``_3``, ...
+        return_info: also return one :class:`FilesInfo` per setup.
+        **terrain_kwargs: further keywords of :func:`terrain_maps` for the derived layers
+            (``sun_azimuth``, ``sun_elevation``, ``n_entropy_samples``, ...).
+
+    Returns:
+        ``(maps, names)``: ``(S, N, G1, G2)`` float64 maps (``G1, G2`` the user maps' own grid for
+        whole user maps) and ``N`` names; with ``return_info`` ``(maps, names, infos)``.
+
+    Raises:
+        ValueError: no layers at all, a bad ``window``/``derived``/``names``, user maps whose shape
+            differs from the DEM's, or a user map that is zero everywhere in a setup's window.
+    """
+    ids = _setup_ids(setups)
+    frac = _window_fraction(window)
+    if elevation is not None and not isinstance(elevation, DEM):
+        raise TypeError(
+            f"elevation must be a DEM (see load_elevation) or None, got {type(elevation).__name__}"
+        )
+    derived = derived_layers(derived, elevation=elevation is not None)
+    if paths is None:
+        paths = []
+    elif isinstance(paths, (str, os.PathLike)):
+        paths = [paths]
+    else:
+        paths = list(paths)
+    user, user_names = load_maps(paths, return_names=True) if paths else (None, ())
+    if user is None and not derived:
+        raise ValueError(
+            "no objective maps: expected map files (paths) and/or an elevation model with at "
+            "least one derived layer"
+        )
+    if elevation is not None:
+        source = tuple(elevation.shape)
+        if user is not None and tuple(user.shape[1:]) != source:
+            raise ValueError(
+                f"user maps of shape {tuple(user.shape[1:])} are not co-registered with the "
+                f"elevation model {elevation.source} of shape {source}; expected the same grid "
+                "shape (resample them first, e.g. with ergosense.maps.resample)"
+            )
+    else:
+        source = tuple(user.shape[1:])
+    names = _objective_names(names, user_names, derived)
+    whole = elevation is None and bool(np.all(frac == 1.0))
+    out_grid = source if whole else _grid_shape(grid)
+    n_user = 0 if user is None else user.shape[0]
+
+    terrain_infos: list = [None] * len(ids)
+    if derived:
+        tmaps, terrain_infos = terrain_maps(
+            ids, grid=out_grid, window=window, seed=seed, elevation=elevation, return_info=True,
+            **terrain_kwargs,
+        )
+        tmaps = tmaps[:, [TERRAIN_OBJECTIVES.index(d) for d in derived]]
+    out = np.empty((len(ids), n_user + len(derived), *out_grid))
+    infos = []
+    for k, s in enumerate(ids):
+        tinfo = terrain_infos[k]
+        if tinfo is not None:
+            offset, cells = tuple(tinfo.window_offset), tuple(tinfo.window_cells)
+        else:
+            offset, cells = random_window(source, frac, seed, s)
+        if user is not None and whole:
+            out[k, :n_user] = user
+        elif user is not None:
+            cut = np.stack([dem_window(m, offset, cells) for m in user])
+            empty = [names[n] for n in range(n_user) if not np.any(cut[n] > 0)]
+            if empty:
+                raise ValueError(
+                    f"user map(s) {empty} are zero everywhere in the window of setup {s} (offset "
+                    f"{offset}, {cells} cells of {source}); expected some positive value in every "
+                    "window (use a larger window)"
+                )
+            out[k, :n_user] = resample(cut, out_grid)
+        if derived:
+            out[k, n_user:] = tmaps[k]
+        infos.append(FilesInfo(setup=s, window_offset=offset, window_cells=cells,
+                               source_shape=source, terrain=tinfo))
+    check_maps(out, name="file maps", ndim=4)
+    return (out, names, infos) if return_info else (out, names)

@@ -20,9 +20,9 @@ ROW_KEY = ["dataset", "scenario", "method", "budget", "setup", "objective_index"
 # a job's identity is its config hash; a cell found twice (the same config in two folders)
 # keeps its newest copy
 DEDUP_KEY = ["config_hash", "budget", "setup", "objective_index"]
-BASELINES = ("uniform", "heuristic")
+BASELINES = ("uniform", "heuristic", "lawnmower", "random")
 # study factors: when one varies across the collected jobs, the tables label methods with it
-FACTORS = ("prior_noise", "one_sensor_at_a_time")
+FACTORS = ("prior_noise", "one_sensor_at_a_time", "normalisation", "beta", "combine_candidates")
 
 
 def job_dirs(sweep_dirs) -> list[Path]:
@@ -104,7 +104,8 @@ def collect(sweep_dirs, out_dir, *, figures: bool = True) -> dict[str, Path]:
 
 def _method_order(label: str):
     name, tag = _split(label)
-    return (tag, 0 if name == "uniform" else 1 if name == "heuristic" else 2, name)
+    rank = BASELINES.index(name) if name in BASELINES else len(BASELINES)
+    return (tag, rank, name)
 
 
 def _figures(df: pd.DataFrame, out: Path, methods) -> dict[str, Path]:

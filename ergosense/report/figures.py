@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 SENSOR_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 
@@ -73,24 +74,42 @@ def plot_plans(plans: dict[str, dict], budget: float, setup_index: int = 0, path
     return _save(fig, path)
 
 
+SCENARIO_ORDER = ("single", "homogeneous", "heterogeneous")
+
+
+def _ordered(values, order) -> list:
+    """``values`` in ``order`` first, then the rest sorted."""
+    values = list(dict.fromkeys(values))
+    return [v for v in order if v in values] + sorted(v for v in values if v not in order)
+
+
 def plot_metric_vs_budget(df: pd.DataFrame, path=None):
-    """Mean metric over objectives and setups against budget, per method; a panel per cell."""
+    """Mean metric over objectives and setups against budget, per method: a grid of panels,
+    scenarios as rows and datasets as columns (one legend for all)."""
     per_setup = df.groupby(["dataset", "scenario", "method", "budget", "setup"])["metric"].mean()
     mean = per_setup.groupby(["dataset", "scenario", "method", "budget"]).mean().reset_index()
-    cells = mean[["dataset", "scenario"]].drop_duplicates().to_numpy().tolist()
-    fig = Figure(figsize=(3.6 * len(cells), 3.2))
-    for k, (dataset, scenario) in enumerate(cells):
-        ax = fig.add_subplot(1, len(cells), k + 1)
-        sub = mean[(mean["dataset"] == dataset) & (mean["scenario"] == scenario)]
-        for method, g in sub.groupby("method"):
-            ax.plot(g["budget"] * 100, g["metric"], marker="o", ms=3, label=method)
-        ax.set_title(f"{scenario} / {dataset}", fontsize=9)
-        ax.set_xlabel("sensing budget (%)")
-        if k == 0:
-            ax.set_ylabel("mean ergodic metric")
-        ax.set_yscale("log")
-    fig.axes[0].legend(fontsize=7)
-    fig.tight_layout()
+    scenarios = _ordered(mean["scenario"], SCENARIO_ORDER)
+    datasets = _ordered(mean["dataset"], ())
+    methods = _ordered(df["method"], ())
+    colours = {m: f"C{k % 10}" for k, m in enumerate(methods)}
+    fig = Figure(figsize=(3.8 * len(datasets) + 1.8, 2.9 * len(scenarios)))
+    axes = fig.subplots(len(scenarios), len(datasets), squeeze=False, sharex=True)
+    for r, scenario in enumerate(scenarios):
+        for c, dataset in enumerate(datasets):
+            ax = axes[r][c]
+            sub = mean[(mean["dataset"] == dataset) & (mean["scenario"] == scenario)]
+            for method, g in sub.groupby("method"):
+                ax.plot(g["budget"] * 100, g["metric"], marker="o", ms=3, label=method,
+                        color=colours[method])
+            ax.set_title(f"{scenario} / {dataset}", fontsize=9)
+            ax.set_yscale("log")
+            if r == len(scenarios) - 1:
+                ax.set_xlabel("sensing budget (%)")
+            if c == 0:
+                ax.set_ylabel("mean ergodic metric")
+    handles = [Line2D([], [], color=colours[m], marker="o", ms=3, label=m) for m in methods]
+    fig.legend(handles=handles, loc="center right", fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1 - 1.7 / fig.get_figwidth(), 1))
     return _save(fig, path)
 
 

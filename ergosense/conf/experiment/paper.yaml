@@ -11,6 +11,6 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
-      method: uniform,heuristic,greedy,mosse_free,mosse_equal,mosse_systematic,mosse_systematic_polish
+      method: uniform,heuristic,lawnmower,random,greedy,mosse_free,mosse_equal,mosse_systematic,mosse_systematic_polish
       dataset: synthetic,terrain
       scenario: single,homogeneous,heterogeneous
