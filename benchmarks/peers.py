@@ -2,8 +2,8 @@
 
 Run from the repository root (needs the ``bench`` extra: jax)::
 
-    python benchmarks/peers.py                        # full run, about 4 minutes
-    python benchmarks/peers.py --quick                # smoke run, about 1 minute
+    python benchmarks/peers.py                        # full run, about 3 minutes
+    python benchmarks/peers.py --quick                # smoke run, about 40 s
     python benchmarks/peers.py --out benchmarks/RESULTS-peers.md   # also write markdown
     python benchmarks/peers.py --clock wall           # wall-clock instead of process CPU time
 
@@ -40,7 +40,7 @@ decisions), for each peer option. Next to it a yardstick: the engine against its
 ``v0`` moved one ulp towards ``+inf``, i.e. how much rounding-level noise 300 Adam steps amplify;
 a peer difference of the yardstick's order is rounding, not a different objective.
 
-Checks (tables after the timing, on 8 setups, 4 with ``--quick``), float32 and float64:
+Checks (tables after the timing, on 8 setups), float32 (both peer options) and float64:
 
 1. the loss and gradient at the initial iterate: the engine's (its hand-made backward, read
    through a solver callback after one step) against ``jax.grad`` of the peer's loss, relative
@@ -50,6 +50,9 @@ Checks (tables after the timing, on 8 setups, 4 with ``--quick``), float32 and f
    1-3 agents with random sensor subsets (both problems; MO-SS-E with the team budget only,
    ``targets=None``), solved by the engine as a user calls it (one team size at a time; its
    padded agents come back at their start, so only real agents are compared).
+
+``--quick``: batch 25 only, 40 steps (also for the agreement, so the yardstick is smaller),
+2 repeats, checks on 4 setups without the ``poly`` variant.
 
 Only public functions of the engine are used (``make_problem``, ``optimise_plain``,
 ``optimise_mosse``, ``SolverSettings``, ``methods.sensor_targets``, ``synthetic_maps``,
@@ -93,8 +96,12 @@ PROBLEMS = {"plain": "plain ergodic (optimise_plain)",
 N1 = 1  # the short iteration count of the difference method
 # (batch size, long iteration count) of the timing; repeats; Adam steps of the agreement runs;
 # setups of the checks
-FULL = dict(batches=[(1, 200), (25, 100), (200, 40)], repeats=5, iterations=300, check_setups=8)
-QUICK = dict(batches=[(1, 40), (25, 20)], repeats=2, iterations=40, check_setups=4)
+# and the (dtype, peer trig) variants of the checks (the peer's poly is float32 only)
+FULL = dict(batches=[(1, 200), (25, 100), (200, 40)], repeats=5, iterations=300, check_setups=8,
+            check_variants=[(torch.float32, "xla"), (torch.float32, "poly"),
+                            (torch.float64, "xla")])
+QUICK = dict(batches=[(25, 40)], repeats=2, iterations=40, check_setups=4,
+             check_variants=[(torch.float32, "xla"), (torch.float64, "xla")])
 
 CLOCK = time.process_time  # set from --clock in main()
 
@@ -153,10 +160,11 @@ def check_covered(problem, settings: SolverSettings) -> None:
     w = settings.objective
     if not (isinstance(problem.dynamics, SingleIntegrator) and problem.one_sensor_at_a_time
             and settings.temperature == 1.0 and w.control_weight == 0 and w.binarise == 0
+            and getattr(w, "normalisation", "per_sensor") == "per_sensor"
             and settings.stop_patience == 0):
         raise SystemExit("the JAX peer models the single integrator, one sensor at a time, "
-                         "temperature 1, no control or entropy term and no early stopping; "
-                         "these settings differ")
+                         "temperature 1, per-sensor normalisation, no control or entropy term "
+                         "and no early stopping; these settings differ")
 
 
 # --------------------------------------------------------------------------- the two solvers
@@ -362,11 +370,6 @@ KIND_LABEL = {("plain", None): "plain", ("mosse", "equal"): "MO-SS-E (equal quot
               ("mosse", None): "MO-SS-E (team budget)"}
 
 
-def check_variants():
-    """``(dtype, trig)`` of the checks; the peer's ``poly`` is float32 only."""
-    return ((torch.float32, "xla"), (torch.float32, "poly"), (torch.float64, "xla"))
-
-
 # --------------------------------------------------------------------------- report
 
 
@@ -457,7 +460,7 @@ def main() -> None:
                   ["problem", "objective", "dtype", "peer trig", "rel d loss max",
                    "rel d loss median", "max abs d positions", "max abs d decisions",
                    "yardstick rel d loss max", "yardstick max abs d positions"])
-    for dtype, trig in check_variants():
+    for dtype, trig in cfg["check_variants"]:
         if dtype == torch.float64:
             jax.config.update("jax_enable_x64", True)  # float32 arrays stay float32
         for label, build, kind, targets in CHECK_PROBLEMS:

@@ -98,9 +98,9 @@ def test_channels_first_logits_give_the_same_decisions_and_gradients():
 
 
 def _reference_metric(calls):
-    def metric(fb, positions, weights, xi, groups=None):
+    def metric(fb, positions, weights, xi, groups=None, past=None):
         # the two-step path in plain autograd: einsum contraction, normalisation, metric
-        assert groups is None  # the per-sensor normalisation
+        assert groups is None and past is None  # per-sensor normalisation, no mission
         calls.append(1)
         S, C, M, T = weights.shape
         w = weights.reshape(S, C, M * T)

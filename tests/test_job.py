@@ -150,7 +150,7 @@ def test_inaccurate_prior_metrics_recompute_from_true_maps(tmp_path):
     d = tmp_path / "job"
     assert run_job(cfg, d, cache_dir=tmp_path / "cache") == "done"
     plan = io.read_npz(d / "plan.npz")
-    assert "planning_maps" in plan and not np.allclose(plan["planning_maps"], plan["maps"])
+    assert "prior_maps" in plan and not np.allclose(plan["prior_maps"], plan["maps"])
     rows = pd.read_parquet(d / "results.parquet")
     assert len(rows) == ROWS and (rows["prior_noise"] == 0.5).all()
     rows = rows.set_index(["setup", "budget", "objective_index"]).sort_index()

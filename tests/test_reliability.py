@@ -446,6 +446,6 @@ def test_run_cell_twice_gives_identical_metrics():
         np.testing.assert_array_equal(first.rows[col].to_numpy(), second.rows[col].to_numpy(),
                                       err_msg=col)
     assert np.isfinite(first.rows["metric"]).all() and not first.rows["diverged"].any()
-    for key in ("positions", "samples", "planning_maps"):
+    for key in ("positions", "samples", "prior_maps"):
         np.testing.assert_array_equal(first.plan[key], second.plan[key], err_msg=key)
     np.testing.assert_array_equal(first.rows["total_samples"], first.rows["budget_samples"])

@@ -48,6 +48,11 @@ shape and reuse the executable afterwards.
 float32 by default. float64 needs ``jax.config.update("jax_enable_x64", True)`` before any array
 is made.
 
+One core: ``XLA_FLAGS="--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"``
+does not hold XLA's CPU runtime to one thread (unpinned on two cores it runs at about 1.7 s of
+process CPU per second of wall time); pinning the process to one core before jax starts
+(``os.sched_setaffinity``, ``taskset -c 0``) does, as ``benchmarks/peers.py`` does.
+
 ``trig`` picks the cosine of the basis tables: ``"xla"`` (default) is ``jnp.cos``, which XLA's
 CPU backend evaluates at about 9 ns per float32 element (torch's vectorised cosine: about 0.5 ns),
 and whose tables XLA's fusion recomputes inside several consumers of the gradient; ``"poly"`` is

@@ -8,7 +8,12 @@
   :func:`posterior_variance`, a single-set posterior variance.
 """
 
-from ergosense.belief.exact import exact_posterior, kernel_matrix, posterior_variance
+from ergosense.belief.exact import (
+    exact_posterior,
+    kernel_matrix,
+    log_marginal_likelihood,
+    posterior_variance,
+)
 from ergosense.belief.reduced_rank import (
     INTERPOLATIONS,
     KERNELS,
@@ -30,6 +35,7 @@ __all__ = [
     "exact_posterior",
     "grid_centres",
     "kernel_matrix",
+    "log_marginal_likelihood",
     "lookup_map",
     "posterior_variance",
     "reduced_rank_posterior",

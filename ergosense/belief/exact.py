@@ -32,7 +32,7 @@ import math
 import numpy as np
 import torch
 
-__all__ = ["exact_posterior", "kernel_matrix", "posterior_variance"]
+__all__ = ["exact_posterior", "kernel_matrix", "log_marginal_likelihood", "posterior_variance"]
 
 _KERNELS = ("se", "matern52")
 _JITTER = 1e-10
@@ -267,3 +267,40 @@ def posterior_variance(query, train, *, length_scale, signal_var: float = 1.0,
         signal_var=float(signal_var), noise_var=float(noise_var),
     )
     return var[0].numpy()
+
+
+def log_marginal_likelihood(train_x, train_y, train_mask, *, length_scale, signal_var,
+                            noise_var, mean_train=None, kernel: str = "se",
+                            jitter: float = _JITTER) -> torch.Tensor:
+    """``log p(y | X)`` per batch element, ``(B,)`` float64 (the evidence of the hyperparameters):
+
+        log p(y) = -1/2 r^T K^-1 r - sum_i log L_ii - n/2 log(2 pi),   r = y - m(X),
+
+    with ``K = L L^T`` as in :func:`exact_posterior` and only the unmasked points counted (a
+    padded point's row of ``K`` is the identity's and its residual 0, so it adds nothing).
+    """
+    _check_kernel(kernel)
+    tx = _as_f64(train_x, "train_x", "(B, n, F)")
+    if tx.ndim != 3:
+        raise ValueError(f"train_x must have shape (B, n, F), got {tuple(tx.shape)}")
+    B, n, F = tx.shape
+    ty = _as_f64(train_y, "train_y", "(B, n)")
+    mask = (torch.ones(B, n, dtype=torch.bool) if train_mask is None
+            else torch.as_tensor(train_mask).to(torch.bool))
+    if n == 0:
+        return torch.zeros(B, dtype=torch.float64)
+    ell = _length_scale(length_scale, B, F)
+    sf2 = _hyper(signal_var, B, "signal_var")
+    sn2 = _hyper(noise_var, B, "noise_var", zero_ok=True)
+    zero = torch.zeros((), dtype=torch.float64)
+    tx = torch.where(mask[..., None], tx, zero)
+    mt = zero if mean_train is None else _as_f64(mean_train, "mean_train", "(B, n)")
+    resid = torch.where(mask, ty - mt, zero)
+    w = mask.to(torch.float64)
+    K = _kernel(tx, tx, ell, sf2, kernel) * (w[:, :, None] * w[:, None, :])
+    diag = torch.where(mask, (sn2 + jitter * sf2)[:, None], torch.ones((), dtype=torch.float64))
+    K.diagonal(dim1=1, dim2=2).add_(diag)
+    L = torch.linalg.cholesky(K)
+    z = torch.linalg.solve_triangular(L, resid[..., None], upper=False)[..., 0]
+    logdet = torch.log(L.diagonal(dim1=1, dim2=2)).sum(-1)  # padded rows: log 1 = 0
+    return -0.5 * z.square().sum(-1) - logdet - 0.5 * w.sum(-1) * math.log(2 * math.pi)

@@ -31,7 +31,7 @@ def ergodic_metric(c: torch.Tensor, xi: torch.Tensor, Lambda: torch.Tensor) -> t
 
 
 def pooled_ergodic_metric(basis: FourierBasis, positions: torch.Tensor, weights: torch.Tensor,
-                          xi: torch.Tensor, groups=None) -> torch.Tensor:
+                          xi: torch.Tensor, groups=None, past=None) -> torch.Tensor:
     """``Phi(c(w_c), xi_c)`` for every weight channel ``c``, in one fused autograd step.
 
     The same numbers as ``ergodic_metric(basis.trajectory_coefficients(positions, w), xi,
@@ -47,6 +47,11 @@ def pooled_ergodic_metric(basis: FourierBasis, positions: torch.Tensor, weights:
     ``c_c = R_c / Z_{g(c)}`` with ``Z_g = sum_{c' in g} sum_p w[c', p]`` (the paper's eq. 8
     pools the sensors' decisions this way, SPEC 5); then the normaliser term of ``dPhi/dw[c', p]``
     is ``- sum_{c in g(c')} sum_k 2 Lambda_k (c_k - xi_k) c_k / Z_{g(c')}``.
+
+    ``past`` (a :class:`~ergosense.core.problem.PastStatistics`: constant sums ``raw`` ``(S, C, K,
+    K)`` and ``totals`` ``(S, C)`` of an executed part) makes the statistics cover it too,
+    ``c = (R + raw) / (sum w + totals)``; the derivatives keep the form above with that ``c`` and
+    normaliser.
 
     Args:
         positions: ``(S, M, T, 2)``.
@@ -71,19 +76,33 @@ def pooled_ergodic_metric(basis: FourierBasis, positions: torch.Tensor, weights:
         if g.shape != (C,):
             raise ValueError(f"groups must have shape ({C},), got {tuple(g.shape)}")
         pool = (g[:, None] == g[None, :]).to(dtype)  # (C, C): channels sharing a normaliser
+    past_raw = past_totals = None
+    if past is not None:
+        past_raw, past_totals = past.raw.to(dtype), past.totals.to(dtype)
+        if past_raw.shape != (S, C, basis.K, basis.K) or past_totals.shape != (S, C):
+            raise ValueError(f"past statistics must have shapes {(S, C, basis.K, basis.K)} and "
+                             f"{(S, C)}, got {tuple(past_raw.shape)} and "
+                             f"{tuple(past_totals.shape)}")
     return _PooledMetric.apply(positions[..., 0].reshape(S, M * T),
                                positions[..., 1].reshape(S, M * T),
-                               weights.reshape(S, C, M * T), xi, Lambda, pool, *tables)
+                               weights.reshape(S, C, M * T), xi, Lambda, pool, past_raw,
+                               past_totals, *tables)
 
 
 class _PooledMetric(torch.autograd.Function):
     @staticmethod
-    def forward(ctx, x1, x2, w, xi, Lambda, pool, *tables):
+    def forward(ctx, x1, x2, w, xi, Lambda, pool, past_raw, past_totals, *tables):
         raw, saved = outer_sum_forward(x1, x2, w, tables)
-        if pool is None:
+        if past_raw is None and pool is None:
             inv = inverse_totals(w)
-        else:  # shared normalisers: Z_c = sum over the channels of c's group
-            inv = inverse_totals((w.sum(-1) @ pool).unsqueeze(-1))
+        else:
+            totals = w.sum(-1)
+            if past_raw is not None:  # the executed part of a mission
+                raw = raw + past_raw
+                totals = totals + past_totals
+            if pool is not None:  # shared normalisers: Z_c = sum over the channels of c's group
+                totals = totals @ pool
+            inv = inverse_totals(totals.unsqueeze(-1))
         c = raw * inv[..., None, None]
         weighted = (c - xi).mul_(Lambda)  # Lambda (c - xi)
         phi = (weighted * (c - xi)).sum(dim=(-2, -1))
@@ -105,7 +124,7 @@ class _PooledMetric(torch.autograd.Function):
                 through_norm = through_norm @ ctx.pool
             gw = gw - through_norm.unsqueeze(-1)
         gxi = -dc if ctx.needs_input_grad[3] else None
-        return (gx1, gx2, gw, gxi) + (None,) * 6  # Lambda, pool and the 4 axis tables
+        return (gx1, gx2, gw, gxi) + (None,) * 8  # Lambda, pool, past and the 4 axis tables
 
 
 def score_trajectory(

@@ -43,7 +43,7 @@ import torch
 
 from .boundary import boundary_penalty
 from .metric import pooled_ergodic_metric
-from .problem import Problem
+from .problem import PastStatistics, Problem
 from .validation import check_choice, check_non_negative
 
 NORMALISATIONS = ("per_sensor", "pooled")
@@ -99,13 +99,17 @@ def coverage_terms(problem: Problem, positions: torch.Tensor, lam: torch.Tensor 
     ones = problem.agent_mask.to(positions.dtype)[:, None, :, None].expand(S, 1, M, T)
     combined_xi = problem.xi_combined[:, None]
     if lam is None:
-        return None, pooled_ergodic_metric(problem.basis, positions, ones, combined_xi)[:, 0]
+        past = problem.past
+        if past is not None:  # the plain trajectory's channel only
+            past = PastStatistics(past.raw[:, -1:], past.totals[:, -1:])
+        return None, pooled_ergodic_metric(problem.basis, positions, ones, combined_xi,
+                                           past=past)[:, 0]
     w = torch.cat([lam.permute(0, 3, 1, 2), ones], dim=1)
     N = lam.shape[-1]
     groups = None if normalisation == "per_sensor" else [0] * N + [1]
     phi = pooled_ergodic_metric(problem.basis, positions, w,
                                 torch.cat([problem.xi, combined_xi], dim=1),
-                                groups=groups)  # (S, N + 1)
+                                groups=groups, past=problem.past)  # (S, N + 1)
     return phi[:, :-1], phi[:, -1]
 
 
@@ -152,7 +156,9 @@ def mosse_objective(problem, positions, controls, lam, settings: ObjectiveSettin
     total = lam.sum(dim=(1, 2, 3))
     sparsity = total / steps
     if targets is None:
-        budget = (total / problem.n_samples.to(lam.dtype) - 1.0) ** 2
+        n = problem.n_samples.to(lam.dtype)
+        # n = 0 happens only for a mission's last rounds: then the penalty is the count itself
+        budget = torch.where(n > 0, (total / n.clamp_min(1) - 1.0) ** 2, total * total)
     else:
         q = targets.to(lam.dtype)
         used = q > 0

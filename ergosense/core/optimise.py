@@ -127,7 +127,7 @@ def _warm_start(init, problem: Problem) -> dict:
     return out
 
 
-def _rows(t, idx, agents: int):
+def select_warm_start(t, idx, agents: int):
     """Setups ``idx`` of a warm start (tensor, dict, or object with tensors), agents trimmed."""
     if t is None:
         return None
@@ -189,7 +189,7 @@ def optimise_plain(problem: Problem, settings: SolverSettings | None = None, *, 
     if settings.grouped and needs_grouping(problem, settings.chunk_points):
         flat = replace(settings, grouped=False)
         return _grouped(problem, settings, lambda sub, idx: optimise_plain(
-            sub, flat, init=_rows(init, idx, sub.max_agents), callbacks=callbacks,
+            sub, flat, init=select_warm_start(init, idx, sub.max_agents), callbacks=callbacks,
             stopping=stopping))
     v0 = init["parameters"]
     v0 = initial_controls(problem, settings) if v0 is None else v0
@@ -226,7 +226,8 @@ def optimise_mosse(problem: Problem, settings: SolverSettings | None = None, *, 
 
         def chunk(sub, idx):
             q = None if targets is None else targets[torch.as_tensor(idx, device=targets.device)]
-            return optimise_mosse(sub, flat, init=_rows(init, idx, sub.max_agents), targets=q,
+            return optimise_mosse(sub, flat, init=select_warm_start(init, idx, sub.max_agents),
+                                  targets=q,
                                   callbacks=callbacks, stopping=stopping)
 
         return _grouped(problem, settings, chunk)
@@ -276,7 +277,8 @@ def polish(problem: Problem, init, samples: torch.Tensor,
     if settings.grouped and needs_grouping(problem, settings.chunk_points):
         flat = replace(settings, grouped=False)
         return _grouped(problem, settings, lambda sub, idx: polish(
-            sub, _rows(init, idx, sub.max_agents), _rows(samples, idx, sub.max_agents), flat,
+            sub, select_warm_start(init, idx, sub.max_agents),
+            select_warm_start(samples, idx, sub.max_agents), flat,
             callbacks=callbacks, stopping=stopping))
     lam = samples.to(problem.dtype)
     weight = settings.objective.boundary_weight

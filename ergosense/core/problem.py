@@ -14,6 +14,27 @@ from .validation import check_budget, check_maps, check_positive, check_positive
 
 
 @dataclass
+class PastStatistics:
+    """What a mission executed before a problem's first time step (receding horizon, SPEC 10).
+
+    The statistics of the problem's coverage terms are over the whole mission: with ``R`` and
+    ``W`` the sums over the planned part, ``c_k = (R_k + raw_k) / (W + totals)`` (SPEC 2).
+
+    Attributes:
+        raw: ``(S, N + 1, K, K)`` executed ``sum_{m,t} w[m,t] F_k(x[m,t])`` per channel: the N
+            sensors' samples, then the plain trajectory (``w = 1`` on real agents).
+        totals: ``(S, N + 1)`` executed ``sum_{m,t} w[m,t]`` per channel (samples taken, agent-
+            steps executed).
+    """
+
+    raw: torch.Tensor
+    totals: torch.Tensor
+
+    def select(self, idx: torch.Tensor) -> PastStatistics:
+        return PastStatistics(self.raw.index_select(0, idx), self.totals.index_select(0, idx))
+
+
+@dataclass
 class Problem:
     """Everything the engine needs to plan a batch of setups (build one with :func:`make_problem`).
 
@@ -43,6 +64,8 @@ class Problem:
         one_sensor_at_a_time: at most one measurement per agent and time (default, paper Sec.
             III); ``False`` lets several onboard sensors measure at once (``n`` then counts
             sensor samples).
+        past: what a mission already executed (:class:`PastStatistics`), or ``None``: the
+            coverage terms then cover the whole mission (receding horizon).
     """
 
     basis: FourierBasis
@@ -62,6 +85,7 @@ class Problem:
     dynamics: Dynamics
     objective_names: tuple[str, ...] = field(default=())
     one_sensor_at_a_time: bool = True
+    past: PastStatistics | None = None
 
     @property
     def starts(self) -> torch.Tensor:
@@ -106,7 +130,8 @@ class Problem:
                 "budget", "n_samples", "seeds", "combine_weights",
             )
         }
-        sub = replace(self, **per_setup)
+        sub = replace(self, **per_setup,
+                      past=None if self.past is None else self.past.select(idx))
         # drop agent columns no element of the sub-batch uses
         m = int(sub.agent_mask.sum(-1).max())
         return replace(
@@ -126,6 +151,15 @@ class Problem:
             budget=torch.as_tensor(b, dtype=self.dtype, device=self.device),
             n_samples=torch.as_tensor(n, dtype=torch.long, device=self.device),
         )
+
+    def with_counts(self, n) -> Problem:
+        """The same problem with sample counts ``n`` ``(S,)`` set directly (``n >= 0``; e.g. a
+        mission's remaining samples), budgets unchanged."""
+        counts = torch.as_tensor(np.asarray(n, dtype=np.int64).reshape(-1), device=self.device)
+        if counts.shape != (self.n_setups,) or bool((counts < 0).any()):
+            raise ValueError(f"sample counts must be {self.n_setups} integers >= 0, got "
+                             f"{counts.tolist()}")
+        return replace(self, n_samples=counts)
 
     def with_maps(self, maps) -> Problem:
         """The same problem scored against other maps ``(S, N, G1, G2)`` (e.g. the true maps of an

@@ -23,13 +23,14 @@ import pandas as pd
 import torch
 
 from ..combine import combine
-from ..core.evaluate import evaluate
+from ..core.evaluate import Evaluation, evaluate
 from ..core.optimise import Trajectory
 from ..core.problem import Problem, make_problem
 from ..core.solver import SolverResult, SolverSettings
 from ..core.validation import check_choice
 from ..maps import perturb_maps
 from ..methods import MethodSpec, get_method, method_names, plain_trajectory, solve
+from ..mission import MissionSettings, run_mission
 from .cache import cached
 from .config import (
     budgets_of,
@@ -64,7 +65,8 @@ def combination(problem: Problem, cfg: dict, settings: SolverSettings, cache_dir
         _, res = combine(problem, c, solver=settings, callbacks=callbacks)
         return {k: getattr(res, k) for k in MOES_FIELDS}
 
-    record = cached(cache_dir, "moes", cell_key(cfg), compute)
+    # the combined map comes from the prior alone: a mission's settings do not change it
+    record = cached(cache_dir, "moes", cell_key(cfg, "closed_loop"), compute)
     return record["chosen"], record
 
 
@@ -77,7 +79,7 @@ def shared_trajectory(problem: Problem, cfg: dict, settings, cache_dir, callback
                 **{f"record_{k}": v for k, v in t.record.per_setup().items()},
                 "record_iterations": np.array(t.record.iterations)}
 
-    arr = cached(cache_dir, "trajectory", cell_key(cfg), compute)
+    arr = cached(cache_dir, "trajectory", cell_key(cfg, "closed_loop"), compute)
     arrays = {k[7:]: v for k, v in arr.items()
               if k.startswith("record_") and k != "record_iterations"}
     return Trajectory(
@@ -97,48 +99,81 @@ class CellResult:
 
 def run_cell(cfg: dict, *, cache_dir: Path | None = None, callbacks=(),
              provenance: dict | None = None) -> CellResult:
-    """Run one (dataset, scenario, method) cell; ``cfg`` is the resolved job config (a dict)."""
+    """Run one (dataset, scenario, method) cell; ``cfg`` is the resolved job config (a dict).
+
+    With ``closed_loop.enabled`` the cell runs a mission per element (:mod:`ergosense.mission`)
+    and reports one set of rows per round.
+    """
     t0 = time.perf_counter()
     method = check_choice(cfg["method"]["name"], method_names(), name="method")
     spec = get_method(method)
     budgets = budgets_of(cfg)
     settings = solver_settings(cfg)
+    mission = MissionSettings(**cfg["closed_loop"])
     setups = make_setups(cfg["dataset"], cfg["scenario"], setups=cfg["setups"], seed=cfg["seed"],
                          domain=cfg["problem"]["domain"])
     prior = cfg["prior"]
-    planning_maps = perturb_maps(setups.maps, float(prior["noise"]), float(prior["length"]),
-                                 cfg["seed"], setups.ids)
-    base = build_problem(setups, cfg, planning_maps)
+    prior_maps = perturb_maps(setups.maps, float(prior["noise"]), float(prior["length"]),
+                              cfg["seed"], setups.ids)
+    base = build_problem(setups, cfg, prior_maps)
     weights, moes = combination(base, cfg, settings, cache_dir, callbacks)
     base = base.with_combined(weights)
     S, B = base.n_setups, len(budgets)
     element_setup = np.repeat(np.arange(S), B)
     element_budget = np.tile(budgets, S)
     expanded = base.select(element_setup).with_budget(element_budget)
-    trajectory = None
-    if isinstance(spec, MethodSpec) and spec.trajectory == "plain":
-        trajectory = shared_trajectory(base, cfg, settings, cache_dir, callbacks).select(
-            element_setup)
-    plan = solve(expanded, method, settings, trajectory=trajectory,
-                 polish_iterations=cfg["method"].get("polish_iterations"), callbacks=callbacks)
-    record_terms = plan.per_setup()
-    # an inaccurate prior plans on perturbed maps; the plan is scored against the true maps
-    scored = expanded.with_maps(setups.maps[element_setup]) if prior["noise"] > 0 else expanded
-    ev = evaluate(scored, plan.positions, plan.samples)
-    wall = time.perf_counter() - t0
-    rows = result_rows(cfg, method, setups, base, expanded, element_setup, element_budget,
-                       weights, ev, record_terms)
-    rows["wall_time_s"] = wall
+    cell = Cell(cfg, method, setups, base, expanded, element_setup, element_budget, weights)
+    polish_iterations = cfg["method"].get("polish_iterations")
+    if mission.enabled:
+        result = run_mission(expanded, setups.maps[element_setup], prior_maps[element_setup],
+                             method, settings, mission, seed=int(cfg["seed"]),
+                             setup_ids=setups.ids, element_setup=element_setup,
+                             polish_iterations=polish_iterations, callbacks=callbacks)
+        rows = mission_rows(cell, result)
+        plan = result.plans[-1]
+        arrays = plan_arrays(cfg, setups, base, prior_maps, weights, element_setup,
+                             element_budget, result)
+        arrays.update({"round_bounds": np.array(result.boundaries),
+                       "belief_mean": result.belief_mean, "belief_sd": result.belief_sd})
+    else:
+        trajectory = None
+        if isinstance(spec, MethodSpec) and spec.trajectory == "plain":
+            trajectory = shared_trajectory(base, cfg, settings, cache_dir, callbacks).select(
+                element_setup)
+        plan = solve(expanded, method, settings, trajectory=trajectory,
+                     polish_iterations=polish_iterations, callbacks=callbacks)
+        # an inaccurate prior plans on perturbed maps; the plan is scored against the true maps
+        scored = expanded.with_maps(setups.maps[element_setup]) if prior["noise"] > 0 \
+            else expanded
+        ev = evaluate(scored, plan.positions, plan.samples)
+        rows = result_rows(cell, ev, plan.per_setup())
+        arrays = plan_arrays(cfg, setups, base, prior_maps, weights, element_setup,
+                             element_budget, plan)
+    rows["wall_time_s"] = time.perf_counter() - t0
     for k, v in (provenance or {}).items():
         rows[k] = v
-    return CellResult(rows=rows, plan=plan_arrays(cfg, setups, base, planning_maps, weights,
-                                                  element_setup, element_budget, plan),
-                      moes=moes)
+    return CellResult(rows=rows, plan=arrays, moes=moes)
 
 
-def result_rows(cfg, method, setups, base, expanded, element_setup, element_budget, weights,
-                ev, record_terms) -> pd.DataFrame:
-    """Tidy rows, one per (element, objective)."""
+@dataclass
+class Cell:
+    """A cell's elements (setups x budgets) and what identifies them in the rows."""
+
+    cfg: dict
+    method: str
+    setups: Setups
+    base: Problem
+    expanded: Problem
+    element_setup: np.ndarray
+    element_budget: np.ndarray
+    weights: np.ndarray
+
+
+def result_rows(cell: Cell, ev, record_terms, *, mode: str = "offline", round_: int = 0,
+                rounds: int = 1, final: bool = True, belief=None) -> pd.DataFrame:
+    """Tidy rows, one per (element, objective); ``belief``: ``(rmse (E, N), sd (E, N))``."""
+    cfg, base, setups = cell.cfg, cell.base, cell.setups
+    element_setup, element_budget = cell.element_setup, cell.element_budget
     N, E = base.n_objectives, len(element_setup)
     sizes = setups.team_sizes[element_setup]
     loss = np.asarray(record_terms.get("loss", np.full(E, np.nan)), dtype=float)
@@ -150,8 +185,11 @@ def result_rows(cfg, method, setups, base, expanded, element_setup, element_budg
         if key in record_terms:
             diverged |= np.asarray(record_terms[key], dtype=bool)
     p = cfg["problem"]
+    nan = np.full((E, N), np.nan)
+    rmse, sd = belief if belief is not None else (nan, nan)
     rows = pd.DataFrame({
-        "dataset": cfg["dataset"]["name"], "scenario": cfg["scenario"]["name"], "method": method,
+        "dataset": cfg["dataset"]["name"], "scenario": cfg["scenario"]["name"],
+        "method": cell.method,
         "team_size": np.repeat(sizes, N),
         "budget": np.repeat(element_budget, N),
         "setup": np.repeat(setups.ids[element_setup], N),
@@ -160,13 +198,19 @@ def result_rows(cfg, method, setups, base, expanded, element_setup, element_budg
         "metric": ev.metric.reshape(-1),
         "n_samples": ev.n_samples.reshape(-1),
         "total_samples": np.repeat(ev.total_samples, N),
-        "budget_samples": np.repeat(expanded.n_samples.cpu().numpy(), N),
+        "budget_samples": np.repeat(cell.expanded.n_samples.cpu().numpy(), N),
         "combined_metric": np.repeat(ev.combined, N),
         "max_excursion": np.repeat(ev.max_excursion, N),
         "final_loss": np.repeat(loss, N),
         "diverged": np.repeat(diverged, N),
         "combine_weights": np.repeat(
-            [",".join(f"{x:.4f}" for x in w) for w in weights[element_setup]], N),
+            [",".join(f"{x:.4f}" for x in w) for w in cell.weights[element_setup]], N),
+        "mode": mode,
+        "round": round_,
+        "rounds": rounds,
+        "final": final,
+        "belief_rmse": np.asarray(rmse, dtype=float).reshape(-1),
+        "posterior_sd": np.asarray(sd, dtype=float).reshape(-1),
     })
     rows["K"], rows["T"], rows["dt"], rows["u_max"] = p["K"], p["T"], p["dt"], p["u_max"]
     rows["dynamics"] = str(p["dynamics"])
@@ -183,11 +227,26 @@ def result_rows(cfg, method, setups, base, expanded, element_setup, element_budg
     return rows
 
 
-def plan_arrays(cfg, setups, base, planning_maps, weights, element_setup, element_budget,
+def mission_rows(cell: Cell, mission) -> pd.DataFrame:
+    """One set of rows per round of a mission (metrics after that round, against the true
+    maps); ``mode`` is ``offline`` for one round, else ``closed_loop``."""
+    R = len(mission.rounds)
+    record = mission.plans[-1].per_setup()
+    frames = []
+    for rec in mission.rounds:
+        ev = Evaluation(metric=rec.metric, n_samples=rec.n_samples, combined=rec.combined,
+                        max_excursion=rec.max_excursion, total_samples=rec.n_samples.sum(-1))
+        frames.append(result_rows(cell, ev, record, mode="offline" if R == 1 else "closed_loop",
+                                  round_=rec.round, rounds=R, final=rec.round == R - 1,
+                                  belief=(rec.belief_rmse, rec.posterior_sd)))
+    return pd.concat(frames, ignore_index=True)
+
+
+def plan_arrays(cfg, setups, base, prior_maps, weights, element_setup, element_budget,
                 plan) -> dict:
     """Everything needed to recompute every reported number (``plan.npz``)."""
     p = cfg["problem"]
-    noisy = cfg["prior"]["noise"] > 0
+    noisy = cfg["prior"]["noise"] > 0 or cfg["closed_loop"]["enabled"]
     return {
         "maps": setups.maps.astype(np.float32),
         "objective_names": np.array(base.objective_names),
@@ -206,6 +265,6 @@ def plan_arrays(cfg, setups, base, planning_maps, weights, element_setup, elemen
         "element_budget": element_budget,
         "positions": plan.positions.detach().cpu().numpy(),
         "samples": plan.samples.cpu().numpy(),
-        **({"planning_maps": planning_maps.astype(np.float32)} if noisy else {}),
+        **({"prior_maps": prior_maps.astype(np.float32)} if noisy else {}),
         **{f"info_{k}": v for k, v in setups.info.items()},
     }

@@ -1,9 +1,9 @@
 """The typed config schema (Hydra ConfigStore), derived from the library's own definitions.
 
-A default is written once: the groups ``solver``, ``objective``, ``combine`` are built field by
-field from :class:`~ergosense.core.solver.SolverSettings`,
-:class:`~ergosense.core.objective.ObjectiveSettings` and
-:class:`~ergosense.combine.CombineSettings`; ``problem`` from the keyword defaults of
+A default is written once: the groups ``solver``, ``objective``, ``combine``, ``closed_loop``
+are built field by field from :class:`~ergosense.core.solver.SolverSettings`,
+:class:`~ergosense.core.objective.ObjectiveSettings`, :class:`~ergosense.combine.CombineSettings`
+and :class:`~ergosense.mission.MissionSettings`; ``problem`` from the keyword defaults of
 :func:`~ergosense.make_problem`; the dataset keys from the map builders' keyword defaults.
 Only what exists nowhere in the library (the experiment's own keys: setups, budgets, scenarios,
 the prior) is defined here. A wrong key or a wrong type fails at composition.
@@ -28,6 +28,7 @@ from ..core.problem import make_problem
 from ..core.solver import SolverSettings
 from ..maps import synthetic_maps, terrain_maps
 from ..methods import method_names
+from ..mission import MissionSettings
 from .naming import job_dir_name
 
 DEFAULT_METHOD = "mosse_systematic_polish"
@@ -88,6 +89,7 @@ SolverConfig = from_dataclass("SolverConfig", SolverSettings,
                               exclude=("iterations", "seed", "objective"))
 ObjectiveConfig = from_dataclass("ObjectiveConfig", ObjectiveSettings)
 CombineConfig = from_dataclass("CombineConfig", CombineSettings)
+ClosedLoopConfig = from_dataclass("ClosedLoopConfig", MissionSettings)
 ProblemConfig = from_signature(
     "ProblemConfig", make_problem,
     ("K", "T", "dt", "u_max", "omega_max", "dynamics", "domain", "one_sensor_at_a_time"))
@@ -153,6 +155,7 @@ class Config:
     objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
     combine: CombineConfig = field(default_factory=CombineConfig)
     prior: PriorConfig = field(default_factory=PriorConfig)
+    closed_loop: ClosedLoopConfig = field(default_factory=ClosedLoopConfig)
     name: str = "default"
     budget: Any = field(default_factory=lambda: [0.1, 0.25, 0.5, 0.85])
     setups: int = 25

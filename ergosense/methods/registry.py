@@ -85,11 +85,13 @@ class SolveContext:
             trajectory, or a joint MO-SS-E solution), or ``None``.
         polish_iterations: Adam steps of a polish pass (``None``: ``iterations // 3``).
         callbacks: solver callbacks (progress bars, logging).
+        init: a warm start for the method's optimisation (a previous plan), or ``None``.
     """
 
     trajectory: object = None
     polish_iterations: int | None = None
     callbacks: Sequence = field(default_factory=tuple)
+    init: object = None
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,13 @@ import numpy as np
 import torch
 
 from ..core.batching import by_team_size, needs_grouping
-from ..core.optimise import Trajectory, optimise_mosse, optimise_plain, polish
+from ..core.optimise import (
+    Trajectory,
+    optimise_mosse,
+    optimise_plain,
+    polish,
+    select_warm_start,
+)
 from ..core.problem import Problem
 from ..core.solver import SolverResult, SolverSettings
 from ..sampling.quotas import quotas
@@ -67,12 +73,21 @@ def sensor_targets(problem: Problem, targets: str | None) -> torch.Tensor | None
     """Per-sensor sample counts ``(S, N)`` the relaxed problem aims at (``None``: the team
     total only): the quotas of allocation ``targets`` (:func:`ergosense.sampling.quotas.
     quotas`), so that no sensor can keep a perfect relaxed coverage with a vanishing
-    ``lambda_i`` (see :func:`ergosense.core.objective.mosse_objective`)."""
+    ``lambda_i`` (see :func:`ergosense.core.objective.mosse_objective`). In a mission
+    (``problem.past``) they split the remaining samples by what each sensor still lacks of its
+    quota of the whole budget."""
     if targets is None:
         return None
     onboard = (problem.sensor_mask & problem.agent_mask.unsqueeze(-1)).cpu().numpy()
-    q = quotas(problem.n_samples.cpu().numpy(), onboard, problem.agent_mask.cpu().numpy(),
-               targets, problem.combine_weights.detach().cpu().numpy())
+    agents = problem.agent_mask.cpu().numpy()
+    weights = problem.combine_weights.detach().cpu().numpy()
+    n = problem.n_samples.cpu().numpy()
+    if problem.past is not None:  # a mission: the quotas of the whole budget, less what was taken
+        used = problem.past.totals[:, :-1].detach().cpu().numpy().round().astype(np.int64)
+        need = np.clip(quotas(n + used.sum(-1), onboard, agents, targets, weights) - used, 0,
+                       None)
+        return torch.as_tensor(quotas(n, onboard, agents, "weights", need), device=problem.device)
+    q = quotas(n, onboard, agents, targets, weights)
     return torch.as_tensor(q, device=problem.device)
 
 
@@ -102,6 +117,7 @@ def solve(
     trajectory: Trajectory | None = None,
     polish_iterations: int | None = None,
     callbacks=(),
+    init=None,
 ) -> Plan:
     """Plan every setup of ``problem`` with the registered ``method``.
 
@@ -113,24 +129,27 @@ def solve(
         polish_iterations: Adam steps of the polish pass, taken out of ``settings.iterations``
             (default ``settings.iterations // 3``).
         callbacks: solver callbacks (e.g. a progress bar).
+        init: a warm start for the trajectory optimisation (a previous :class:`Plan` or
+            :class:`~ergosense.core.optimise.Trajectory`, or a dict of ``parameters`` /
+            ``logits``; see :func:`ergosense.core.optimise.optimise_mosse`).
     """
     settings = settings or SolverSettings()
     entry = get_method(method)
     if settings.grouped and needs_grouping(problem, settings.chunk_points):
         return _solve_grouped(problem, method, settings, trajectory, polish_iterations,
-                              callbacks)
+                              callbacks, init)
     if not isinstance(entry, MethodSpec):
         plan = entry(problem, settings, SolveContext(trajectory, polish_iterations,
-                                                     tuple(callbacks)))
+                                                     tuple(callbacks), init))
         if not isinstance(plan, Plan):
             raise TypeError(f"method {method!r} returned {type(plan).__name__}, expected a Plan")
         return plan
     spec = entry
     if spec.trajectory == "plain":
-        traj = trajectory or optimise_plain(problem, settings, callbacks=callbacks)
+        traj = trajectory or optimise_plain(problem, settings, init=init, callbacks=callbacks)
     elif spec.trajectory == "mosse":
         traj = trajectory or optimise_mosse(
-            problem, joint_settings(spec, settings, polish_iterations),
+            problem, joint_settings(spec, settings, polish_iterations), init=init,
             targets=sensor_targets(problem, spec.targets), callbacks=callbacks)
     else:
         traj = trajectory or Trajectory(get_path(spec.trajectory)(problem, settings), None)
@@ -149,7 +168,7 @@ def solve(
 
 
 def _solve_grouped(problem: Problem, method: str, settings: SolverSettings, trajectory,
-                   polish_iterations, callbacks) -> Plan:
+                   polish_iterations, callbacks, init) -> Plan:
     """:func:`solve` one team size and chunk at a time (:mod:`ergosense.core.batching`): each
     chunk's trajectory, samples and polish see only its own, trimmed, sub-batch."""
     flat = replace(settings, grouped=False)
@@ -157,7 +176,7 @@ def _solve_grouped(problem: Problem, method: str, settings: SolverSettings, traj
     def run(sub, idx):
         traj = None if trajectory is None else trajectory.select(idx, sub.max_agents)
         plan = solve(sub, method, flat, trajectory=traj, polish_iterations=polish_iterations,
-                     callbacks=callbacks)
+                     callbacks=callbacks, init=select_warm_start(init, idx, sub.max_agents))
         agents = {k: getattr(plan, k) for k in ("positions", "samples", "relaxed", "parameters",
                                                  "logits") if getattr(plan, k) is not None}
         return agents, {"record": plan.record, "polish_record": plan.polish_record}

@@ -16,13 +16,14 @@ from ..maps import plot_maps
 from .figures import plot_metric_vs_budget, plot_pareto, plot_plans
 from .tables import paired_comparisons, render_all
 
-ROW_KEY = ["dataset", "scenario", "method", "budget", "setup", "objective_index"]
+ROW_KEY = ["dataset", "scenario", "method", "budget", "setup", "objective_index", "round"]
 # a job's identity is its config hash; a cell found twice (the same config in two folders)
 # keeps its newest copy
-DEDUP_KEY = ["config_hash", "budget", "setup", "objective_index"]
+DEDUP_KEY = ["config_hash", "budget", "setup", "objective_index", "round"]
 BASELINES = ("uniform", "heuristic", "lawnmower", "random")
 # study factors: when one varies across the collected jobs, the tables label methods with it
-FACTORS = ("prior_noise", "one_sensor_at_a_time", "normalisation", "beta", "combine_candidates")
+FACTORS = ("prior_noise", "one_sensor_at_a_time", "normalisation", "beta", "combine_candidates",
+           "rounds")
 
 
 def job_dirs(sweep_dirs) -> list[Path]:
@@ -50,6 +51,9 @@ def gather(sweep_dirs) -> pd.DataFrame:
         df["_mtime"] = (d / "results.parquet").stat().st_mtime
         frames.append(df)
     df = pd.concat(frames, ignore_index=True).sort_values("_mtime")
+    if "round" not in df:  # files written before missions existed: one offline round
+        df["round"] = 0
+    df["round"] = df["round"].fillna(0).astype(int)
     df = df.drop_duplicates(DEDUP_KEY, keep="last").drop(columns="_mtime")
     return df.sort_values(ROW_KEY).reset_index(drop=True)
 
@@ -89,7 +93,9 @@ def collect(sweep_dirs, out_dir, *, figures: bool = True) -> dict[str, Path]:
     written = {}
     pq, csv = write_table(df.drop(columns="job_dir"), out / "results")
     written.update(results_parquet=pq, results_csv=csv)
-    labelled = label_factors(df)
+    # a mission reports every round; the tables and comparisons are of the whole mission
+    final = df[df["final"].astype(bool)] if "final" in df else df
+    labelled = label_factors(final)
     methods = sorted(labelled["method"].unique(), key=_method_order)
     md, tex = render_all(labelled, methods)
     written["tables_md"] = atomic_write(out / "tables.md", lambda p: p.write_text(md))

@@ -13,7 +13,8 @@ Adding point ``p`` to sensor ``i``, which has ``n_i`` samples with basis sum ``A
 
 and the change for every candidate of every setup is one batched matrix product per step. The
 first sample of a sensor replaces ``c = 0`` (metric ``sum_k Lambda_k xi_k^2``). Ties go to the
-lowest (agent, time, sensor) index. Memory: ``S * M * T * K^2`` basis values.
+lowest (agent, time, sensor) index. A mission's executed samples (``problem.past``) start the
+sums ``A_i`` and counts ``n_i``. Memory: ``S * M * T * K^2`` basis values.
 """
 
 from __future__ import annotations
@@ -56,6 +57,10 @@ def greedy_samples(problem: Problem, positions: torch.Tensor, allocation: str = 
 
     A = torch.zeros(S, N, K * K, dtype=dtype, device=x.device)
     count = torch.zeros(S, N, dtype=dtype, device=x.device)
+    if problem.past is not None:  # a mission's executed samples count towards the statistics
+        A = problem.past.raw[:, :N].reshape(S, N, K * K).to(dtype).clone()
+        count = problem.past.totals[:, :N].to(dtype).clone()
+    before = count.clone()
     chosen = torch.zeros(S, P, N, dtype=torch.bool, device=x.device)
     rows = torch.arange(S, device=x.device)
     for step in range(int(n.max())):
@@ -73,7 +78,7 @@ def greedy_samples(problem: Problem, positions: torch.Tensor, allocation: str = 
         free = valid & ~chosen
         if problem.one_sensor_at_a_time:
             free &= ~chosen.any(-1, keepdim=True)
-        open_q = free if quota is None else free & (count < quota).unsqueeze(1)
+        open_q = free if quota is None else free & (count - before < quota).unsqueeze(1)
         pick = _argmin(torch.where(open_q, delta, torch.inf))
         fallback = _argmin(torch.where(free, delta, torch.inf))
         stuck = ~open_q.flatten(1).any(1)

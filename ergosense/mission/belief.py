@@ -1,0 +1,106 @@
+"""The planner's belief about each map: Gaussian-process regression with the prior map as mean
+(SPEC 10), batched over (element, sensor) pairs, and the planning maps derived from it.
+
+Per batch element ``b`` (an element's sensor ``i``): ``phi_b(x) = m_b(x) + g_b(x)``, ``m_b`` the
+prior map (looked up at the cell containing ``x``), ``g_b ~ GP(0, s_f^2 k_SE(. / l))`` with
+``s_f = closed_loop.kernel_sd * scale_b`` and ``l = closed_loop.length_scale``, observations with
+noise std ``max(noise_i, noise_floor) * scale_b``. The ``exact`` route (default) is
+:func:`ergosense.belief.exact_posterior` in float64 at every cell centre; ``reduced_rank`` is the
+Hilbert-space GP (:func:`ergosense.belief.reduced_rank_posterior`, ``n_basis`` per axis, a
+``margin`` of the domain against the mirror-wall artefact of a Neumann basis). Measured on 75
+elements with 10..100 observations on a 64 x 64 grid, the exact route is exact and about 1 s per
+update; the reduced-rank route needs a margin and ``n_basis >= 24`` to match it (about the same
+cost), so exact is the default while the counts stay in the low hundreds.
+
+Hyperparameters: ``length_scale`` and ``kernel_sd`` are config values, or (``closed_loop.fit``,
+the default) chosen every round by empirical Bayes: for every (element, sensor) pair, the pair of
+the candidate grids that maximises the log marginal likelihood of its observations (each map
+its own smoothness; an element's belief depends on its own samples only). Before the first
+observation the configured values hold.
+
+The planning map of a round is the posterior ``mean``, or ``ucb`` = mean + ``kappa`` sd (more
+weight where the belief is uncertain), clipped below at ``floor`` times its maximum.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from ..belief import exact_posterior, log_marginal_likelihood, reduced_rank_posterior
+from .measurement import Observations, map_values
+from .settings import MissionSettings
+
+
+class MapBelief:
+    """Posterior maps of ``prior`` ``(E, N, G1, G2)`` given observations (module docstring)."""
+
+    def __init__(self, prior: torch.Tensor, scale: torch.Tensor, noise, settings: MissionSettings,
+                 lengths):
+        self.prior = prior.to(torch.float64)
+        self.scale = scale.to(torch.float64)  # (E, N)
+        self.settings = settings
+        self.lengths = tuple(float(v) for v in lengths)
+        rel = torch.as_tensor(noise, dtype=torch.float64).clamp_min(settings.noise_floor)
+        self.noise_sd = rel[None, :] * self.scale  # (E, N)
+        E, N, G1, G2 = prior.shape
+        c1 = (torch.arange(G1, dtype=torch.float64) + 0.5) * (self.lengths[0] / G1)
+        c2 = (torch.arange(G2, dtype=torch.float64) + 0.5) * (self.lengths[1] / G2)
+        self.grid = torch.stack(torch.meshgrid(c1, c2, indexing="ij"), -1).reshape(-1, 2)
+        self.length_scale = torch.full((E, N), settings.length_scale, dtype=torch.float64)
+        self.kernel_sd = torch.full((E, N), settings.kernel_sd, dtype=torch.float64)
+
+    def fit(self, obs: Observations) -> None:
+        """Empirical Bayes over the candidate grids, per (element, sensor) (module docstring)."""
+        E, N = self.scale.shape
+        B = E * N
+        prior = self.prior.reshape(B, *self.prior.shape[-2:])
+        mean_train = map_values(prior, obs.x, self.lengths)
+        sn2 = self.noise_sd.reshape(B) ** 2
+        best = torch.full((E, N), -torch.inf, dtype=torch.float64)
+        for ell in self.settings.fit_length_scales:
+            for ksd in self.settings.fit_kernel_sds:
+                lml = log_marginal_likelihood(
+                    obs.x, obs.y, obs.mask, length_scale=ell,
+                    signal_var=(ksd * self.scale.reshape(B)) ** 2, noise_var=sn2,
+                    mean_train=mean_train).reshape(E, N)
+                better = lml > best
+                best = torch.where(better, lml, best)
+                self.length_scale = torch.where(better, ell, self.length_scale)
+                self.kernel_sd = torch.where(better, ksd, self.kernel_sd)
+
+    def posterior(self, obs: Observations) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(mean, sd)``, each ``(E, N, G1, G2)`` float64, given ``obs`` (``B = E N``); fits the
+        hyperparameters first when ``closed_loop.fit``."""
+        E, N, G1, G2 = self.prior.shape
+        B = E * N
+        prior = self.prior.reshape(B, G1, G2)
+        if self.settings.fit and self.settings.belief == "exact" and bool(obs.mask.any()):
+            self.fit(obs)
+        ell = self.length_scale.reshape(B, 1)
+        sf2 = (self.kernel_sd * self.scale).reshape(B) ** 2
+        sn2 = self.noise_sd.reshape(B) ** 2
+        if self.settings.belief == "exact":
+            mean_train = map_values(prior, obs.x, self.lengths)
+            query = self.grid.expand(B, -1, -1)
+            mean, var = exact_posterior(
+                obs.x, obs.y, obs.mask, query, length_scale=ell, signal_var=sf2, noise_var=sn2,
+                mean_train=mean_train, mean_query=prior.reshape(B, -1))
+            return mean.reshape(E, N, G1, G2), var.sqrt().reshape(E, N, G1, G2)
+        post = reduced_rank_posterior(
+            prior, obs.x, obs.y, obs.mask, n_basis=self.settings.n_basis,
+            length_scale=self.settings.length_scale, signal_var=sf2, noise_var=sn2,
+            lengths=self.lengths, margin=self.settings.margin)
+        mean, sd = post.predict_grid(sd=True)
+        return mean.reshape(E, N, G1, G2), sd.reshape(E, N, G1, G2)
+
+    def planning_maps(self, mean: torch.Tensor, sd: torch.Tensor) -> torch.Tensor:
+        """The maps a round plans on, ``(E, N, G1, G2)`` (module docstring)."""
+        m = mean + self.settings.kappa * sd if self.settings.map == "ucb" else mean
+        top = m.amax(dim=(-2, -1), keepdim=True).clamp_min(1e-12)
+        return torch.maximum(m, self.settings.floor * top)
+
+    def errors(self, mean: torch.Tensor, sd: torch.Tensor, truth: torch.Tensor):
+        """Belief RMSE against the true maps and mean posterior sd on the grid, both relative to
+        the scale: ``(E, N)`` each."""
+        rmse = ((mean - truth.to(torch.float64)) ** 2).mean(dim=(-2, -1)).sqrt()
+        return rmse / self.scale, sd.mean(dim=(-2, -1)) / self.scale

@@ -1,0 +1,240 @@
+"""Closed-loop missions: measure, update the belief, replan the rest (receding horizon, SPEC 10).
+
+The horizon ``t = 0 .. T-1`` is cut into ``R`` rounds at ``t_r = round(r T / R)``. Round ``r``:
+
+1. plans the remaining steps ``t_r .. T-1`` and the remaining samples ``n - used`` with the
+   chosen method on the belief's planning maps, from the agents' current states, warm-started
+   from the previous round's plan (its parameters and logits from ``t_r`` on). The coverage
+   terms cover the whole mission: the executed part ``t < t_r`` enters every statistic as fixed
+   sums (:class:`~ergosense.core.problem.PastStatistics`), ``c = (R + R_past) / (W + W_past)``,
+   so the mission, not the round, is optimised;
+2. executes its steps ``t_r .. t_{r+1} - 1`` (positions and the samples planned there; at least
+   as many samples as keep the rest feasible, ``n_rem - capacity(t_{r+1} .. T-1)``, topped up
+   from the plan's best remaining relaxed decisions, else its earliest free slots);
+3. measures (:mod:`.measurement`) and updates the belief (:mod:`.belief`).
+
+The last round's plan covers exactly its own steps, so the mission takes exactly
+``n = round(b M T)`` samples; rounds are disjoint in time, so one sensor per agent and time and
+the sensor masks hold across rounds. Everything is batched: all elements (setups x budgets, any
+team sizes) go through every round together, and the belief update is one batched regression.
+``R = 1`` is the offline plan on the prior.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+import torch
+
+from ..core.basis import pooled_outer_sum
+from ..core.evaluate import evaluate
+from ..core.problem import PastStatistics, Problem
+from ..core.solver import SolverSettings
+from ..methods import Plan, solve
+from .belief import MapBelief
+from .measurement import Observations, concat, measure, noise_field, prior_observations
+from .settings import MissionSettings
+
+
+@dataclass
+class RoundRecord:
+    """What one round did, per element: metrics after it, ``(E, N)`` or ``(E,)`` arrays."""
+
+    round: int
+    start: int
+    end: int
+    metric: np.ndarray          # (E, N) each sensor's executed samples vs its TRUE map
+    n_samples: np.ndarray       # (E, N) executed samples per sensor so far
+    combined: np.ndarray        # (E,) executed trajectory vs the true combined map
+    max_excursion: np.ndarray   # (E,)
+    belief_rmse: np.ndarray     # (E, N) relative to the scale
+    posterior_sd: np.ndarray    # (E, N) relative to the scale
+    wall_s: float
+
+
+@dataclass
+class Mission:
+    """A whole mission per element.
+
+    Attributes:
+        positions: ``(E, M, T, 2)`` executed positions; samples: ``(E, M, T, N)`` executed.
+        rounds: one :class:`RoundRecord` per round.
+        boundaries: ``t_0 .. t_R``.
+        belief_mean, belief_sd: ``(R, E, N, G1, G2)`` float32, the belief after each round.
+        plans: the last round's :class:`~ergosense.methods.Plan` (its record).
+    """
+
+    positions: torch.Tensor
+    samples: torch.Tensor
+    rounds: list[RoundRecord]
+    boundaries: list[int]
+    belief_mean: np.ndarray
+    belief_sd: np.ndarray
+    plans: list[Plan]
+
+
+def past_statistics(problem: Problem, positions: torch.Tensor,
+                    samples: torch.Tensor) -> PastStatistics:
+    """Executed sums over ``positions`` ``(E, M, t, 2)`` and binary ``samples`` ``(E, M, t, N)``
+    (channels: the N sensors, then the plain trajectory on real agents)."""
+    E, M, t, N = samples.shape
+    real = problem.agent_mask.to(problem.dtype)[:, :, None, None].expand(E, M, t, 1)
+    w = torch.cat([samples.to(problem.dtype) * real, real], dim=-1)  # (E, M, t, N + 1)
+    w = w.permute(0, 3, 1, 2).reshape(E, N + 1, M * t)
+    x = positions.to(problem.dtype).reshape(E, M * t, 2)
+    with torch.no_grad():
+        raw = pooled_outer_sum(x[..., 0], x[..., 1], w, problem.basis.K, problem.domain.lengths)
+    return PastStatistics(raw, w.sum(-1))
+
+
+def _tail(plan: Plan | None, shift: int):
+    """A warm start from ``plan``'s parameters and logits from step ``shift`` on."""
+    if plan is None or plan.parameters is None:
+        return None
+    out = {"parameters": plan.parameters[:, :, shift:]}
+    if plan.logits is not None:
+        out["logits"] = plan.logits[:, :, shift:]
+    return out
+
+
+def _capacity(problem: Problem, steps: int) -> torch.Tensor:
+    """How many samples ``steps`` time steps can hold, ``(E,)``."""
+    if problem.one_sensor_at_a_time:
+        return problem.team_sizes * steps
+    onboard = problem.sensor_mask & problem.agent_mask.unsqueeze(-1)
+    return onboard.sum(dim=(1, 2)) * steps
+
+
+def _top_up(samples: torch.Tensor, need: torch.Tensor, scores, problem: Problem):
+    """Add ``need[e]`` samples to ``samples`` ``(E, M, t, N)`` at free onboard slots, highest
+    ``scores`` first (earliest slots where no scores)."""
+    E, M, t, N = samples.shape
+    onboard = (problem.sensor_mask & problem.agent_mask.unsqueeze(-1))[:, :, None, :]
+    free = onboard.expand(E, M, t, N) & ~samples
+    if problem.one_sensor_at_a_time:
+        free = free & ~samples.any(-1, keepdim=True)
+    order = (torch.zeros(E, M, t, N, dtype=torch.float64) if scores is None
+             else scores.detach().to(torch.float64).cpu())
+    # earliest first among equal scores: a tiny time penalty
+    order = order - 1e-9 * torch.arange(t, dtype=torch.float64)[None, None, :, None]
+    out = samples.clone()
+    for e in torch.nonzero(need > 0).flatten().tolist():
+        for _ in range(int(need[e])):
+            cand = torch.where(free[e], order[e], -torch.inf)
+            k = int(torch.argmax(cand))
+            m, rest = divmod(k, t * N)
+            tt, i = divmod(rest, N)
+            if not bool(free[e, m, tt, i]):
+                break
+            out[e, m, tt, i] = True
+            free[e, m, tt, i] = False
+            if problem.one_sensor_at_a_time:
+                free[e, m, tt] = False
+    return out
+
+
+def _states_at(plan: Plan, sub: Problem, step: int) -> torch.Tensor:
+    """The agents' states ``(E, M, D)`` at sub-problem step ``step`` of ``plan``."""
+    if plan.parameters is not None:
+        with torch.no_grad():
+            return sub.dynamics.rollout(sub.start_states, plan.parameters.to(sub.dtype),
+                                        sub.dt)[:, :, step]
+    states = sub.start_states.clone()  # a geometric path: positions, other components kept
+    states[..., :2] = plan.positions[:, :, step]
+    return states
+
+
+def run_mission(problem: Problem, true_maps, prior_maps, method: str,
+                settings: SolverSettings, mission: MissionSettings, *, seed: int,
+                setup_ids, element_setup, polish_iterations=None, callbacks=()) -> Mission:
+    """Run a mission for every element of ``problem`` (module docstring).
+
+    Args:
+        problem: the elements (setups x budgets), its maps the PRIOR maps, budgets set.
+        true_maps, prior_maps: ``(E, N, G1, G2)`` per element (the elements of one setup share
+            them).
+        method: a registered method; settings: its solver settings (first round).
+        seed, setup_ids, element_setup: the config seed, the cell's setup ids ``(S,)`` and each
+            element's setup index ``(E,)``, for the seeded measurement noise.
+    """
+    E, M, T, N = problem.n_setups, problem.max_agents, problem.T, problem.n_objectives
+    lengths = problem.domain.lengths
+    bounds = mission.boundaries(T)
+    true_t = torch.as_tensor(np.asarray(true_maps), dtype=torch.float64)
+    prior_t = torch.as_tensor(np.asarray(prior_maps), dtype=torch.float64)
+    scale = prior_t.amax(dim=(-2, -1))  # (E, N)
+    noise = torch.as_tensor(mission.noise_of(N), dtype=torch.float64)
+    eps_setup = noise_field(seed, setup_ids, M, T, N)  # (S, M, T, N)
+    eps = torch.as_tensor(eps_setup[np.asarray(element_setup)])
+    belief = MapBelief(prior_t, scale, noise, mission, lengths)
+    known = Observations(torch.zeros(E * N, 0, 2, dtype=torch.float64),
+                         torch.zeros(E * N, 0, dtype=torch.float64),
+                         torch.zeros(E * N, 0, dtype=torch.bool))
+    if mission.prior_samples:
+        known = prior_observations(seed, setup_ids, element_setup, mission.prior_samples,
+                                   true_t, scale, noise, lengths)
+    mean, sd = (belief.posterior(known) if known.mask.any()
+                else (prior_t.clone(), torch.full_like(prior_t, mission.kernel_sd)
+                      * scale[..., None, None]))
+    truth_problem = problem.with_maps(true_t.numpy())
+    positions = problem.starts[:, :, None, :].expand(E, M, T, 2).clone()
+    samples = torch.zeros(E, M, T, N, dtype=torch.bool, device=problem.device)
+    states = problem.start_states
+    total = problem.n_samples.clone()
+    records, plans, means, sds = [], [], [], []
+    plan = None
+    for r in range(mission.rounds):
+        t_start = time.perf_counter()
+        t0, t1 = bounds[r], bounds[r + 1]
+        used = samples[:, :, :t0].sum(dim=(1, 2, 3))
+        if known.mask.any() or mission.map != "mean":
+            planning = belief.planning_maps(mean, sd).numpy()
+        else:  # nothing observed yet: the prior itself (R = 1 is exactly the offline plan)
+            planning = prior_t.numpy()
+        sub = replace(problem.with_maps(planning), T=T - t0, start_states=states)
+        if t0 > 0:
+            sub = replace(sub, past=past_statistics(problem, positions[:, :, :t0],
+                                                    samples[:, :, :t0]),
+                          seeds=_round_seeds(problem.seeds, r))
+        sub = sub.with_counts((total - used).cpu().numpy())
+        rs = settings if r == 0 or mission.replan_iterations is None else replace(
+            settings, iterations=mission.replan_iterations)
+        init = _tail(plan, t0 - bounds[r - 1]) if r > 0 else None
+        plan = solve(sub, method, rs, polish_iterations=polish_iterations, callbacks=callbacks,
+                     init=init)
+        steps = t1 - t0
+        taken = plan.samples[:, :, :steps] & problem.agent_mask[:, :, None, None]
+        need = (sub.n_samples - _capacity(sub, T - t1)) - taken.sum(dim=(1, 2, 3))
+        if bool((need > 0).any()):
+            scores = None if plan.relaxed is None else plan.relaxed[:, :, :steps]
+            taken = _top_up(taken, need.clamp_min(0), scores, sub)
+        last = T if r == mission.rounds - 1 else t1 + 1
+        positions[:, :, t0:last] = plan.positions[:, :, :last - t0]
+        samples[:, :, t0:t1] = taken
+        if r < mission.rounds - 1:
+            states = _states_at(plan, sub, steps)
+        new = measure(positions[:, :, t0:t1], taken, true_t, scale, noise, eps[:, :, t0:t1],
+                      lengths)
+        known = concat(known, new)
+        mean, sd = belief.posterior(known)
+        ev = evaluate(truth_problem, positions[:, :, :t1], samples[:, :, :t1])
+        rmse, mean_sd = belief.errors(mean, sd, true_t)
+        records.append(RoundRecord(
+            round=r, start=t0, end=t1, metric=ev.metric, n_samples=ev.n_samples,
+            combined=ev.combined, max_excursion=ev.max_excursion,
+            belief_rmse=rmse.numpy(), posterior_sd=mean_sd.numpy(),
+            wall_s=time.perf_counter() - t_start))
+        means.append(mean.to(torch.float32).numpy())
+        sds.append(sd.to(torch.float32).numpy())
+        plans.append(plan)
+    return Mission(positions, samples, records, bounds, np.stack(means), np.stack(sds), plans)
+
+
+def _round_seeds(seeds: torch.Tensor, r: int) -> torch.Tensor:
+    """Per-element seeds of round ``r`` (round 0: the problem's own; the draws of later rounds,
+    e.g. the heuristic's, differ from the first round's)."""
+    mixed = [int(np.random.SeedSequence([int(s), r]).generate_state(1)[0] >> 1)
+             for s in seeds.tolist()]
+    return torch.as_tensor(mixed, dtype=seeds.dtype, device=seeds.device)

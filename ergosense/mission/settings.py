@@ -1,0 +1,102 @@
+"""Settings of a closed-loop mission (SPEC 10); the config group ``closed_loop``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..core.validation import check_choice, check_non_negative, check_positive, check_positive_int
+
+PLANNING_MAPS = ("mean", "ucb")
+BELIEFS = ("exact", "reduced_rank")
+
+
+@dataclass(frozen=True)
+class MissionSettings:
+    """How a mission measures, learns and replans.
+
+    Attributes:
+        enabled: run the mission loop (``False``: the plain offline experiment).
+        rounds: ``R``, the horizon is cut into ``R`` rounds of ``T / R`` steps; ``R = 1`` is the
+            offline plan on the prior (plus the belief it would end with).
+        noise: measurement noise std per sensor, relative to each map's scale (the prior map's
+            maximum); one value applies to every sensor.
+        length_scale: the GP kernel's length scale, in domain units.
+        kernel_sd: the GP prior std of the map's deviation from the prior, relative to the scale.
+        map: the planning map of a round: the posterior ``mean``, or ``ucb`` = mean + ``kappa`` sd.
+        kappa: the ``ucb`` weight.
+        prior_samples: seeded sample sites per (setup, sensor) measured before the mission
+            (prior knowledge; not counted in the budget).
+        replan_iterations: Adam steps of every round after the first (``None``: ``iterations``);
+            later rounds start from the previous round's plan.
+        belief: ``exact`` GP regression (float64) or the ``reduced_rank`` GP in the cosine basis.
+        n_basis, margin: the reduced-rank GP's basis size per axis and domain margin.
+        floor: planning maps are clipped below at ``floor`` times their maximum (positive mass).
+        noise_floor: the belief assumes at least this relative noise std (numerical safety).
+        fit: choose ``length_scale`` and ``kernel_sd`` every round, per (element, sensor), by
+            maximising the evidence (log marginal likelihood) over the grids
+            ``fit_length_scales`` x ``fit_kernel_sds`` (exact belief only).
+        fit_length_scales, fit_kernel_sds: the candidate grids of the fit.
+    """
+
+    enabled: bool = False
+    rounds: int = 1
+    noise: tuple = (0.05,)
+    length_scale: float = 0.1
+    kernel_sd: float = 0.5
+    map: str = "mean"
+    kappa: float = 1.0
+    prior_samples: int = 0
+    replan_iterations: int | None = None
+    belief: str = "exact"
+    n_basis: int = 24
+    margin: float = 0.3
+    floor: float = 1e-3
+    noise_floor: float = 1e-3
+    fit: bool = True
+    fit_length_scales: tuple = (0.03, 0.05, 0.08, 0.13, 0.2)
+    fit_kernel_sds: tuple = (0.25, 0.5, 1.0, 2.0)
+
+    def __post_init__(self):
+        check_positive_int(self.rounds, name="closed_loop.rounds")
+        noise = (self.noise,) if isinstance(self.noise, int | float) else tuple(self.noise)
+        if not noise:
+            raise ValueError("closed_loop.noise is empty; expected one value or one per sensor")
+        for v in noise:
+            check_non_negative(v, name="closed_loop.noise")
+        object.__setattr__(self, "noise", noise)
+        check_positive(self.length_scale, name="closed_loop.length_scale")
+        check_positive(self.kernel_sd, name="closed_loop.kernel_sd")
+        check_choice(self.map, PLANNING_MAPS, name="closed_loop.map")
+        check_non_negative(self.kappa, name="closed_loop.kappa")
+        check_positive_int(self.prior_samples, name="closed_loop.prior_samples", minimum=0)
+        if self.replan_iterations is not None:
+            check_positive_int(self.replan_iterations, name="closed_loop.replan_iterations",
+                               minimum=0)
+        check_choice(self.belief, BELIEFS, name="closed_loop.belief")
+        check_positive_int(self.n_basis, name="closed_loop.n_basis")
+        check_non_negative(self.margin, name="closed_loop.margin")
+        check_positive(self.floor, name="closed_loop.floor")
+        check_positive(self.noise_floor, name="closed_loop.noise_floor")
+        for name in ("fit_length_scales", "fit_kernel_sds"):
+            values = tuple(getattr(self, name))
+            if not values:
+                raise ValueError(f"closed_loop.{name} is empty; expected candidate values")
+            for v in values:
+                check_positive(v, name=f"closed_loop.{name}")
+            object.__setattr__(self, name, values)
+
+    def noise_of(self, n_sensors: int) -> tuple[float, ...]:
+        """The relative noise std of each of ``n_sensors`` sensors."""
+        if len(self.noise) == 1:
+            return self.noise * n_sensors
+        if len(self.noise) != n_sensors:
+            raise ValueError(f"closed_loop.noise has {len(self.noise)} values; expected 1 or "
+                             f"{n_sensors} (one per sensor)")
+        return self.noise
+
+    def boundaries(self, T: int) -> list[int]:
+        """Round boundaries ``t_0 = 0 < t_1 < ... < t_R = T`` (``t_r = round(r T / R)``)."""
+        if self.rounds > T - 1:
+            raise ValueError(f"closed_loop.rounds={self.rounds} needs T >= {self.rounds + 1}, "
+                             f"got T={T}")
+        return [round(r * T / self.rounds) for r in range(self.rounds + 1)]

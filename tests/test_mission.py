@@ -1,0 +1,203 @@
+"""Closed-loop missions (SPEC 10): past statistics, the belief, the rounds' constraints, and the
+mission's invariances."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+import ergosense as es
+from ergosense.core.objective import coverage_terms
+from ergosense.maps import perturb_maps, synthetic_maps
+from ergosense.mission import MapBelief, MissionSettings, past_statistics, run_mission
+from ergosense.mission.loop import _top_up
+from ergosense.mission.measurement import measure, noise_field
+
+TRUTH = synthetic_maps(3, grid=16, seed=3)
+PRIOR = perturb_maps(TRUTH, 0.5, 2.0, 0, np.arange(3))
+TEAMS = [np.ones((1, 3), bool), np.array([[1, 0, 1], [0, 1, 0]], bool), np.ones((3, 3), bool)]
+
+
+def problem(maps=PRIOR, budget=(0.3, 0.5, 0.25), T=16, dtype=torch.float64, **kw):
+    return es.make_problem(maps, TEAMS, list(budget), K=4, T=T, seeds=[4, 5, 6], dtype=dtype,
+                           **kw)
+
+
+def mission(p, method="mosse_systematic_polish", rounds=3, truth=TRUTH, prior=PRIOR, **kw):
+    settings = kw.pop("settings", es.SolverSettings(iterations=12))
+    m = MissionSettings(enabled=True, rounds=rounds, **kw)
+    E = p.n_setups
+    return run_mission(p, truth[:E], prior[:E], method, settings, m, seed=0,
+                       setup_ids=np.arange(E), element_setup=np.arange(E))
+
+
+def test_past_statistics_make_the_terms_cover_the_whole_mission():
+    """Coverage of the future part with the executed part as past sums == coverage of the whole
+    trajectory, value and gradient (float64)."""
+    p = problem()
+    g = torch.Generator().manual_seed(0)
+    x = torch.rand(3, 3, 16, 2, generator=g, dtype=torch.float64)
+    onboard = (p.sensor_mask & p.agent_mask[..., None]).to(torch.float64)[:, :, None, :]
+    lam = torch.rand(3, 3, 16, 3, generator=g, dtype=torch.float64) * onboard
+    lam[:, :, :6] = (lam[:, :, :6] > 0.6).to(torch.float64) * onboard  # executed: binary
+    for normalisation in ("per_sensor", "pooled"):
+        whole = coverage_terms(p, x, lam, normalisation)
+        sub = replace(p, T=10, past=past_statistics(p, x[:, :, :6], lam[:, :, :6] > 0))
+        xf = x[:, :, 6:].clone().requires_grad_()
+        lf = lam[:, :, 6:].clone().requires_grad_()
+        part = coverage_terms(sub, xf, lf, normalisation)
+        for a, b in zip(whole, part, strict=True):
+            torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-14)
+        xw = x.clone().requires_grad_()
+        lw = lam.clone().requires_grad_()
+        full = coverage_terms(p, xw, lw, normalisation)
+        gw = torch.autograd.grad(full[0].sum() + full[1].sum(), (xw, lw))
+        gp = torch.autograd.grad(part[0].sum() + part[1].sum(), (xf, lf))
+        torch.testing.assert_close(gp[0], gw[0][:, :, 6:], rtol=1e-10, atol=1e-12)
+        torch.testing.assert_close(gp[1], gw[1][:, :, 6:], rtol=1e-10, atol=1e-12)
+
+
+def test_belief_equals_a_closed_form_gp_with_the_prior_as_mean():
+    prior = torch.as_tensor(PRIOR[:1], dtype=torch.float64)  # (1, 3, 16, 16)
+    scale = prior.amax(dim=(-2, -1))
+    s = MissionSettings(enabled=True, length_scale=0.15, kernel_sd=0.4, fit=False)
+    belief = MapBelief(prior, scale, [0.05, 0.1, 0.2], s, (1.0, 1.0))
+    g = np.random.default_rng(1)
+    x = torch.as_tensor(g.uniform(0, 1, (3, 7, 2)))
+    y = torch.as_tensor(g.uniform(0, 1, (3, 7)))
+    from ergosense.mission.measurement import Observations
+
+    mask = torch.ones(3, 7, dtype=torch.bool)
+    mask[2, 5:] = False
+    mean, sd = belief.posterior(Observations(x, y, mask))
+    for i in range(3):
+        n = int(mask[i].sum())
+        xi, yi = x[i, :n].numpy(), y[i, :n].numpy()
+        sf2 = (0.4 * float(scale[0, i])) ** 2
+        sn2 = ([0.05, 0.1, 0.2][i] * float(scale[0, i])) ** 2
+
+        def k(a, b, sf2=sf2):
+            return sf2 * np.exp(-((a[:, None] - b[None]) ** 2).sum(-1) / (2 * 0.15 ** 2))
+
+        cells = (np.stack(np.meshgrid(np.arange(16), np.arange(16), indexing="ij"), -1)
+                 .reshape(-1, 2) + 0.5) / 16
+        m_prior = PRIOR[0, i]
+        idx = np.minimum((xi * 16).astype(int), 15)
+        resid = yi - m_prior[idx[:, 0], idx[:, 1]]
+        K = k(xi, xi) + (sn2 + 1e-10 * sf2) * np.eye(n)
+        ks = k(cells, xi)
+        ref_mean = m_prior.reshape(-1) + ks @ np.linalg.solve(K, resid)
+        ref_var = sf2 - np.einsum("qn,nm,qm->q", ks, np.linalg.inv(K), ks)
+        np.testing.assert_allclose(mean[0, i].reshape(-1).numpy(), ref_mean, rtol=1e-9,
+                                   atol=1e-12)
+        np.testing.assert_allclose(sd[0, i].reshape(-1).numpy() ** 2, np.clip(ref_var, 0, None),
+                                   rtol=1e-7, atol=1e-12)
+
+
+def test_measurements_are_the_true_map_plus_seeded_noise():
+    p = problem(T=8)
+    x = p.starts[:, :, None].expand(3, 3, 8, 2)
+    samples = torch.zeros(3, 3, 8, 3, dtype=torch.bool)
+    samples[1, 1, 3, 1] = True
+    eps = torch.as_tensor(noise_field(0, [0, 1, 2], 3, 8, 3))
+    scale = torch.ones(3, 3)
+    obs = measure(x, samples, torch.as_tensor(TRUTH), scale, torch.tensor([0.0, 0.5, 0.0]), eps,
+                  (1.0, 1.0))
+    b = 1 * 3 + 1
+    assert obs.mask.sum() == 1 and bool(obs.mask[b, 0])
+    cell = np.minimum((p.starts[1, 1].numpy() * 16).astype(int), 15)
+    expected = TRUTH[1, 1, cell[0], cell[1]] + 0.5 * float(eps[1, 1, 3, 1])
+    assert float(obs.y[b, 0]) == pytest.approx(expected, rel=1e-12)
+    np.testing.assert_array_equal(noise_field(0, [1], 3, 8, 3)[0], eps[1].numpy())
+
+
+@pytest.mark.parametrize("method", ["mosse_systematic_polish", "mosse_free", "uniform",
+                                    "heuristic", "greedy"])
+def test_every_round_keeps_the_budget_and_the_constraints(method):
+    p = problem(budget=(0.9, 0.5, 0.25))
+    m = mission(p, method, rounds=4)
+    assert m.boundaries == [0, 4, 8, 12, 16]
+    n = p.n_samples
+    assert m.samples.sum(dim=(1, 2, 3)).tolist() == n.tolist()  # exactly n over the mission
+    onboard = (p.sensor_mask & p.agent_mask[..., None])[:, :, None, :]
+    assert not (m.samples & ~onboard).any()
+    assert m.samples.sum(-1).max() <= 1  # one sensor per agent and time
+    steps = torch.linalg.vector_norm(m.positions.diff(dim=2), dim=-1)
+    assert float(steps[p.agent_mask].max()) <= p.u_max * p.dt * (1 + 1e-9)
+    torch.testing.assert_close(m.positions[:, :, 0], p.starts)
+    counts = [r.n_samples.sum(-1) for r in m.rounds]
+    assert all(np.all(a <= b) for a, b in zip(counts, counts[1:], strict=False))
+    assert counts[-1].tolist() == n.tolist()
+    assert all(np.isfinite(r.metric).all() and np.isfinite(r.belief_rmse).all()
+               for r in m.rounds)
+
+
+def test_top_up_fills_free_onboard_slots_best_first():
+    p = problem(T=4)
+    samples = torch.zeros(3, 3, 4, 3, dtype=torch.bool)
+    samples[1, 0, 0, 0] = True
+    scores = torch.zeros(3, 3, 4, 3, dtype=torch.float64)
+    scores[1, 0, 0, 2] = 9.0  # the slot is taken by another sensor: skipped
+    scores[1, 1, 2, 1] = 5.0
+    out = _top_up(samples, torch.tensor([0, 2, 0]), scores, p)
+    assert out.sum().item() == 3 and bool(out[1, 1, 2, 1]) and not bool(out[1, 0, 0, 2])
+    assert out.sum(-1).max() <= 1 and torch.equal(out[0], samples[0])
+
+
+def test_one_round_is_the_offline_plan_on_the_prior():
+    p = problem().with_combined(np.full(3, 1 / 3))  # xi' as the mission recomputes it
+    m = mission(p, rounds=1)
+    offline = es.solve(p, "mosse_systematic_polish", es.SolverSettings(iterations=12))
+    torch.testing.assert_close(m.positions, offline.positions, rtol=0, atol=0)
+    assert torch.equal(m.samples, offline.samples)
+    ev = es.evaluate(p.with_maps(TRUTH), offline.positions, offline.samples)
+    np.testing.assert_allclose(m.rounds[0].metric, ev.metric, rtol=1e-12)
+
+
+def test_exact_prior_and_no_noise_replanning_is_not_worse():
+    """With the true maps as prior and noise-free sensors, R = 4 replanning (the past in the
+    statistics) ends within 10 % of the offline plan's mean metric (observed: close to it)."""
+    maps = synthetic_maps(6, grid=16, seed=5)
+    teams = [np.ones((2, 3), bool)] * 6
+    p = es.make_problem(maps, teams, 0.4, K=6, T=40, seeds=list(range(6)), dtype=torch.float64)
+    settings = es.SolverSettings(iterations=150)
+    one = mission(p, rounds=1, truth=maps, prior=maps, noise=(0.0,), settings=settings)
+    four = mission(p, rounds=4, truth=maps, prior=maps, noise=(0.0,), settings=settings)
+    a, b = one.rounds[-1].metric.mean(), four.rounds[-1].metric.mean()
+    assert b <= 1.10 * a, (a, b)
+
+
+def test_a_setups_rounds_do_not_depend_on_the_batch_and_rerun_is_identical():
+    p = problem()
+    full = mission(p, rounds=3)
+    again = mission(p, rounds=3)
+    assert torch.equal(full.positions, again.positions) and torch.equal(full.samples,
+                                                                        again.samples)
+    for s in range(3):
+        sub = p.select([s])
+        one = run_mission(sub, TRUTH[s:s + 1], PRIOR[s:s + 1], "mosse_systematic_polish",
+                          es.SolverSettings(iterations=12), MissionSettings(enabled=True,
+                                                                            rounds=3),
+                          seed=0, setup_ids=np.array([s]), element_setup=np.array([0]))
+        m = int(p.team_sizes[s])
+        torch.testing.assert_close(one.positions[0], full.positions[s, :m], rtol=0, atol=1e-9)
+        assert torch.equal(one.samples[0], full.samples[s, :m])
+        np.testing.assert_allclose(one.rounds[-1].belief_rmse[0], full.rounds[-1].belief_rmse[s],
+                                   rtol=1e-9)
+
+
+def test_ucb_prior_samples_and_reduced_rank_run():
+    p = problem()
+    m = mission(p, rounds=2, map="ucb", kappa=2.0, prior_samples=4, belief="reduced_rank",
+                n_basis=8, margin=0.2)
+    assert m.samples.sum(dim=(1, 2, 3)).tolist() == p.n_samples.tolist()
+    assert m.belief_mean.shape == (2, 3, 3, 16, 16)
+    with pytest.raises(ValueError, match="closed_loop.rounds=20 needs T >= 21"):
+        mission(p, rounds=20)
+    with pytest.raises(ValueError, match="closed_loop.noise has 2 values; expected 1 or 3"):
+        mission(p, rounds=2, noise=(0.1, 0.2))
+    with pytest.raises(ValueError, match="unknown closed_loop.map 'max'"):
+        MissionSettings(map="max")
