@@ -472,3 +472,46 @@ def test_bad_inputs_raise_clear_errors():
         posterior_variance(q[0], q[0], length_scale=0.0)
     with pytest.raises(ValueError, match=r"train must have shape \(n, 3\)"):
         posterior_variance(q[0], q[0, :, :2], length_scale=0.2)
+
+
+def test_grid_posterior_and_shared_distances_equal_the_general_routes():
+    from ergosense.belief import exact_grid_posterior, exact_posterior, log_marginal_likelihood
+
+    g = torch.Generator().manual_seed(11)
+    B, n, G1, G2 = 3, 9, 7, 5
+    x = torch.rand(B, n, 2, generator=g, dtype=torch.float64)
+    y = torch.randn(B, n, generator=g, dtype=torch.float64)
+    mask = torch.ones(B, n, dtype=torch.bool)
+    mask[1, 6:] = False
+    prior = torch.rand(B, G1, G2, generator=g, dtype=torch.float64)
+    mt = torch.rand(B, n, generator=g, dtype=torch.float64)
+    c1 = (torch.arange(G1, dtype=torch.float64) + 0.5) / G1
+    c2 = (torch.arange(G2, dtype=torch.float64) + 0.5) / G2
+    ell = torch.tensor([0.1, 0.2, 0.3], dtype=torch.float64)
+    sf2 = torch.tensor([0.5, 1.0, 2.0], dtype=torch.float64)
+    sn2 = torch.tensor([0.01, 0.1, 0.05], dtype=torch.float64)
+    mean, var = exact_grid_posterior(x, y, mask, (c1, c2), length_scale=ell, signal_var=sf2,
+                                     noise_var=sn2, mean_train=mt, prior_map=prior)
+    query = torch.stack(torch.meshgrid(c1, c2, indexing="ij"), -1).reshape(1, -1, 2)
+    ref_m, ref_v = exact_posterior(x, y, mask, query.expand(B, -1, -1),
+                                   length_scale=ell[:, None], signal_var=sf2, noise_var=sn2,
+                                   mean_train=mt, mean_query=prior.reshape(B, -1))
+    torch.testing.assert_close(mean.reshape(B, -1), ref_m, rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(var.reshape(B, -1), ref_v, rtol=1e-10, atol=1e-12)
+    xm = torch.where(mask[..., None], x, 0.0)
+    sq = (xm[:, :, None] - xm[:, None]).square().sum(-1)
+    a = log_marginal_likelihood(x, y, mask, length_scale=0.2, signal_var=sf2, noise_var=sn2,
+                                mean_train=mt)
+    b = log_marginal_likelihood(x, y, mask, length_scale=0.2, signal_var=sf2, noise_var=sn2,
+                                mean_train=mt, sq_dist=sq)
+    torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
+    # against the Gaussian density of the residuals
+    k = 1
+    m = int(mask[k].sum())
+    X = x[k, :m].numpy()
+    K = float(sf2[k]) * np.exp(-((X[:, None] - X[None]) ** 2).sum(-1) / (2 * 0.2 ** 2))
+    K += (float(sn2[k]) + 1e-10 * float(sf2[k])) * np.eye(m)
+    r = (y[k, :m] - mt[k, :m]).numpy()
+    ref = -0.5 * r @ np.linalg.solve(K, r) - 0.5 * np.linalg.slogdet(K)[1] - 0.5 * m * np.log(
+        2 * np.pi)
+    assert float(a[k]) == pytest.approx(ref, rel=1e-12)

@@ -9,6 +9,7 @@
 """
 
 from ergosense.belief.exact import (
+    exact_grid_posterior,
     exact_posterior,
     kernel_matrix,
     log_marginal_likelihood,
@@ -32,6 +33,7 @@ __all__ = [
     "KERNELS",
     "ReducedRankPosterior",
     "cosine_table",
+    "exact_grid_posterior",
     "exact_posterior",
     "grid_centres",
     "kernel_matrix",

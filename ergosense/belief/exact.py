@@ -32,7 +32,8 @@ import math
 import numpy as np
 import torch
 
-__all__ = ["exact_posterior", "kernel_matrix", "log_marginal_likelihood", "posterior_variance"]
+__all__ = ["exact_grid_posterior", "exact_posterior", "kernel_matrix", "log_marginal_likelihood",
+           "posterior_variance"]
 
 _KERNELS = ("se", "matern52")
 _JITTER = 1e-10
@@ -271,13 +272,15 @@ def posterior_variance(query, train, *, length_scale, signal_var: float = 1.0,
 
 def log_marginal_likelihood(train_x, train_y, train_mask, *, length_scale, signal_var,
                             noise_var, mean_train=None, kernel: str = "se",
-                            jitter: float = _JITTER) -> torch.Tensor:
+                            jitter: float = _JITTER, sq_dist=None) -> torch.Tensor:
     """``log p(y | X)`` per batch element, ``(B,)`` float64 (the evidence of the hyperparameters):
 
         log p(y) = -1/2 r^T K^-1 r - sum_i log L_ii - n/2 log(2 pi),   r = y - m(X),
 
     with ``K = L L^T`` as in :func:`exact_posterior` and only the unmasked points counted (a
     padded point's row of ``K`` is the identity's and its residual 0, so it adds nothing).
+    ``sq_dist``: the ``(B, n, n)`` squared distances of the (masked) inputs, to reuse across
+    hyperparameters (SE kernel, one scalar length scale only).
     """
     _check_kernel(kernel)
     tx = _as_f64(train_x, "train_x", "(B, n, F)")
@@ -297,10 +300,67 @@ def log_marginal_likelihood(train_x, train_y, train_mask, *, length_scale, signa
     mt = zero if mean_train is None else _as_f64(mean_train, "mean_train", "(B, n)")
     resid = torch.where(mask, ty - mt, zero)
     w = mask.to(torch.float64)
-    K = _kernel(tx, tx, ell, sf2, kernel) * (w[:, :, None] * w[:, None, :])
+    if sq_dist is not None and kernel == "se":
+        base = torch.exp(-sq_dist / (2.0 * ell[:, :1, None].square()))
+        K = sf2[:, None, None] * base * (w[:, :, None] * w[:, None, :])
+    else:
+        K = _kernel(tx, tx, ell, sf2, kernel) * (w[:, :, None] * w[:, None, :])
     diag = torch.where(mask, (sn2 + jitter * sf2)[:, None], torch.ones((), dtype=torch.float64))
     K.diagonal(dim1=1, dim2=2).add_(diag)
     L = torch.linalg.cholesky(K)
     z = torch.linalg.solve_triangular(L, resid[..., None], upper=False)[..., 0]
     logdet = torch.log(L.diagonal(dim1=1, dim2=2)).sum(-1)  # padded rows: log 1 = 0
     return -0.5 * z.square().sum(-1) - logdet - 0.5 * w.sum(-1) * math.log(2 * math.pi)
+
+
+def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale, signal_var,
+                         noise_var, mean_train, prior_map,
+                         jitter: float = _JITTER) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`exact_posterior` with the SE kernel at every cell centre of a grid, separably.
+
+    On a grid the SE kernel factors over the axes, ``k(x, c_ij) = s_f^2 e_1[x, i] e_2[x, j]``
+    with ``e_d[x, i] = exp(-(x_d - c_{d,i})^2 / (2 l^2))``, so the posterior mean is
+    ``prior + s_f^2 e_1^T diag(alpha) e_2`` (one ``(G1, n) x (n, G2)`` product per element) and
+    the kernel between the training points and the ``G1 G2`` cells costs ``n (G1 + G2)``
+    exponentials instead of ``n G1 G2``. Same numbers as :func:`exact_posterior`.
+
+    Args:
+        train_x: ``(B, n, 2)``; train_y, train_mask, mean_train: ``(B, n)``.
+        centres: ``(c1 (G1,), c2 (G2,))`` cell centres.
+        length_scale, signal_var, noise_var: ``(B,)`` (or scalars).
+        prior_map: ``(B, G1, G2)`` the prior mean on the grid.
+    Returns:
+        ``(mean, var)``, each ``(B, G1, G2)`` float64 (latent variance).
+    """
+    tx = _as_f64(train_x, "train_x", "(B, n, 2)")
+    B, n, _ = tx.shape
+    c1, c2 = (_as_f64(c, "centres", "(G,)") for c in centres)
+    prior = _as_f64(prior_map, "prior_map", "(B, G1, G2)")
+    G1, G2 = c1.shape[0], c2.shape[0]
+    ell = torch.as_tensor(length_scale, dtype=torch.float64).reshape(-1).expand(B)
+    sf2 = _hyper(signal_var, B, "signal_var")
+    sn2 = _hyper(noise_var, B, "noise_var", zero_ok=True)
+    mask = torch.as_tensor(train_mask).to(torch.bool)
+    var = sf2[:, None, None].expand(B, G1, G2).clone()
+    if n == 0 or not bool(mask.any()):
+        return prior.clone(), var
+    zero = torch.zeros((), dtype=torch.float64)
+    tx = torch.where(mask[..., None], tx, zero)
+    resid = torch.where(mask, _as_f64(train_y, "train_y", "(B, n)")
+                        - _as_f64(mean_train, "mean_train", "(B, n)"), zero)
+    w = mask.to(torch.float64)
+    ell2 = (2.0 * ell.square())[:, None, None]
+    K = sf2[:, None, None] * torch.exp(-_scaled_sq_dist(tx, tx) / ell2) * (w[:, :, None]
+                                                                            * w[:, None, :])
+    diag = torch.where(mask, (sn2 + jitter * sf2)[:, None], torch.ones((), dtype=torch.float64))
+    K.diagonal(dim1=1, dim2=2).add_(diag)
+    L = torch.linalg.cholesky(K)
+    alpha = torch.cholesky_solve(resid[..., None], L)[..., 0]  # (B, n)
+    e1 = torch.exp(-(tx[..., 0, None] - c1).square() / ell2) * w[..., None]  # (B, n, G1)
+    e2 = torch.exp(-(tx[..., 1, None] - c2).square() / ell2) * w[..., None]  # (B, n, G2)
+    mean = prior + sf2[:, None, None] * torch.bmm(e1.transpose(1, 2), alpha[..., None] * e2)
+    for i in range(G1):  # one grid row at a time: (B, n, G2) cross-covariances
+        kq = sf2[:, None, None] * e1[:, :, i, None] * e2
+        v = torch.linalg.solve_triangular(L, kq, upper=False)
+        var[:, i] -= v.square().sum(dim=1)
+    return mean, var.clamp_min_(0.0)

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import torch
 
-from ..belief import exact_posterior, log_marginal_likelihood, reduced_rank_posterior
+from ..belief import exact_grid_posterior, log_marginal_likelihood, reduced_rank_posterior
 from .measurement import Observations, map_values
 from .settings import MissionSettings
 
@@ -45,7 +45,7 @@ class MapBelief:
         E, N, G1, G2 = prior.shape
         c1 = (torch.arange(G1, dtype=torch.float64) + 0.5) * (self.lengths[0] / G1)
         c2 = (torch.arange(G2, dtype=torch.float64) + 0.5) * (self.lengths[1] / G2)
-        self.grid = torch.stack(torch.meshgrid(c1, c2, indexing="ij"), -1).reshape(-1, 2)
+        self.centres = (c1, c2)
         self.length_scale = torch.full((E, N), settings.length_scale, dtype=torch.float64)
         self.kernel_sd = torch.full((E, N), settings.kernel_sd, dtype=torch.float64)
 
@@ -57,12 +57,14 @@ class MapBelief:
         mean_train = map_values(prior, obs.x, self.lengths)
         sn2 = self.noise_sd.reshape(B) ** 2
         best = torch.full((E, N), -torch.inf, dtype=torch.float64)
+        x = torch.where(obs.mask[..., None], obs.x, 0.0)
+        sq = (x[:, :, None, :] - x[:, None, :, :]).square().sum(-1)  # shared by every candidate
         for ell in self.settings.fit_length_scales:
             for ksd in self.settings.fit_kernel_sds:
                 lml = log_marginal_likelihood(
                     obs.x, obs.y, obs.mask, length_scale=ell,
                     signal_var=(ksd * self.scale.reshape(B)) ** 2, noise_var=sn2,
-                    mean_train=mean_train).reshape(E, N)
+                    mean_train=mean_train, sq_dist=sq).reshape(E, N)
                 better = lml > best
                 best = torch.where(better, lml, best)
                 self.length_scale = torch.where(better, ell, self.length_scale)
@@ -81,10 +83,9 @@ class MapBelief:
         sn2 = self.noise_sd.reshape(B) ** 2
         if self.settings.belief == "exact":
             mean_train = map_values(prior, obs.x, self.lengths)
-            query = self.grid.expand(B, -1, -1)
-            mean, var = exact_posterior(
-                obs.x, obs.y, obs.mask, query, length_scale=ell, signal_var=sf2, noise_var=sn2,
-                mean_train=mean_train, mean_query=prior.reshape(B, -1))
+            mean, var = exact_grid_posterior(
+                obs.x, obs.y, obs.mask, self.centres, length_scale=ell.reshape(B),
+                signal_var=sf2, noise_var=sn2, mean_train=mean_train, prior_map=prior)
             return mean.reshape(E, N, G1, G2), var.sqrt().reshape(E, N, G1, G2)
         post = reduced_rank_posterior(
             prior, obs.x, obs.y, obs.mask, n_basis=self.settings.n_basis,
