@@ -503,7 +503,7 @@ def test_grid_posterior_and_shared_distances_equal_the_general_routes():
     a = log_marginal_likelihood(x, y, mask, length_scale=0.2, signal_var=sf2, noise_var=sn2,
                                 mean_train=mt)
     b = log_marginal_likelihood(x, y, mask, length_scale=0.2, signal_var=sf2, noise_var=sn2,
-                                mean_train=mt, sq_dist=sq)
+                                mean_train=mt, correlation=torch.exp(-sq / (2 * 0.2 ** 2)))
     torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
     # against the Gaussian density of the residuals
     k = 1

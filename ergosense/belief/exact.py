@@ -272,15 +272,16 @@ def posterior_variance(query, train, *, length_scale, signal_var: float = 1.0,
 
 def log_marginal_likelihood(train_x, train_y, train_mask, *, length_scale, signal_var,
                             noise_var, mean_train=None, kernel: str = "se",
-                            jitter: float = _JITTER, sq_dist=None) -> torch.Tensor:
+                            jitter: float = _JITTER, correlation=None) -> torch.Tensor:
     """``log p(y | X)`` per batch element, ``(B,)`` float64 (the evidence of the hyperparameters):
 
         log p(y) = -1/2 r^T K^-1 r - sum_i log L_ii - n/2 log(2 pi),   r = y - m(X),
 
     with ``K = L L^T`` as in :func:`exact_posterior` and only the unmasked points counted (a
     padded point's row of ``K`` is the identity's and its residual 0, so it adds nothing).
-    ``sq_dist``: the ``(B, n, n)`` squared distances of the (masked) inputs, to reuse across
-    hyperparameters (SE kernel, one scalar length scale only).
+    ``correlation``: the ``(B, n, n)`` unit-variance kernel matrix of the inputs,
+    ``K = s_f^2 correlation + ...`` (reused across signal variances; ``length_scale`` and
+    ``kernel`` are then not used).
     """
     _check_kernel(kernel)
     tx = _as_f64(train_x, "train_x", "(B, n, F)")
@@ -300,9 +301,9 @@ def log_marginal_likelihood(train_x, train_y, train_mask, *, length_scale, signa
     mt = zero if mean_train is None else _as_f64(mean_train, "mean_train", "(B, n)")
     resid = torch.where(mask, ty - mt, zero)
     w = mask.to(torch.float64)
-    if sq_dist is not None and kernel == "se":
-        base = torch.exp(-sq_dist / (2.0 * ell[:, :1, None].square()))
-        K = sf2[:, None, None] * base * (w[:, :, None] * w[:, None, :])
+    if correlation is not None:
+        K = sf2[:, None, None] * _as_f64(correlation, "correlation", "(B, n, n)") * (
+            w[:, :, None] * w[:, None, :])
     else:
         K = _kernel(tx, tx, ell, sf2, kernel) * (w[:, :, None] * w[:, None, :])
     diag = torch.where(mask, (sn2 + jitter * sf2)[:, None], torch.ones((), dtype=torch.float64))

@@ -60,11 +60,12 @@ class MapBelief:
         x = torch.where(obs.mask[..., None], obs.x, 0.0)
         sq = (x[:, :, None, :] - x[:, None, :, :]).square().sum(-1)  # shared by every candidate
         for ell in self.settings.fit_length_scales:
+            correlation = torch.exp(-sq / (2.0 * ell * ell))
             for ksd in self.settings.fit_kernel_sds:
                 lml = log_marginal_likelihood(
                     obs.x, obs.y, obs.mask, length_scale=ell,
                     signal_var=(ksd * self.scale.reshape(B)) ** 2, noise_var=sn2,
-                    mean_train=mean_train, sq_dist=sq).reshape(E, N)
+                    mean_train=mean_train, correlation=correlation).reshape(E, N)
                 better = lml > best
                 best = torch.where(better, lml, best)
                 self.length_scale = torch.where(better, ell, self.length_scale)
