@@ -401,3 +401,23 @@ def test_killed_job_leaves_no_corrupt_file(tmp_path):
         np.testing.assert_array_equal(rows["metric"], reference["metric"])
 
 
+
+
+def test_methods_with_the_same_joint_problem_share_one_solve(tmp_path):
+    """mosse_equal and mosse_systematic solve the same joint problem (equal per-sensor targets,
+    all iterations): the second reuses the first's cached solve and its rows equal a solve from
+    scratch."""
+    cache = tmp_path / "cache"
+    for method in ("mosse_equal", "mosse_systematic"):
+        cfg = job_cfg("scenario=heterogeneous", f"method={method}", "combine.strategy=equal")
+        assert run_job(cfg, tmp_path / method, cache_dir=cache) == "done"
+    assert len(list(cache.glob("joint-*.npz"))) == 1
+    fresh = job_cfg("scenario=heterogeneous", "method=mosse_systematic", "combine.strategy=equal")
+    assert run_job(fresh, tmp_path / "fresh", cache_dir=None) == "done"
+    a = pd.read_parquet(tmp_path / "mosse_systematic" / "results.parquet")
+    b = pd.read_parquet(tmp_path / "fresh" / "results.parquet")
+    pd.testing.assert_frame_equal(a[METRIC_COLS], b[METRIC_COLS])
+    cfg = job_cfg("scenario=heterogeneous", "method=mosse_systematic_polish",
+                  "combine.strategy=equal")
+    assert run_job(cfg, tmp_path / "polish", cache_dir=cache) == "done"
+    assert len(list(cache.glob("joint-*.npz"))) == 2  # fewer joint steps: its own solve

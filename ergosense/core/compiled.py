@@ -54,15 +54,18 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
 import torch
 
 from .basis import axis_tables, inverse_totals, metric_weights_tensor
+from .dynamics import SingleIntegrator
 from .objective import mosse_objective, plain_objective
 from .problem import Problem
 from .sensing import option_mask, relaxed_decisions
 from .solver import Plateau, Solver, SolverResult, SolverSettings, SolverState
 
 COMPILE_MODES = ("off", "on", "auto")
+MAX_ITERATIONS = 1 << 16  # the length of the bias-correction tables (longer runs: eager)
 KINDS = ("plain", "mosse")
 BETA1, BETA2, ADAM_EPS = 0.9, 0.999, 1e-8
 
@@ -168,7 +171,10 @@ class _Data(NamedTuple):
     ``(S, N + 1, M, 1)`` open options (bool); ``onboard`` ``(S, N, M, 1)`` (float); ``xi``
     ``(S, C, K, K)`` channel targets; ``n`` ``(S,)`` sample counts; ``targets`` ``(S, N)``;
     ``past_raw`` ``(S, C, K, K)``, ``past_totals`` ``(S, C)``; ``Lambda`` ``(K, K)``; ``tables``
-    ``(omega1, inv_h1, omega2, inv_h2)`` each ``(K,)``; ``lr`` ``(D,)`` float64.
+    ``(omega1, inv_h1, omega2, inv_h2)`` each ``(K,)``; ``lr`` ``(D,)`` float64; ``ramp_steps``
+    0-d; ``bias1``, ``bias2_sqrt`` ``(MAX_ITERATIONS,)`` float64 Adam bias corrections
+    ``1 - b1^t`` and ``sqrt(1 - b2^t)`` at ``t = it + 1`` (a table: the compiler would otherwise
+    evaluate the powers once per element).
     """
 
     start: torch.Tensor
@@ -184,6 +190,8 @@ class _Data(NamedTuple):
     tables: tuple
     lr: torch.Tensor
     ramp_steps: torch.Tensor
+    bias1: torch.Tensor
+    bias2_sqrt: torch.Tensor
 
 
 class _State(NamedTuple):
@@ -276,72 +284,146 @@ def _metric_value_and_grad(X, w, xi, Lambda, tables, pool, past_raw, past_totals
     return phi, gX, gw
 
 
-def _objective(spec: _Spec, dynamics, theta, data: _Data, ramp):
-    """Loss ``(S,)`` and its gradient ``(S, D)`` at ``theta`` (module docstring)."""
+def _terms(spec: _Spec, dynamics, data: _Data, x, u, z, ramp):
+    """Every term of the loss but the metric, from coordinate-major tensors.
+
+    Args:
+        x: ``(S, 2, M, T)`` positions; ``u``: ``(S, C, M, T-1)`` controls (``None`` unless the
+            control term is weighted); ``z``: ``(S, N + 1, M, T)`` sensing logits (MO-SS-E).
+    Returns:
+        ``(lam (S, N, P) or None, loss (S,))``: the relaxed decisions (the metric's sensor
+        channels) and ``boundary_weight * boundary + control_weight * control`` (plain), plus
+        ``beta * sparsity + budget_weight * budget + ramp * entropy`` (MO-SS-E), as in
+        :func:`~ergosense.core.objective.mosse_objective`.
+    """
     S, M, T, N = spec.S, spec.M, spec.T, spec.N
-    P = spec.P
-    dtype = theta.dtype
     mask = data.mask  # (S, M) float
     team = mask.sum(-1)
     team1 = team.clamp_min(1)
-    upper = torch.tensor(spec.lengths, dtype=dtype)
-
-    def rest(theta):
-        v = theta[:, :spec.Dv].view(S, spec.C_ctrl, M, T - 1).permute(0, 2, 3, 1)
-        x = dynamics.rollout(data.start, v, spec.dt)[..., :2]  # (S, M, T, 2)
-        X = x.permute(0, 3, 1, 2).reshape(S, 2, P)
-        # boundary: sum_{m real, t, d} (x - clamp(x, 0, L))^2 / (M_real T)
-        d = x - torch.minimum(x.clamp_min(0), upper)
-        scale = mask / (team1[:, None] * T)
-        loss = spec.boundary_weight * ((d * d).sum(dim=(2, 3)) * scale).sum(-1)
-        if spec.control_weight:
-            u2 = dynamics.effort(dynamics.controls(v)) * mask[..., None]
-            loss = loss + spec.control_weight * u2.sum(dim=(1, 2)) / (team1 * (T - 1))
-        if spec.kind == "plain":
-            return X, loss
-        z = theta[:, spec.Dv:].view(S, N + 1, M, T)
-        if spec.temperature != 1.0:
-            z = z / spec.temperature
-        if spec.exclusive:
-            lam = torch.softmax(torch.where(data.opts, z, -math.inf), dim=1)[:, :N]
-        else:
-            lam = torch.sigmoid(z[:, :N]) * data.onboard  # (S, N, M, T)
-        total = lam.sum(dim=(1, 2, 3))
-        loss = loss + spec.beta * total / (team * T)
-        if spec.has_targets:
-            q = data.targets
-            used = q > 0
-            rel = (lam.sum(dim=(2, 3)) - q) / q.clamp_min(1)
-            budget = (rel * rel * used).sum(-1) / used.sum(-1).clamp_min(1)
-        else:
-            n = data.n
-            budget = torch.where(n > 0, (total / n.clamp_min(1) - 1.0) ** 2, total * total)
-        loss = loss + spec.budget_weight * budget
-        if spec.binarise:
-            loss = loss + ramp * _entropy(lam, mask, team1, spec.exclusive)
-        return X, lam.reshape(S, N, P), loss
-
+    # boundary: sum_{m real, t, d} (x - clamp(x, 0, L))^2 / (M_real T)
+    upper = torch.tensor(spec.lengths, dtype=x.dtype)[None, :, None, None]
+    d = x - torch.minimum(x.clamp_min(0), upper)
+    scale = mask / (team1[:, None] * T)
+    loss = spec.boundary_weight * ((d * d).sum(dim=(1, 3)) * scale).sum(-1)
+    if spec.control_weight:
+        u2 = dynamics.effort(u.permute(0, 2, 3, 1)) * mask[..., None]
+        loss = loss + spec.control_weight * u2.sum(dim=(1, 2)) / (team1 * (T - 1))
     if spec.kind == "plain":
-        (X, other), back = torch.func.vjp(rest, theta)
-        w = mask[:, None, :, None].expand(S, 1, M, T).reshape(S, 1, P)
+        return None, loss
+    if spec.temperature != 1.0:
+        z = z / spec.temperature
+    if spec.exclusive:
+        lam = torch.softmax(torch.where(data.opts, z, -math.inf), dim=1)[:, :N]
     else:
-        (X, lam, other), back = torch.func.vjp(rest, theta)
-        ones = mask[:, None, :, None].expand(S, 1, M, T).reshape(S, 1, P)
-        w = torch.cat([lam, ones], 1)
+        lam = torch.sigmoid(z[:, :N]) * data.onboard  # (S, N, M, T)
+    total = lam.sum(dim=(1, 2, 3))
+    loss = loss + spec.beta * total / (team * T)
+    if spec.has_targets:
+        q = data.targets
+        used = q > 0
+        rel = (lam.sum(dim=(2, 3)) - q) / q.clamp_min(1)
+        budget = (rel * rel * used).sum(-1) / used.sum(-1).clamp_min(1)
+    else:
+        n = data.n
+        budget = torch.where(n > 0, (total / n.clamp_min(1) - 1.0) ** 2, total * total)
+    loss = loss + spec.budget_weight * budget
+    if spec.binarise:
+        loss = loss + ramp * _entropy(lam, mask, team1, spec.exclusive)
+    return lam.reshape(S, N, M * T), loss
+
+
+def _objective(spec: _Spec, dynamics, theta, data: _Data, ramp):
+    """Loss ``(S,)`` and its gradient ``(S, D)`` at ``theta`` (module docstring).
+
+    The single integrator (the default dynamics) is rolled out and differentiated by hand in
+    the coordinate-major layout (:func:`_single_integrator`); any other dynamics goes through
+    ``torch.func.vjp`` of its own ``rollout``.
+    """
+    S, M, T, N = spec.S, spec.M, spec.T, spec.N
+    P = spec.P
+    mosse = spec.kind == "mosse"
+    z = theta[:, spec.Dv:].view(S, N + 1, M, T) if mosse else None
+    single = _is_single_integrator(dynamics)
+    if single:
+        v = theta[:, :spec.Dv].view(S, spec.C_ctrl, M, T - 1)
+        x, u, backward = _single_integrator(v, data.start, dynamics.u_max, spec.dt)
+        names = ["x"] + (["u"] if spec.control_weight else []) + (["z"] if mosse else [])
+        given = {"x": x, "u": u, "z": z}
+
+        def rest(*a):
+            t = dict(zip(names, a, strict=True))
+            return _drop_none(_terms(spec, dynamics, data, t["x"], t.get("u"), t.get("z"), ramp))
+
+        outs, back = torch.func.vjp(rest, *(given[n] for n in names))
+    else:
+        def rest(theta):
+            v = theta[:, :spec.Dv].view(S, spec.C_ctrl, M, T - 1).permute(0, 2, 3, 1)
+            x = dynamics.rollout(data.start, v, spec.dt)[..., :2].permute(0, 3, 1, 2)
+            u = dynamics.controls(v).permute(0, 3, 1, 2) if spec.control_weight else None
+            zz = theta[:, spec.Dv:].view(S, N + 1, M, T) if mosse else None
+            return (x.reshape(S, 2, P),) + _drop_none(_terms(spec, dynamics, data, x, u, zz, ramp))
+
+        (X, *outs), back = torch.func.vjp(rest, theta)
+        x = X.view(S, 2, M, T)
+    lam, other = outs if mosse else (None, outs[0])
+    ones = data.mask[:, None, :, None].expand(S, 1, M, T).reshape(S, 1, P)
+    w = torch.cat([lam, ones], 1) if mosse else ones
     pool = None
-    if spec.pooled and spec.kind == "mosse":
+    if spec.pooled and mosse:
         g = torch.tensor([0] * N + [1])
-        pool = (g[:, None] == g[None, :]).to(dtype)
+        pool = (g[:, None] == g[None, :]).to(theta.dtype)
     past_raw = data.past_raw if spec.has_past else None
     past_totals = data.past_totals if spec.has_past else None
-    phi, gX, gw = _metric_value_and_grad(X, w, data.xi, data.Lambda, data.tables, pool,
-                                         past_raw, past_totals, spec.kind == "mosse")
+    phi, gX, gw = _metric_value_and_grad(x.reshape(S, 2, P), w, data.xi, data.Lambda,
+                                         data.tables, pool, past_raw, past_totals, mosse)
     loss = phi.sum(-1) + other
-    if spec.kind == "plain":
-        (grad,) = back((gX, torch.ones_like(other)))
-    else:
-        (grad,) = back((gX, gw[:, :N], torch.ones_like(other)))
-    return loss, grad
+    ones_s = torch.ones_like(other)
+    cot = (gw[:, :N], ones_s) if mosse else (ones_s,)
+    if not single:
+        (grad,) = back((gX, *cot))
+        return loss, grad
+    grads = dict(zip(names, back(cot), strict=True))
+    gv = backward(grads["x"] + gX.view(S, 2, M, T), grads.get("u")).reshape(S, -1)
+    return loss, (torch.cat([gv, grads["z"].reshape(S, -1)], 1) if mosse else gv)
+
+
+def _drop_none(t: tuple) -> tuple:
+    return tuple(a for a in t if a is not None)
+
+
+def _is_single_integrator(dynamics) -> bool:
+    return type(dynamics) is SingleIntegrator and dynamics.control_dim == 2
+
+
+def _single_integrator(v, start, u_max: float, dt: float):
+    """The single integrator of :mod:`~ergosense.core.dynamics`, coordinate-major.
+
+    ``u = u_max v / sqrt(1 + |v|^2)``, ``x_t = x_0 + dt sum_{tau < t} u_tau``; with
+    ``s = u_max (1 + |v|^2)^{-1/2}`` the backward is
+
+        dL/du_tau = dt sum_{t > tau} dL/dx_t (+ the control term's dL/du),
+        dL/dv = s dL/du - (s / (1 + |v|^2)) v (v . dL/du).
+
+    Args:
+        v: ``(S, 2, M, T-1)``; start: ``(S, M, D)`` start states.
+    Returns:
+        ``x (S, 2, M, T)``, ``u (S, 2, M, T-1)`` and ``backward(dL/dx, dL/du or None) -> dL/dv``.
+    """
+    sq = v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1]  # (S, M, T-1)
+    r2 = 1.0 / (1.0 + sq)
+    s = u_max * torch.rsqrt(1.0 + sq)
+    u = v * s[:, None]
+    x0 = start[..., :2].permute(0, 2, 1).unsqueeze(-1)  # (S, 2, M, 1)
+    x = torch.cat([x0, x0 + torch.cumsum(u * dt, -1)], -1)
+
+    def backward(gx, gu):
+        g = torch.flip(torch.cumsum(torch.flip(gx[..., 1:], (-1,)), -1), (-1,)) * dt
+        if gu is not None:
+            g = g + gu
+        dot = v[:, 0] * g[:, 0] + v[:, 1] * g[:, 1]
+        return s[:, None] * g - (s * r2 * dot)[:, None] * v
+
+    return x, u, backward
 
 
 def _entropy(lam, mask, team1, exclusive: bool):
@@ -368,7 +450,8 @@ def _iteration(spec: _Spec, dynamics, state: _State, data: _Data, active):
         ramp = (spec.binarise * torch.clamp(it / data.ramp_steps, max=1.0)).to(dtype)
     loss, grad = _objective(spec, dynamics, state.theta, data, ramp)
     # divergence guard: first non-finite loss or gradient -> back to the last finite iterate
-    bad = ~torch.isfinite(loss) | ~torch.isfinite(grad).all(1)
+    # (sum_j 0 * g_j is NaN exactly when some g_j is not finite: one vectorised reduction)
+    bad = ~torch.isfinite(loss) | ~torch.isfinite((grad * 0.0).sum(1))
     newly = bad & ~(state.diverged | state.stopped)
     diverged = state.diverged | newly
     it_long = it.to(torch.int64)
@@ -396,9 +479,9 @@ def _iteration(spec: _Spec, dynamics, state: _State, data: _Data, active):
     grad = torch.where(frozen, 0.0, grad)
     held = torch.where(diverged[:, None], state.held, theta)
     # Adam, torch's formula (bias corrections in float64, as torch computes its step scalars)
-    step = it + 1
-    bc1 = 1 - BETA1 ** step
-    bc2_sqrt = torch.sqrt(1 - BETA2 ** step)
+    at = it_long.reshape(1)
+    bc1 = data.bias1.index_select(0, at).reshape(())
+    bc2_sqrt = data.bias2_sqrt.index_select(0, at).reshape(())
     m = state.m * BETA1 + grad * (1 - BETA1)
     v2 = state.v2 * BETA2 + (1 - BETA2) * grad * grad
     denom = torch.sqrt(v2) / bc2_sqrt.to(dtype) + ADAM_EPS
@@ -566,6 +649,7 @@ class CompiledStep:
                                                           problem.device)),
             lr=self.layout.lr(lr),
             ramp_steps=torch.tensor(float(max(1, settings.iterations - 1)), dtype=torch.float64),
+            bias1=_bias_table(BETA1, False), bias2_sqrt=_bias_table(BETA2, True),
         )
 
     # ------------------------------------------------------------------ state
@@ -609,6 +693,20 @@ class CompiledStep:
         return {k: v[:S] for k, v in self.layout.unpack(state.theta).items()}
 
 
+_BIAS: dict = {}
+
+
+def _bias_table(beta: float, root: bool) -> torch.Tensor:
+    """``1 - beta^t`` (or its square root) for ``t = 1 .. MAX_ITERATIONS`` in float64, as torch's
+    Adam computes them (``1 - beta ** step`` in double)."""
+    key = (beta, root)
+    if key not in _BIAS:
+        t = np.arange(1, MAX_ITERATIONS + 1, dtype=np.float64)
+        b = 1.0 - np.power(beta, t)
+        _BIAS[key] = torch.from_numpy(np.sqrt(b) if root else b)
+    return _BIAS[key]
+
+
 def _raise_recompile_limit(limit: int = 64) -> None:
     """Each distinct shape / settings is one entry of the step's dynamo cache (default limit 8,
     beyond which dynamo silently runs eagerly); allow more."""
@@ -630,6 +728,8 @@ def unsupported(problem: Problem, settings: SolverSettings, kind: str, stopping:
         return "the compiled step is measured on the CPU only"
     if problem.dtype not in (torch.float32, torch.float64):
         return f"dtype {problem.dtype}"
+    if settings.iterations > MAX_ITERATIONS:
+        return f"more than {MAX_ITERATIONS} iterations"
     if bool((problem.team_sizes != problem.team_sizes[0]).any()):
         return "mixed team sizes (group the batch by team size first)"
     for obj, known, label in ((settings.objective, _OBJECTIVE_FIELDS, "objective"),

@@ -7,8 +7,10 @@ A cell is one batched computation:
    :mod:`ergosense.combine`), computed once and cached on disk (:mod:`.cache`), because every
    method of the cell needs it;
 3. for methods on the plain trajectory, that trajectory on ``xi'`` (also cached and shared by
-   every such method) and the samples at every budget; for the others, one batch of ``setups x
-   budgets`` elements solved together (:func:`ergosense.methods.solve`);
+   every such method) and the samples at every budget; for MO-SS-E methods, the joint
+   optimisation of one batch of ``setups x budgets`` elements (cached too, so that methods with
+   the same joint problem share it), then each method's sample choice and polish
+   (:func:`ergosense.methods.solve`);
 4. evaluation into tidy long rows, one per (setup, budget, objective).
 """
 
@@ -24,20 +26,23 @@ import torch
 
 from ..combine import combine
 from ..core.evaluate import Evaluation, evaluate
-from ..core.optimise import Trajectory
+from ..core.optimise import Trajectory, optimise_mosse
 from ..core.problem import Problem, make_problem
 from ..core.solver import SolverResult, SolverSettings
 from ..core.validation import check_choice
 from ..maps import perturb_maps
 from ..methods import MethodSpec, get_method, method_names, plain_trajectory, solve
+from ..methods.solve import joint_settings, sensor_targets
 from ..mission import MissionSettings, run_mission
 from .cache import cached
 from .config import (
+    NEUTRAL_KEYS,
     budgets_of,
     cell_key,
     combine_settings,
     problem_options,
     solver_settings,
+    without,
 )
 from .setups import Setups, make_setups
 
@@ -80,14 +85,42 @@ def shared_trajectory(problem: Problem, cfg: dict, settings, cache_dir, callback
                 "record_iterations": np.array(t.record.iterations)}
 
     arr = cached(cache_dir, "trajectory", cell_key(cfg, "closed_loop"), compute)
-    arrays = {k[7:]: v for k, v in arr.items()
-              if k.startswith("record_") and k != "record_iterations"}
-    return Trajectory(
-        positions=torch.as_tensor(arr["positions"], dtype=problem.dtype, device=problem.device),
-        parameters=torch.as_tensor(arr["parameters"], dtype=problem.dtype,
-                                   device=problem.device),
-        record=SolverResult.from_setup_arrays(arrays, int(arr["record_iterations"])),
-    )
+    return _trajectory_from(arr, problem)
+
+
+def shared_joint_solve(problem: Problem, spec: MethodSpec, cfg: dict, settings, polish_iterations,
+                       cache_dir, callbacks) -> Trajectory:
+    """MO-SS-E's joint optimisation of a cell's elements, cached: methods with the same joint
+    problem (the same per-sensor targets and joint iterations; e.g. ``mosse_equal`` and
+    ``mosse_systematic``) share one solve. Keyed by the whole config but the method."""
+    joint = joint_settings(spec, settings, polish_iterations)
+
+    def compute():
+        t = optimise_mosse(problem, joint, targets=sensor_targets(problem, spec.targets),
+                           callbacks=callbacks)
+        return {"positions": t.positions.cpu().numpy(), "parameters": t.parameters.cpu().numpy(),
+                "decisions": t.decisions.cpu().numpy(), "logits": t.logits.cpu().numpy(),
+                **{f"record_{k}": v for k, v in t.record.per_setup().items()},
+                "record_iterations": np.array(t.record.iterations)}
+
+    key = {**without(cfg, (*NEUTRAL_KEYS, "method", "save_plans")),
+           "joint": {"targets": spec.targets, "iterations": joint.iterations}}
+    arr = cached(cache_dir, "joint", key, compute)
+    return _trajectory_from(arr, problem)
+
+
+def _trajectory_from(arr: dict, problem: Problem) -> Trajectory:
+    """A :class:`Trajectory` from cached arrays (``record_*`` the per-setup record)."""
+    def tensor(name):
+        return (None if name not in arr else
+                torch.as_tensor(arr[name], dtype=problem.dtype, device=problem.device))
+
+    records = {k[7:]: v for k, v in arr.items()
+               if k.startswith("record_") and k != "record_iterations"}
+    return Trajectory(positions=tensor("positions"), parameters=tensor("parameters"),
+                      record=SolverResult.from_setup_arrays(records,
+                                                            int(arr["record_iterations"])),
+                      decisions=tensor("decisions"), logits=tensor("logits"))
 
 
 @dataclass
@@ -140,6 +173,9 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, callbacks=(),
         if isinstance(spec, MethodSpec) and spec.trajectory == "plain":
             trajectory = shared_trajectory(base, cfg, settings, cache_dir, callbacks).select(
                 element_setup)
+        elif isinstance(spec, MethodSpec) and spec.trajectory == "mosse":
+            trajectory = shared_joint_solve(expanded, spec, cfg, settings, polish_iterations,
+                                            cache_dir, callbacks)
         plan = solve(expanded, method, settings, trajectory=trajectory,
                      polish_iterations=polish_iterations, callbacks=callbacks)
         # an inaccurate prior plans on perturbed maps; the plan is scored against the true maps
