@@ -426,3 +426,13 @@ def test_polish_keeps_samples_and_moves_trajectory():
     assert "polish_loss" in pol.per_setup()
     steps = torch.linalg.vector_norm(pol.positions.diff(dim=2), dim=-1)
     assert float(steps.max()) <= p.u_max * p.dt * (1 + 1e-12)
+
+
+def test_evaluation_in_chunks_equals_one_batch():
+    p = mixed_problem()
+    pos, samples = _hand_made_plan(p, seed=4)
+    whole = evaluate(p, pos, samples)
+    chunked = evaluate(p, pos, samples, chunk_points=1)  # one setup per chunk
+    for field in ("metric", "n_samples", "combined", "max_excursion", "total_samples"):
+        np.testing.assert_allclose(getattr(chunked, field), getattr(whole, field), rtol=1e-13,
+                                   err_msg=field)

@@ -414,7 +414,9 @@ def _single_integrator(v, start, u_max: float, dt: float):
     s = u_max * torch.rsqrt(1.0 + sq)
     u = v * s[:, None]
     x0 = start[..., :2].permute(0, 2, 1).unsqueeze(-1)  # (S, 2, M, 1)
-    x = torch.cat([x0, x0 + torch.cumsum(u * dt, -1)], -1)
+    # x_0 + cumsum of the steps with a zero step first: the engine's numbers (0 + a = a), laid
+    # out like the steps (coordinate-major) rather than like the start states
+    x = x0 + torch.cumsum(torch.nn.functional.pad(u * dt, (1, 0)), -1)
 
     def backward(gx, gu):
         g = torch.flip(torch.cumsum(torch.flip(gx[..., 1:], (-1,)), -1), (-1,)) * dt
@@ -603,10 +605,8 @@ class CompiledStep:
             key = (self.spec, _dynamics_key(self.dynamics), options)
             if key not in _COMPILED:
                 _raise_recompile_limit()
-                extra = {"cpp_wrapper": True} if options.cpp_wrapper else {}
                 _COMPILED[key] = torch.compile(fn, fullgraph=True, dynamic=options.dynamic,
-                                               mode=options.mode,
-                                               options=extra or None)
+                                               options=_inductor_options(options))
             fn = _COMPILED[key]
         self.fn = fn
 
@@ -705,6 +705,19 @@ def _bias_table(beta: float, root: bool) -> torch.Tensor:
         b = 1.0 - np.power(beta, t)
         _BIAS[key] = torch.from_numpy(np.sqrt(b) if root else b)
     return _BIAS[key]
+
+
+def _inductor_options(options: CompileOptions) -> dict | None:
+    """``torch.compile(options=...)`` for ``options`` (a mode's settings plus ``cpp_wrapper``:
+    torch takes either a mode or options, not both)."""
+    out = {}
+    if options.mode not in (None, "default"):
+        import torch._inductor
+
+        out.update(torch._inductor.list_mode_options(options.mode))
+    if options.cpp_wrapper:
+        out["cpp_wrapper"] = True
+    return out or None
 
 
 def _raise_recompile_limit(limit: int = 64) -> None:

@@ -30,11 +30,27 @@ class Evaluation:
     total_samples: np.ndarray
 
 
-def evaluate(problem: Problem, positions: torch.Tensor, samples: torch.Tensor) -> Evaluation:
-    """Score binary samples ``(S, M, T, N)`` taken along ``positions`` ``(S, M, T, 2)``."""
+def evaluate(problem: Problem, positions: torch.Tensor, samples: torch.Tensor, *,
+             chunk_points: int = 50000) -> Evaluation:
+    """Score binary samples ``(S, M, T, N)`` taken along ``positions`` ``(S, M, T, 2)``.
+
+    Setups are scored in consecutive chunks of at most ``chunk_points`` agent-steps (at least
+    one setup each; every setup's score is its own), so memory stays bounded for any batch.
+    """
     S, M, T, N = samples.shape
     if positions.shape != (S, M, T, 2):
         raise ValueError(f"positions must have shape {(S, M, T, 2)}, got {tuple(positions.shape)}")
+    per = max(1, chunk_points // max(1, M * T))
+    if S > per:
+        parts = []
+        for a in range(0, S, per):
+            sub = problem.select(slice(a, a + per))  # padded agent columns trimmed
+            m = sub.max_agents
+            parts.append(evaluate(sub, positions[a:a + per, :m], samples[a:a + per, :m],
+                                  chunk_points=chunk_points))
+        return Evaluation(*(np.concatenate([getattr(e, f) for e in parts])
+                            for f in ("metric", "n_samples", "combined", "max_excursion",
+                                      "total_samples")))
     x = positions.detach().to(torch.float64)
     agents = problem.agent_mask.to(torch.float64)[:, :, None, None]
     # the objective's own coverage terms, in float64, with padded agents' samples zeroed

@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 import torch
 
-from ..combine import combine
+from ..combine import candidate_weights, combine
 from ..core.evaluate import Evaluation, evaluate
 from ..core.optimise import Trajectory, optimise_mosse
 from ..core.problem import Problem, make_problem
@@ -44,7 +44,8 @@ from .config import (
     solver_settings,
     without,
 )
-from .setups import Setups, make_setups
+from .memory import check_memory, estimate_bytes
+from .setups import Setups, make_setups, setup_plan
 
 MOES_FIELDS = ("chosen", "candidates", "costs", "pareto", "closeness", "chosen_index", "valid")
 
@@ -143,6 +144,7 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, callbacks=(),
     budgets = budgets_of(cfg)
     settings = solver_settings(cfg)
     mission = MissionSettings(**cfg["closed_loop"])
+    check_memory(memory_estimate(cfg), cfg.get("memory_limit_gb"))
     setups = make_setups(cfg["dataset"], cfg["scenario"], setups=cfg["setups"], seed=cfg["seed"],
                          domain=cfg["problem"]["domain"])
     prior = cfg["prior"]
@@ -189,6 +191,31 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, callbacks=(),
     for k, v in (provenance or {}).items():
         rows[k] = v
     return CellResult(rows=rows, plan=arrays, moes=moes)
+
+
+def memory_estimate(cfg: dict) -> float:
+    """The job's estimated peak memory in bytes (:mod:`.memory`), from its config alone."""
+    data, p = cfg["dataset"], cfg["problem"]
+    ids, sizes = setup_plan(cfg["setups"], cfg["scenario"]["team_sizes"],
+                            bool(cfg["scenario"].get("per_size", False)))
+    if data["name"] == "files":
+        derived = data.get("derived")
+        N = len(data.get("paths") or []) + (
+            (3 if derived is None else len(derived)) if data.get("elevation_path") else 0)
+    else:
+        N = int(data.get("n_maps", 3)) if data["name"] == "synthetic" else 3
+    c = cfg["combine"]
+    candidates = 0
+    if c["strategy"] == "topsis":
+        candidates = (c["pop_size"] * (c["generations"] + 1) if c["candidates"] == "nsga2"
+                      else c["count"] if c["candidates"] == "dirichlet"
+                      else len(candidate_weights(max(N, 1), step=c["step"])))
+    mission = cfg["closed_loop"]
+    return estimate_bytes(
+        setups=len(ids), budgets=len(budgets_of(cfg)), max_team=int(max(sizes)),
+        mean_team=float(np.mean(sizes)), T=int(p["T"]), N=max(N, 1),
+        grid_cells=int(data["grid"]) ** 2, chunk_points=int(cfg["solver"]["chunk_points"]),
+        candidates=candidates, rounds=int(mission["rounds"]) if mission["enabled"] else 0)
 
 
 @dataclass

@@ -169,6 +169,7 @@ class Config:
     progress: bool = True
     save_plans: bool = True
     cache_dir: Any = None
+    memory_limit_gb: Any = None  # refuse a job whose estimated peak is above (null: available)
 
 
 def register_methods(cs: ConfigStore | None = None) -> None:

@@ -1,0 +1,73 @@
+"""A job's peak memory, estimated before anything is allocated, and a clear refusal when it is far
+above what the machine has (instead of the job being killed mid-sweep).
+
+The estimate adds, in bytes:
+
+- the process itself (interpreter, torch, numpy: ``BASE``);
+- per agent-step of the whole job (``E = setups x budgets`` elements, padded to the largest
+  team): positions, samples, relaxed decisions, logits and parameters with their Adam states
+  and gradients, the float64 copies of the evaluation (``PER_AGENT_STEP`` + ``PER_SENSOR_STEP``
+  per sensor);
+- the maps: the true and prior maps per setup (float64) and each element's densities
+  (float32);
+- the working set of one batch: every optimisation and evaluation runs in chunks of at most
+  ``chunk_points`` agent-steps (``PER_CHUNK_POINT`` per agent-step, float64 evaluation
+  included);
+- MO-ES's candidates (``setups x candidates`` trajectories, real team sizes);
+- a mission's beliefs (``rounds`` posterior means and sds per element and sensor).
+
+The constants were calibrated on this machine's measured peaks (``ru_maxrss``): 25 and 200
+heterogeneous setups x 4 budgets, MO-ES included, measured 543 MB and 735 MB against 615 MB and
+950 MB estimated; the estimate errs on the high side.
+"""
+
+from __future__ import annotations
+
+import os
+
+BASE = 400e6
+PER_AGENT_STEP = 100.0
+PER_SENSOR_STEP = 20.0
+PER_CHUNK_POINT = 3400.0
+PER_CANDIDATE_STEP = 64.0
+
+
+def estimate_bytes(*, setups: int, budgets: int, max_team: int, mean_team: float, T: int,
+                   N: int, grid_cells: int, chunk_points: int, candidates: int = 0,
+                   rounds: int = 0) -> float:
+    """The estimated peak memory of one job (module docstring), in bytes."""
+    E = setups * budgets
+    padded = E * max_team * T
+    arrays = padded * (PER_AGENT_STEP + PER_SENSOR_STEP * N)
+    maps = setups * N * grid_cells * 8 * 3 + E * N * grid_cells * 4 * 2
+    chunk = min(chunk_points or padded, padded) * PER_CHUNK_POINT
+    moes = setups * candidates * mean_team * T * PER_CANDIDATE_STEP
+    beliefs = rounds * E * N * grid_cells * 4 * 2 * 2
+    return BASE + arrays + maps + chunk + moes + beliefs
+
+
+def available_bytes() -> float | None:
+    """Memory available to a new allocation on this machine (``MemAvailable``), or ``None``."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return float(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_memory(estimate: float, limit_gb: float | None) -> None:
+    """``ValueError`` if ``estimate`` exceeds ``limit_gb`` (default: the available memory)."""
+    limit = available_bytes() if limit_gb is None else float(limit_gb) * 1e9
+    if limit is None or estimate <= limit:
+        return
+    source = "memory_limit_gb" if limit_gb is not None else "available on this machine"
+    raise ValueError(
+        f"this job needs about {estimate / 1e9:.1f} GB (estimate), more than the "
+        f"{limit / 1e9:.1f} GB {source}; reduce setups, budgets, team sizes or problem.T, or "
+        "split the sweep (set memory_limit_gb to override)")
