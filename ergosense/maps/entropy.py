@@ -6,13 +6,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
+
+from ..belief.exact import posterior_variance
 
 
 def gp_posterior_variance(
     query, train, *, length_scale, signal_var: float = 1.0, noise_var: float = 1e-2
 ) -> np.ndarray:
-    """Latent posterior variance of a zero-mean GP with an RBF kernel.
+    """Latent posterior variance of a zero-mean GP with an RBF kernel: the belief code's
+    :func:`ergosense.belief.posterior_variance` (the same exact GP the closed loop uses).
 
     ``k(a, b) = s_f^2 exp(-|(a - b) / l|^2 / 2)``;
     ``var(x) = k(x, x) - k_x^T (K + s_n^2 I)^{-1} k_x`` with ``K = k(X, X)`` over the training
@@ -26,25 +28,8 @@ def gp_posterior_variance(
     Returns:
         ``(M,)`` variances in ``[0, s_f^2]``.
     """
-    q = np.atleast_2d(np.asarray(query, dtype=np.float64))
-    x = np.asarray(train, dtype=np.float64).reshape(-1, q.shape[1])
-    ell = np.broadcast_to(np.asarray(length_scale, dtype=np.float64), (q.shape[1],))
-    if np.any(ell <= 0) or signal_var <= 0 or noise_var < 0:
-        raise ValueError("length_scale and signal_var must be positive and noise_var >= 0")
-    prior = np.full(q.shape[0], float(signal_var))
-    if x.shape[0] == 0:
-        return prior
-    qs, xs = q / ell, x / ell
-
-    def kern(a, b):  # broadcasting, no BLAS (see resample)
-        d2 = ((a[:, None, :] - b[None, :, :]) ** 2).sum(axis=2)
-        return signal_var * np.exp(-0.5 * d2)
-
-    K = kern(xs, xs) + (noise_var + 1e-10 * signal_var) * np.eye(x.shape[0])
-    K_inv = cho_solve(cho_factor(K, lower=True), np.eye(x.shape[0]))
-    kq = kern(qs, xs)  # (M, n)
-    reduction = np.einsum("mi,ij,mj->m", kq, K_inv, kq, optimize=False)
-    return np.clip(prior - reduction, 0.0, None)
+    return posterior_variance(query, train, length_scale=length_scale, signal_var=signal_var,
+                              noise_var=noise_var)
 
 
 def predictive_entropy(variance, n_outputs: int = 1) -> np.ndarray:
