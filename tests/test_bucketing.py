@@ -102,3 +102,20 @@ def test_team_size_chunks_are_balanced():
     assert sizes == [4, 3]
     assert not needs_grouping(problem.select([0]), chunk_points=1)  # one setup: never cut
     assert needs_grouping(problem, chunk_points=50) and not needs_grouping(problem, 0)
+
+
+def test_small_team_size_groups_are_packed_with_the_same_numbers():
+    """Packing consecutive small team sizes into one padded batch changes nothing but float
+    rounding (float64 here) and cuts the number of batches."""
+    problem = _problem()  # sizes 1, 2, 3, 2
+    assert [c.tolist() for c in team_size_chunks(problem, 0, pack_points=24)] == [[0, 1, 3],
+                                                                                [2]]
+    assert [c.tolist() for c in team_size_chunks(problem, 0, pack_points=10 ** 6)] == [
+        [0, 1, 3, 2]]
+    settings = es.SolverSettings(iterations=10, pack_points=0)
+    packed = es.solve(problem, "mosse_equal_polish", replace(settings, pack_points=10 ** 6),
+                      polish_iterations=3)
+    alone = es.solve(problem, "mosse_equal_polish", settings, polish_iterations=3)
+    mask = problem.agent_mask
+    torch.testing.assert_close(packed.positions[mask], alone.positions[mask], rtol=0, atol=1e-10)
+    assert torch.equal(packed.samples, alone.samples)

@@ -34,23 +34,43 @@ def needs_grouping(problem: Problem, chunk_points: int) -> bool:
     return chunk_points > 0 and problem.n_setups > 1 and points > chunk_points
 
 
-def team_size_chunks(problem: Problem, chunk_points: int = 0) -> list[np.ndarray]:
+def team_size_chunks(problem: Problem, chunk_points: int = 0,
+                     pack_points: int = 0) -> list[np.ndarray]:
     """Setup indices of each team-size group, cut into near-equal chunks of at most
-    ``chunk_points`` agent-steps (``0``: one chunk per team size). Ascending team size."""
+    ``chunk_points`` agent-steps (``0``: one chunk per team size). Ascending team size.
+
+    ``pack_points > 0`` first packs consecutive team sizes into one group (padded to its
+    largest team) while the padded agent-steps it adds stay within ``pack_points`` and the group
+    within ``chunk_points``: every batch has a fixed cost per iteration (op dispatch, Python),
+    worth about ``pack_points`` agent-steps of computation, so small groups are cheaper padded
+    together than one by one (``benchmarks/README.md``).
+    """
     sizes = problem.team_sizes.cpu().numpy()
-    chunks = []
+    T = problem.T
+    groups = []  # (members, largest team)
     for g in np.unique(sizes):
         members = np.flatnonzero(sizes == g)
+        if groups and pack_points > 0:
+            prev, _ = groups[-1]
+            waste = int((int(g) - sizes[prev]).sum()) * T
+            total = (len(prev) + len(members)) * int(g) * T
+            if waste <= pack_points and (chunk_points <= 0 or total <= chunk_points):
+                groups[-1] = (np.concatenate([prev, members]), int(g))
+                continue
+        groups.append((members, int(g)))
+    chunks = []
+    for members, g in groups:
         per_chunk = len(members)
         if chunk_points > 0:
-            per_chunk = max(1, chunk_points // (int(g) * problem.T))
+            per_chunk = max(1, chunk_points // (g * T))
         n_chunks = math.ceil(len(members) / per_chunk)
         chunks += [c for c in np.array_split(members, n_chunks) if len(c)]
     return chunks
 
 
-def by_team_size(problem: Problem, run, chunk_points: int = 0):
-    """Run ``run(sub_problem, index)`` on each chunk of :func:`team_size_chunks` and reassemble.
+def by_team_size(problem: Problem, run, chunk_points: int = 0, pack_points: int = 0):
+    """Run ``run(sub_problem, index)`` on each chunk of :func:`team_size_chunks` (with
+    ``chunk_points`` and ``pack_points``) and reassemble.
 
     ``run`` returns ``(agent_arrays, records)``: tensors ``(S_g, M_g, ...)`` with an agent axis
     (padded back with zeros, positions with the start) and a dict of
@@ -60,7 +80,7 @@ def by_team_size(problem: Problem, run, chunk_points: int = 0):
     """
     S, M = problem.n_setups, problem.max_agents
     agent_out, parts = {}, {}
-    for idx in team_size_chunks(problem, chunk_points):
+    for idx in team_size_chunks(problem, chunk_points, pack_points):
         sub = problem.select(idx)
         agents, records = run(sub, idx)
         where = torch.as_tensor(idx, device=problem.device)
@@ -73,6 +93,14 @@ def by_team_size(problem: Problem, run, chunk_points: int = 0):
             agent_out[k][where, : v.shape[1]] = v
         for k, rec in records.items():
             parts.setdefault(k, []).append((idx, rec))
+    # padded agents (also those inside a packed batch) come back at their start, zeros elsewhere
+    pad = ~problem.agent_mask
+    if bool(pad.any()):
+        for k, full in agent_out.items():
+            if k == "positions":
+                full[pad] = problem.starts[:, :, None, :].expand_as(full)[pad]
+            else:
+                full[pad] = 0
     merged = {k: None if any(r is None for _, r in p) else merge_records(p, S)
               for k, p in parts.items()}
     return agent_out, merged

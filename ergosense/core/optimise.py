@@ -155,7 +155,7 @@ def _grouped(problem: Problem, settings: SolverSettings, solve_chunk) -> Traject
                   if v is not None}
         return agents, {"record": t.record}
 
-    agents, records = by_team_size(problem, run, settings.chunk_points)
+    agents, records = by_team_size(problem, run, settings.chunk_points, settings.pack_points)
     return Trajectory(agents["positions"], agents["parameters"], records["record"],
                       agents.get("decisions"), agents.get("logits"))
 

@@ -58,6 +58,9 @@ class SolverSettings:
             this many agent-steps (0: no cut); see :mod:`ergosense.core.batching`.
         grouped: solve a batch of mixed team sizes one team size (and chunk) at a time: the
             same numbers as one padded batch without the cost of padded agents.
+        pack_points: grouped batches pack consecutive small team sizes into one padded batch
+            while that adds at most this many padded agent-steps (0: one batch per size); the
+            default is the measured per-iteration fixed cost of a batch in agent-steps.
         stop_patience: per-setup early stopping (:class:`Plateau`): stop a setup once its best
             loss has not improved by ``stop_tolerance`` (relative) for this many iterations;
             0 (default) never stops early.
@@ -75,6 +78,7 @@ class SolverSettings:
     log_every: int = 0
     chunk_points: int = 50000
     grouped: bool = True
+    pack_points: int = 5000
     stop_patience: int = 0
     stop_tolerance: float = 1e-4
     objective: ObjectiveSettings = field(default_factory=ObjectiveSettings)
@@ -88,6 +92,7 @@ class SolverSettings:
         check_non_negative(self.logit_noise, name="logit_noise")
         check_positive_int(self.log_every, name="log_every", minimum=0)
         check_positive_int(self.chunk_points, name="chunk_points", minimum=0)
+        check_positive_int(self.pack_points, name="pack_points", minimum=0)
         check_positive_int(self.stop_patience, name="stop_patience", minimum=0)
         check_non_negative(self.stop_tolerance, name="stop_tolerance")
         if not isinstance(self.objective, ObjectiveSettings):

@@ -181,7 +181,7 @@ def _solve_grouped(problem: Problem, method: str, settings: SolverSettings, traj
                                                  "logits") if getattr(plan, k) is not None}
         return agents, {"record": plan.record, "polish_record": plan.polish_record}
 
-    agents, records = by_team_size(problem, run, settings.chunk_points)
+    agents, records = by_team_size(problem, run, settings.chunk_points, settings.pack_points)
     return Plan(method, agents["positions"], agents["samples"], agents.get("relaxed"),
                 agents.get("parameters"), agents.get("logits"), records["record"],
                 records["polish_record"])
