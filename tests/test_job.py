@@ -235,7 +235,8 @@ def test_bucketed_by_team_size_matches_unbucketed(tmp_path, method):
 
     Regression: uniform/heuristic once crashed here with IndexError (per-setup record terms
     indexed by element)."""
-    cfg = job_cfg("scenario=heterogeneous", f"method={method}", "combine.strategy=equal")
+    cfg = job_cfg("scenario=heterogeneous", f"method={method}", "combine.strategy=equal",
+                  "solver.pack_points=0")  # one batch per team size, even tiny ones
     assert cfg["solver"]["grouped"] is True  # the default
     from ergosense.core.solver import Solver
 

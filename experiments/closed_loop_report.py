@@ -1,0 +1,195 @@
+"""Analyse the collected `experiment=closed_loop` sweep and write results/closed_loop/README.md.
+
+Reads ``results/closed_loop/results.parquet`` (``ergosense-collect``; every round of every
+mission) and one mission's ``plan.npz`` from the sweep folder for the figures, and answers, with
+numbers: does replanning (R = 4 rounds) recover MO-SS-E's lead under a wrong prior, for which
+methods, budgets and scenarios, and at what compute cost.
+
+    python experiments/closed_loop_report.py [--results results/closed_loop]
+        [--sweep multirun/closed_loop]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from ergosense.experiment.io import read_npz
+from ergosense.report.mission import animate_mission, plot_mission_rounds
+
+BEST = "mosse_systematic_polish"
+PAPER = "mosse_free"
+BASELINES = ("uniform", "heuristic")
+SCENARIOS = ("single", "homogeneous", "heterogeneous")
+
+
+def setup_means(df: pd.DataFrame) -> pd.DataFrame:
+    keys = ["dataset", "scenario", "method", "prior_noise", "rounds", "budget", "setup"]
+    return df.groupby(keys, as_index=False)[["metric", "belief_rmse", "posterior_sd"]].mean()
+
+
+def wilcoxon(a, b) -> float:
+    d = np.asarray(a) - np.asarray(b)
+    if len(d) < 2 or np.all(d == 0):
+        return 1.0
+    return float(stats.wilcoxon(a, b).pvalue)
+
+
+def overview(sm: pd.DataFrame) -> str:
+    t = sm.groupby(["method", "prior_noise", "rounds"])["metric"].mean().unstack("rounds")
+    lines = ["| method | prior noise | offline (R = 1) | closed loop (R = 4) | change |",
+             "|---|---|---|---|---|"]
+    for (m, pn), row in t.iterrows():
+        lines.append(f"| {m} | {pn} | {row[1]:.4f} | {row[4]:.4f} | "
+                     f"{(row[4] - row[1]) / row[1]:+.0%} |")
+    return "\n".join(lines)
+
+
+def closed_vs_offline(sm: pd.DataFrame) -> tuple[str, pd.DataFrame]:
+    """Paired Wilcoxon (over setups) of R = 4 vs R = 1, per method, cell, noise and budget."""
+    rows = []
+    for key, g in sm.groupby(["method", "dataset", "scenario", "prior_noise", "budget"]):
+        w = g.pivot_table(index="setup", columns="rounds", values="metric")
+        if 1 not in w or 4 not in w:
+            continue
+        w = w.dropna()
+        rows.append({**dict(zip(["method", "dataset", "scenario", "prior_noise", "budget"], key,
+                                 strict=True)),
+                     "offline": w[1].mean(), "closed_loop": w[4].mean(),
+                     "rel_change": (w[4].mean() - w[1].mean()) / w[1].mean(),
+                     "win_rate": float((w[4] < w[1]).mean()),
+                     "p_value": wilcoxon(w[4], w[1])})
+    comp = pd.DataFrame(rows)
+    lines = ["| method | comparisons | closed loop significantly better (p < 0.05) | "
+             "significantly worse | median relative change | mean win rate |",
+             "|---|---|---|---|---|---|"]
+    for m, g in comp.groupby("method"):
+        better = int(((g.p_value < 0.05) & (g.rel_change < 0)).sum())
+        worse = int(((g.p_value < 0.05) & (g.rel_change > 0)).sum())
+        lines.append(f"| {m} | {len(g)} | {better} | {worse} | {g.rel_change.median():+.0%} | "
+                     f"{g.win_rate.mean():.2f} |")
+    return "\n".join(lines), comp
+
+
+def by_factor(comp: pd.DataFrame, factor: str) -> str:
+    t = comp.groupby(["method", factor])["rel_change"].median().unstack(factor)
+    cols = list(t.columns)
+    lines = ["| method | " + " | ".join(str(c) for c in cols) + " |",
+             "|---" * (len(cols) + 1) + "|"]
+    for m, row in t.iterrows():
+        lines.append(f"| {m} | " + " | ".join(f"{v:+.0%}" for v in row) + " |")
+    return "\n".join(lines)
+
+
+def lead(sm: pd.DataFrame) -> tuple[str, dict]:
+    """Is MO-SS-E (the best variant) better than each baseline, offline and closed loop?"""
+    lines = ["| prior noise | rounds | vs | cells x budgets | MO-SS-E significantly better | "
+             "significantly worse | mean ratio MO-SS-E / baseline |", "|---" * 7 + "|"]
+    counts = {}
+    for (pn, R), g in sm.groupby(["prior_noise", "rounds"]):
+        for base in BASELINES:
+            better = worse = n = 0
+            ratios = []
+            for _, c in g.groupby(["dataset", "scenario", "budget"]):
+                w = c.pivot_table(index="setup", columns="method", values="metric")
+                if BEST not in w or base not in w:
+                    continue
+                n += 1
+                p = wilcoxon(w[BEST], w[base])
+                better += int(p < 0.05 and w[BEST].mean() < w[base].mean())
+                worse += int(p < 0.05 and w[BEST].mean() > w[base].mean())
+                ratios.append(w[BEST].mean() / w[base].mean())
+            counts[(pn, R, base)] = (better, worse, n)
+            lines.append(f"| {pn} | {R} | {base} | {n} | {better} | {worse} | "
+                         f"{np.mean(ratios):.2f} |")
+    return "\n".join(lines), counts
+
+
+def belief_table(df: pd.DataFrame) -> str:
+    g = df[df["rounds"] == 4].groupby(["prior_noise", "round"])[["belief_rmse", "posterior_sd"]]
+    t = g.mean()
+    lines = ["| prior noise | after round | belief RMSE (relative) | "
+             "mean posterior sd (relative) |", "|---|---|---|---|"]
+    for (pn, r), row in t.iterrows():
+        lines.append(f"| {pn} | {r + 1} | {row.belief_rmse:.4f} | {row.posterior_sd:.4f} |")
+    off = df[df["rounds"] == 1].groupby("prior_noise")[["belief_rmse", "posterior_sd"]].mean()
+    for pn, row in off.iterrows():
+        lines.append(f"| {pn} | offline, after the mission | {row.belief_rmse:.4f} | "
+                     f"{row.posterior_sd:.4f} |")
+    return "\n".join(lines)
+
+
+def cost(df: pd.DataFrame) -> str:
+    jobs = df.drop_duplicates("job_dir") if "job_dir" in df else df.drop_duplicates(
+        ["dataset", "scenario", "method", "prior_noise", "rounds"])
+    t = jobs.groupby(["method", "rounds"])["wall_time_s"].mean().unstack("rounds")
+    lines = ["| method | offline job (s) | closed-loop job, 4 rounds (s) | ratio | "
+             "cost of a round / offline solve |", "|---|---|---|---|---|"]
+    for m, row in t.iterrows():
+        lines.append(f"| {m} | {row[1]:.1f} | {row[4]:.1f} | {row[4] / row[1]:.2f} | "
+                     f"{row[4] / row[1] / 4:.2f} |")
+    return "\n".join(lines)
+
+
+def figures(sweep: Path, out: Path) -> list[str]:
+    """The round-by-round figure and the GIF of one MO-SS-E mission (terrain, homogeneous)."""
+    pattern = ("closed_loop.rounds=4,dataset=terrain,method=" + BEST
+               + ",prior.noise=1.0,scenario=homogeneous")
+    job = sweep / pattern
+    if not (job / "plan.npz").exists():
+        return [f"(figure not drawn: {job / 'plan.npz'} missing)"]
+    plan = read_npz(job / "plan.npz")
+    element = int(np.flatnonzero(np.isclose(plan["element_budget"], 0.25))[0])
+    plot_mission_rounds(plan, element, out / "mission_rounds.png")
+    animate_mission(plan, element, out / "mission.gif")
+    return ["![mission round by round](mission_rounds.png)", "",
+            "![the same mission, step by step](mission.gif)"]
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--results", default="results/closed_loop")
+    parser.add_argument("--sweep", default="multirun/closed_loop")
+    args = parser.parse_args()
+    out = Path(args.results)
+    df = pd.read_parquet(out / "results.parquet")
+    final = df[df["final"].astype(bool)]
+    sm = setup_means(final)
+    table, comp = closed_vs_offline(sm)
+    comp.to_csv(out / "closed_vs_offline.csv", index=False)
+    lead_table, counts = lead(sm)
+    text = [
+        "# Closed loop: measure, update the belief, replan (generated by "
+        "experiments/closed_loop_report.py)", "",
+        "Regenerate with `bash experiments/reproduce_closed_loop.sh`. Design: "
+        "`experiment=closed_loop` — methods uniform, heuristic, mosse_free, "
+        f"{BEST}; prior noise 0.5 and 1.0 (the planner starts from the perturbed maps); R = 1 "
+        "(the offline plan on the prior) and R = 4 rounds; synthetic and terrain maps; single, "
+        "homogeneous and heterogeneous teams; budgets 10/25/50 %; 25 setups; sensor noise 5 % "
+        "of the prior map's maximum; exact GP belief with the prior as mean and empirical-Bayes "
+        "hyperparameters per (element, sensor); later rounds warm-started with 100 Adam steps. "
+        "Every metric is the ergodic metric of each sensor's executed samples against its TRUE "
+        "map (lower is better).", "",
+        "## Mean metric, offline vs closed loop", "", overview(sm), "",
+        "## Closed loop vs offline, paired over setups (Wilcoxon), per method, cell, noise and "
+        "budget", "", table, "",
+        "Median relative change by budget:", "", by_factor(comp, "budget"), "",
+        "Median relative change by scenario:", "", by_factor(comp, "scenario"), "",
+        "Median relative change by dataset:", "", by_factor(comp, "dataset"), "",
+        f"## Does replanning recover MO-SS-E's lead? ({BEST} vs each baseline, per cell and "
+        "budget)", "", lead_table, "",
+        "## The belief, round by round (R = 4)", "", belief_table(df), "",
+        "## Compute cost", "", cost(df), "",
+        "## One mission", "", *figures(Path(args.sweep), out), "",
+    ]
+    (out / "README.md").write_text("\n".join(text) + "\n")
+    print("\n".join(text))
+    return counts
+
+
+if __name__ == "__main__":
+    main()
