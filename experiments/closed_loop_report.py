@@ -171,7 +171,8 @@ def main():
         "(the offline plan on the prior) and R = 4 rounds; synthetic and terrain maps; single, "
         "homogeneous and heterogeneous teams; budgets 10/25/50 %; 25 setups; sensor noise 5 % "
         "of the prior map's maximum; exact GP belief with the prior as mean and empirical-Bayes "
-        "hyperparameters per (element, sensor); later rounds warm-started with 100 Adam steps. "
+        "hyperparameters per (element, sensor) and round; later rounds warm-started with 100 Adam "
+        "steps (the first round: 300). "
         "Every metric is the ergodic metric of each sensor's executed samples against its TRUE "
         "map (lower is better).", "",
         "## Mean metric, offline vs closed loop", "", overview(sm), "",

@@ -10,8 +10,6 @@ closed_loop:
   enabled: true
   noise: [0.05]
   replan_iterations: 100
-  fit_length_scales: [0.03, 0.06, 0.12]
-  fit_kernel_sds: [0.5, 1.0, 2.0]
 hydra:
   mode: MULTIRUN
   sweeper:
