@@ -1,0 +1,107 @@
+"""This engine against another checkout of ergosense (e.g. an older commit in a git worktree),
+side by side in one run: the same workloads, measured in alternating child processes.
+
+Workloads (one thread, float32, synthetic 64 x 64 maps, N = 3, T = 100, K = 10, budget 0.25):
+``plain`` (the plain ergodic problem) and ``mosse`` (the full MO-SS-E objective) per
+setup-iteration at batch sizes 1, 25 and 200 (single agent), by the difference method of
+``engine.py`` (k = 1 and k = n iterations, minimum over repeats); and ``cell``: the wall time of
+one Hydra job (``--cell`` overrides) run by each checkout's own app.
+
+    python benchmarks/versus.py --other /path/to/old/checkout [--quick] [--out FILE]
+        [--cell "scenario=heterogeneous per_size=true method=mosse_systematic_polish"]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _bench import Report, Table  # noqa: E402
+
+HERE = Path(__file__).resolve().parents[1]
+
+CHILD = r'''
+import json, sys, time, numpy as np, torch
+torch.set_num_threads(1); torch.set_flush_denormal(True)
+import ergosense as es
+try:
+    from ergosense import optimise_mosse, optimise_plain
+except ImportError:  # older layout
+    from ergosense.solver import optimise_mosse, optimise_plain
+from ergosense.maps import synthetic_maps
+kind, S, n, repeats = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+maps = synthetic_maps(S, seed=0)
+p = es.make_problem(maps, np.ones((1, 3), bool), 0.25, K=10, T=100, dtype=torch.float32)
+fn = optimise_mosse if kind == "mosse" else optimise_plain
+def seconds(k):
+    t = time.process_time(); fn(p, es.SolverSettings(iterations=k)); return time.process_time() - t
+seconds(2)
+best = {1: 1e9, n: 1e9}
+for _ in range(repeats):
+    for k in (1, n):
+        best[k] = min(best[k], seconds(k))
+print(json.dumps({"per_iteration": (best[n] - best[1]) / (n - 1), "fixed": best[1]}))
+'''
+
+
+def child(root: Path, *args) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(root), "OMP_NUM_THREADS": "1"}
+    out = subprocess.run([sys.executable, "-c", CHILD, *map(str, args)], env=env, cwd=root,
+                         capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def cell_seconds(root: Path, overrides: list[str]) -> float:
+    env = {**os.environ, "PYTHONPATH": str(root), "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "1"}
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "ergosense", *overrides, "progress=false",
+                        f"hydra.run.dir={tmp}/job"], env=env, cwd=root, check=True,
+                       capture_output=True)
+        return time.perf_counter() - t0
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--other", required=True, help="the other checkout (repository root)")
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--out")
+    parser.add_argument("--cell", default="", help="overrides of a job to time in both")
+    args = parser.parse_args()
+    other = Path(args.other).resolve()
+    report = Report("ergosense: this engine vs " + str(other), [
+        "per setup-iteration, process CPU time, one thread, float32, single agent, N=3, T=100, "
+        "K=10; alternating child processes (this, other, this, other)"])
+    sizes = (1, 25) if args.quick else (1, 25, 200)
+    steps = {1: 40, 25: 30, 200: 20} if args.quick else {1: 120, 25: 80, 200: 40}
+    repeats = 2 if args.quick else 3
+    for kind in ("plain", "mosse"):
+        table = Table(f"{kind}: us per setup-iteration", ["batch", "this", "other",
+                                                           "speed-up (other / this)"])
+        for S in sizes:
+            this = min(child(HERE, kind, S, steps[S], repeats)["per_iteration"]
+                       for _ in range(2))
+            that = min(child(other, kind, S, steps[S], repeats)["per_iteration"]
+                       for _ in range(2))
+            table.add(S, f"{1e6 * this / S:.1f}", f"{1e6 * that / S:.1f}", f"{that / this:.2f}")
+        report.add(table)
+    if args.cell:
+        overrides = args.cell.split()
+        table = Table("one Hydra job, wall seconds: " + " ".join(overrides),
+                      ["this", "other", "speed-up (other / this)"])
+        this, that = cell_seconds(HERE, overrides), cell_seconds(other, overrides)
+        table.add(f"{this:.1f}", f"{that:.1f}", f"{that / this:.2f}")
+        report.add(table)
+    report.finish()
+    report.write(args.out)
+
+
+if __name__ == "__main__":
+    main()
