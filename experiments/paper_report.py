@@ -21,7 +21,8 @@ from scipy import stats
 from ergosense.experiment.setups import make_setups
 
 HERE = Path(__file__).resolve().parent
-BASELINES = ("uniform", "heuristic")
+BASELINES = ("uniform", "heuristic")  # the paper's two
+EXTRA_BASELINES = ("lawnmower", "random")  # the two a reviewer asks for
 PAPER_MOSSE = "mosse_free"  # the paper's method: joint optimisation, projection by lambda value
 SCENARIOS = ("single", "homogeneous", "heterogeneous")
 DATASETS = ("synthetic", "terrain")
@@ -71,9 +72,10 @@ def winners(df: pd.DataFrame, paper: pd.DataFrame, best: str) -> tuple[str, dict
 
 
 def findings(sm: pd.DataFrame, best: str) -> str:
-    out = ["| scenario | dataset | budget | uniform | heuristic | mosse_free | "
-           f"{best} | {best} vs uniform (p) | {best} vs heuristic (p) | mosse_free vs heuristic (p)"
-           " |", "|---" * 10 + "|"]
+    out = ["| scenario | dataset | budget | uniform | heuristic | lawnmower | random | "
+           f"mosse_free | {best} | {best} vs uniform (p) | {best} vs heuristic (p) | "
+           f"{best} vs lawnmower (p) | "
+           f"{best} vs random (p) | mosse_free vs heuristic (p) |", "|---" * 14 + "|"]
     for scen in SCENARIOS:
         for data in DATASETS:
             cell = sm[(sm["scenario"] == scen) & (sm["dataset"] == data)]
@@ -83,9 +85,10 @@ def findings(sm: pd.DataFrame, best: str) -> str:
                 w = cell[cell["budget"] == b].pivot_table(index="setup", columns="method",
                                                          values="metric")
                 row = [f"{w[m].mean():.4f}" if m in w else "-"
-                       for m in (*BASELINES, PAPER_MOSSE, best)]
+                       for m in (*BASELINES, *EXTRA_BASELINES, PAPER_MOSSE, best)]
                 tests = []
-                for a, c in ((best, "uniform"), (best, "heuristic"), (PAPER_MOSSE, "heuristic")):
+                for a, c in ((best, "uniform"), (best, "heuristic"), (best, "lawnmower"),
+                             (best, "random"), (PAPER_MOSSE, "heuristic")):
                     if a in w and c in w:
                         diff = (w[a] - w[c]).mean()
                         tests.append(f"{'-' if diff < 0 else '+'}{abs(diff):.4f} "

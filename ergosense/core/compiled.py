@@ -69,10 +69,13 @@ MAX_ITERATIONS = 1 << 16  # the length of the bias-correction tables (longer run
 KINDS = ("plain", "mosse")
 BETA1, BETA2, ADAM_EPS = 0.9, 0.999, 1e-8
 
-# ``auto``: compile when the batch is at most this many agent-steps (setups x agents x T) and the
-# run is long enough to pay for the compile (``benchmarks/compile_step.py``).
-AUTO_MAX_POINTS = 20000
-AUTO_MIN_ITERATIONS = 100
+# ``auto`` (ski rental): compile a shape once this process's eager solves of it would have cost
+# about one compile. A first compile of a step takes ~5-15 s on one core (empty disk cache), a
+# cached one ~1-3 s; the eager engine costs ~1.2 ms per iteration plus ~0.3 us per
+# agent-step-iteration (``benchmarks/compile_step.py``, ``benchmarks/engine.py``).
+AUTO_COMPILE_SECONDS = 10.0
+EAGER_FIXED_SECONDS = 1.2e-3
+EAGER_POINT_SECONDS = 0.3e-6
 
 # the objective settings the compiled step implements; any other field must keep its default
 _OBJECTIVE_FIELDS = {"beta", "budget_weight", "boundary_weight", "control_weight", "binarise",
@@ -225,7 +228,8 @@ def _metric_value_and_grad(X, w, xi, Lambda, tables, pool, past_raw, past_totals
 
     and, for ``D = 2 Lambda (c - xi)`` and ``G = D / Z``:
 
-        dPhi/dw[c, p]  = sum_kl G f_k g_l - sum_kl D c / Z_c     (the second: through Z),
+        dPhi/dw[c, p]  = sum_kl G f_k g_l - sum_kl D c / Z_c     (the second: through Z;
+                                                             summed over c's group if pooled),
         dPhi/dx_1[p]   = -sum_k (sum_c w[c, p] (G g)[c, k, p]) sin(omega_k x_1) omega_k / h_{1,k},
         dPhi/dx_2[p]   = -sum_l (sum_c w[c, p] (G^T f)[c, l, p]) sin(omega_l x_2) omega_l / h_{2,l},
 
@@ -442,15 +446,16 @@ def _entropy(lam, mask, team1, exclusive: bool):
 
 
 # ------------------------------------------------------------------------------- one iteration
-def _iteration(spec: _Spec, dynamics, state: _State, data: _Data, active):
+def _iteration(spec: _Spec, dynamics, state: _State, data: _Data, active, objective=None):
     """One solver iteration (module docstring, steps 1-5); ``active`` (0-d bool) masks the
-    whole update out (the surplus iterations of a run's last chunk)."""
+    whole update out (the surplus iterations of a run's last chunk). ``objective`` replaces
+    :func:`_objective` (same signature; for measuring other formulations)."""
     it = state.it
     dtype = state.theta.dtype
     ramp = None
     if spec.binarise:
         ramp = (spec.binarise * torch.clamp(it / data.ramp_steps, max=1.0)).to(dtype)
-    loss, grad = _objective(spec, dynamics, state.theta, data, ramp)
+    loss, grad = (objective or _objective)(spec, dynamics, state.theta, data, ramp)
     # divergence guard: first non-finite loss or gradient -> back to the last finite iterate
     # (sum_j 0 * g_j is NaN exactly when some g_j is not finite: one vectorised reduction)
     bad = ~torch.isfinite(loss) | ~torch.isfinite((grad * 0.0).sum(1))
@@ -496,7 +501,7 @@ def _iteration(spec: _Spec, dynamics, state: _State, data: _Data, active):
     return out, loss
 
 
-def _chunk_fn(spec: _Spec, dynamics):
+def _chunk_fn(spec: _Spec, dynamics, objective=None):
     """``(state, data, limit) -> (state, losses (chunk, S), all_frozen (chunk,))``: ``chunk``
     iterations, those with ``it >= limit`` masked out."""
 
@@ -504,7 +509,7 @@ def _chunk_fn(spec: _Spec, dynamics):
         losses, done = [], []
         for _ in range(spec.chunk):
             active = (state.it < limit) if spec.chunk > 1 else None
-            state, loss = _iteration(spec, dynamics, state, data, active)
+            state, loss = _iteration(spec, dynamics, state, data, active, objective)
             losses.append(loss)
             done.append((state.diverged | state.stopped).all())
         return state, torch.stack(losses), torch.stack(done)
@@ -526,10 +531,11 @@ class _Layout:
     spec: _Spec
 
     def pack(self, params: dict) -> torch.Tensor:
-        v = params["v"].detach().permute(0, 3, 1, 2).reshape(self.spec.S, -1)
+        S = params["v"].shape[0]
+        v = params["v"].detach().permute(0, 3, 1, 2).reshape(S, -1)
         if self.spec.kind == "plain":
             return v.contiguous()
-        z = params["z"].detach().reshape(self.spec.S, -1)
+        z = params["z"].detach().reshape(S, -1)
         return torch.cat([v, z], 1).contiguous()
 
     def unpack(self, theta: torch.Tensor) -> dict:
@@ -554,10 +560,12 @@ _COMPILED: dict = {}  # (spec, dynamics key, options) -> compiled chunk function
 
 
 def _dynamics_key(dynamics) -> tuple:
-    """What identifies a dynamics model for the graph cache: its class and attributes."""
-    attrs = tuple(sorted((k, v) for k, v in vars(dynamics).items()
-                         if isinstance(v, int | float | str | bool)))
-    return (type(dynamics).__module__, type(dynamics).__qualname__, attrs)
+    """What identifies a dynamics model for the graph cache: its class and attributes (the
+    instance itself when an attribute is not a plain number or string, e.g. a tensor)."""
+    attrs = vars(dynamics)
+    if not all(isinstance(v, int | float | str | bool) for v in attrs.values()):
+        return ("instance", id(dynamics))
+    return (type(dynamics).__module__, type(dynamics).__qualname__, tuple(sorted(attrs.items())))
 
 
 class CompiledStep:
@@ -590,7 +598,7 @@ class CompiledStep:
             C_ctrl=problem.dynamics.control_dim, dtype=problem.dtype,
             lengths=tuple(float(x) for x in problem.domain.lengths), dt=float(problem.dt),
             temperature=float(settings.temperature), exclusive=problem.one_sensor_at_a_time,
-            pooled=o.normalisation == "pooled", has_past=problem.past is not None,
+            pooled=o.normalisation == "pooled", has_past=getattr(problem, "past", None) is not None,
             has_targets=targets is not None and kind == "mosse", beta=float(o.beta),
             budget_weight=float(o.budget_weight), boundary_weight=float(o.boundary_weight),
             control_weight=float(o.control_weight),
@@ -608,6 +616,7 @@ class CompiledStep:
                 _COMPILED[key] = torch.compile(fn, fullgraph=True, dynamic=options.dynamic,
                                                options=_inductor_options(options))
             fn = _COMPILED[key]
+            _COMPILED_SHAPES.add(_shape_key(problem))
         self.fn = fn
 
     # ------------------------------------------------------------------ data
@@ -632,8 +641,9 @@ class CompiledStep:
         C = sp.channels
         past_raw = torch.zeros(S, C, sp.K, sp.K, dtype=dtype)
         past_totals = torch.zeros(S, C, dtype=dtype)
-        if problem.past is not None:
-            raw, tot = problem.past.raw.to(dtype), problem.past.totals.to(dtype)
+        past = getattr(problem, "past", None)
+        if past is not None:
+            raw, tot = past.raw.to(dtype), past.totals.to(dtype)
             past_raw, past_totals = (raw, tot) if sp.kind == "mosse" else (raw[:, -1:],
                                                                            tot[:, -1:])
         q = (targets.to(dtype) if targets is not None
@@ -779,16 +789,41 @@ def _compile_available() -> bool:
 
 
 def wanted(problem: Problem, settings: SolverSettings, mode: str | None = None) -> bool:
-    """Whether ``mode`` (default ``settings.compile``, else ``"off"``) asks for the compiled
-    step on this problem: ``on``; ``auto`` for batches of at most :data:`AUTO_MAX_POINTS`
-    agent-steps and runs of at least :data:`AUTO_MIN_ITERATIONS` iterations."""
+    """Whether ``mode`` (default ``settings.compile``, else ``"off"``) asks for the compiled step
+    on this problem: ``"on"``; ``"off"``; ``"auto"``: once this shape has cost (or this solve
+    would cost) more eager time than a compile (:func:`estimated_eager_seconds` summed over this
+    process's solves of the shape against :data:`AUTO_COMPILE_SECONDS`), or when the shape is
+    compiled already."""
+    return _decide(problem, settings, mode, record=False)
+
+
+def estimated_eager_seconds(problem: Problem, settings: SolverSettings) -> float:
+    """The eager engine's time for this solve: ``iterations * (fixed + per_point * S M T)``
+    (:data:`EAGER_FIXED_SECONDS`, :data:`EAGER_POINT_SECONDS`; ``benchmarks/engine.py``)."""
+    points = problem.n_setups * problem.max_agents * problem.T
+    return settings.iterations * (EAGER_FIXED_SECONDS + EAGER_POINT_SECONDS * points)
+
+
+def _shape_key(problem: Problem) -> tuple:
+    return (problem.n_setups, problem.max_agents, problem.T, problem.n_objectives,
+            problem.basis.K, problem.dtype)
+
+
+_SPENT: dict = {}  # shape -> estimated eager seconds of this process's solves ("auto")
+_COMPILED_SHAPES: set = set()
+
+
+def _decide(problem: Problem, settings: SolverSettings, mode, record: bool) -> bool:
     mode = mode or getattr(settings, "compile", "off")
     if mode not in COMPILE_MODES:
         raise ValueError(f"compile must be one of {COMPILE_MODES}, got {mode!r}")
-    if mode == "auto":
-        points = problem.n_setups * problem.max_agents * problem.T
-        return points <= AUTO_MAX_POINTS and settings.iterations >= AUTO_MIN_ITERATIONS
-    return mode == "on"
+    if mode != "auto":
+        return mode == "on"
+    key = _shape_key(problem)
+    spent = _SPENT.get(key, 0.0) + estimated_eager_seconds(problem, settings)
+    if record:
+        _SPENT[key] = spent
+    return key in _COMPILED_SHAPES or spent >= AUTO_COMPILE_SECONDS
 
 
 _WARNED: set = set()
@@ -811,7 +846,7 @@ def solve(solver: Solver, problem: Problem, params: dict, lr: dict, *, kind: str
         options: :class:`CompileOptions`.
     """
     settings = solver.settings
-    if not wanted(problem, settings, mode):
+    if not _decide(problem, settings, mode, record=True):
         return solver.solve(params, lr)
     reason = unsupported(problem, settings, kind, solver.stopping, solver.callbacks)
     if reason is None:
@@ -826,14 +861,15 @@ def solve(solver: Solver, problem: Problem, params: dict, lr: dict, *, kind: str
 
 
 def _solve_compiled(solver: Solver, problem: Problem, params: dict, lr: dict, kind: str,
-                    targets, options: CompileOptions | None) -> SolverResult:
+                    targets, options: CompileOptions | None, compile: bool = True
+                    ) -> SolverResult:
     settings = solver.settings
     options = options or CompileOptions()
     S = problem.n_setups
     rows = bucket_size(S) if options.bucket else S
     plateaus = [(r.patience, r.tolerance) for r in solver.stopping]
     step = CompiledStep(problem, settings, kind, targets=targets, plateaus=plateaus,
-                        options=options, rows=rows)
+                        options=options, rows=rows, compile=compile)
     state = step.init(params)
     total = settings.iterations
     record = SolverState(params={}, optimizer=None, held={}, diverged=state.diverged[:S],
@@ -857,6 +893,8 @@ def _solve_compiled(solver: Solver, problem: Problem, params: dict, lr: dict, ki
             record.iteration = it + 1
             record.loss = losses[j, :S]
             _sync_record(record, state, S)
+            if solver.callbacks and j == 0:
+                record.params = step.params(state)
             for cb in solver.callbacks:
                 if hasattr(cb, "on_step"):
                     cb.on_step(record)
@@ -952,7 +990,7 @@ def initial_parameters(problem: Problem, settings: SolverSettings) -> dict:
 
 
 __all__ = [
-    "AUTO_MAX_POINTS", "AUTO_MIN_ITERATIONS", "COMPILE_MODES", "CompileOptions", "CompiledStep",
-    "bucket_size", "initial_parameters", "optimise_mosse_compiled", "optimise_plain_compiled",
-    "solve", "unsupported", "wanted",
+    "AUTO_COMPILE_SECONDS", "COMPILE_MODES", "CompileOptions", "CompiledStep", "bucket_size",
+    "estimated_eager_seconds", "initial_parameters", "optimise_mosse_compiled",
+    "optimise_plain_compiled", "solve", "unsupported", "wanted",
 ]

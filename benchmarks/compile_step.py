@@ -1,0 +1,483 @@
+"""``torch.compile`` of one whole optimiser step vs the eager engine (hand-run; prints tables).
+
+Run from the repository root::
+
+    python benchmarks/compile_step.py               # full run, ~10-15 minutes (many compiles)
+    python benchmarks/compile_step.py --quick       # smoke run, ~3 minutes
+    python benchmarks/compile_step.py --out benchmarks/RESULTS-compile-step.md
+    python benchmarks/compile_step.py --peer        # also the JAX peer's plain solver, batch 1
+
+Workload (``engine.py``'s W1): synthetic 64 x 64 maps, N = 3 objectives, one agent carrying all
+three sensors, T = 100, K = 10, float32, budget 0.25, default :class:`~ergosense.SolverSettings`;
+the MO-SS-E objective (``optimise_mosse``) and the plain ergodic one (``optimise_plain``).
+
+The compiled step is :mod:`ergosense.core.compiled` (forward, hand-derived metric backward,
+``torch.func.vjp`` of the other terms, Adam and the divergence guard in one graph; the iteration
+count a 0-d tensor). Tables:
+
+1. per setup-iteration at batch 1, 25, 200: the eager engine and the compiled step through the
+   same entry point (``optimise_*`` vs ``optimise_*_compiled``), by ``engine.py``'s difference
+   method (``k = 1`` and ``k = n`` iterations, each the minimum over interleaved repeats);
+2. formulations and compile options of the MO-SS-E step (raw calls of the compiled function):
+   several iterations per call (``chunk``), ``dynamic=True``, ``max-autotune-no-cudagraphs``, the
+   engine's own fused ``autograd.Function`` kernels inside the graph (``torch.autograd.grad``
+   traced with ``torch._dynamo.config.trace_autograd_ops``), and a plain-tensor metric
+   differentiated by ``torch.func.vjp``;
+3. cold start: the first call of a new shape in this process, and in fresh processes with an
+   empty inductor cache (``TORCHINDUCTOR_CACHE_DIR``) and then with that cache warm;
+4. recompiles: graphs compiled across iterations, batch sizes (static / bucketed / dynamic) and
+   team sizes, counted with ``torch._dynamo.utils.counters``;
+5. break-even: the saving per iteration against the batch size and the iterations that repay a
+   compile (cold and cached), which set ``compile="auto"``;
+6. agreement with the eager engine after 300 steps (float32) and 60 steps (float64).
+
+The clock is the process CPU time by default (``engine.py``); cold starts are wall time.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+
+if "--peer" in sys.argv:  # one core for torch and XLA alike, before jax starts (peers.py)
+    os.sched_setaffinity(0, {max(os.sched_getaffinity(0))})
+    os.environ.setdefault("XLA_FLAGS",
+                          "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from _bench import REPO, Report, Table, clock, configure_torch, parse_args  # noqa: E402
+
+configure_torch()
+
+import ergosense.core.compiled as cc  # noqa: E402
+from ergosense import SolverSettings, make_problem, optimise_mosse, optimise_plain  # noqa: E402
+from ergosense.core.objective import mosse_objective  # noqa: E402
+from ergosense.maps import synthetic_maps  # noqa: E402
+
+N_OBJ, T, K, GRID, BUDGET = 3, 100, 10, 64, 0.25
+DTYPE = torch.float32
+FULL = dict(batches=[(1, 200), (25, 150), (200, 80)], repeats=5, option_batches=[1, 25, 200],
+            breakeven=[(4, 150), (100, 100), (400, 40)], recompiles=True)
+QUICK = dict(batches=[(1, 60), (25, 40)], repeats=2, option_batches=[25], breakeven=[],
+             recompiles=False)
+CLOCK = time.process_time
+warnings.filterwarnings("ignore", category=DeprecationWarning)
+warnings.filterwarnings("ignore", message="Dynamo detected a call to a `functools.lru_cache`")
+
+
+def problem_of(S: int, M: int = 1, dtype=DTYPE):
+    maps = synthetic_maps(S, N_OBJ, GRID, seed=0)
+    return make_problem(maps, np.ones((M, N_OBJ), dtype=bool), BUDGET, K=K, T=T, dtype=dtype)
+
+
+def graphs() -> int:
+    import torch._dynamo.utils
+
+    return int(torch._dynamo.utils.counters["stats"]["unique_graphs"])
+
+
+# ----------------------------------------------------------------------- the two solve paths
+def eager_seconds(kind: str, problem, k: int) -> float:
+    t0 = CLOCK()
+    (optimise_mosse if kind == "mosse" else optimise_plain)(problem, SolverSettings(iterations=k))
+    return CLOCK() - t0
+
+
+def compiled_seconds(kind: str, problem, k: int, options=None) -> float:
+    t0 = CLOCK()
+    settings = SolverSettings(iterations=k)
+    init = cc.initial_parameters(problem, settings)
+    if kind == "mosse":
+        cc.optimise_mosse_compiled(problem, settings, init["v"], init["z"], options=options)
+    else:
+        cc.optimise_plain_compiled(problem, settings, init["v"], options=options)
+    return CLOCK() - t0
+
+
+def per_iteration(solves: dict, n: int, repeats: int) -> dict:
+    """Seconds per iteration of each ``solve(k)``: difference of ``k = 1`` and ``k = n``, each
+    the minimum over ``repeats`` interleaved runs (two short ones per long one)."""
+    short = {name: [] for name in solves}
+    long = {name: [] for name in solves}
+    for _ in range(repeats):
+        for name, solve in solves.items():
+            short[name] += [solve(1), solve(1)]
+            long[name].append(solve(n))
+    return {name: (min(long[name]) - min(short[name])) / (n - 1) for name in solves}
+
+
+def first_call(fn) -> tuple[float, float]:
+    """``(wall, cpu)`` seconds of ``fn()``."""
+    w, c = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - w, time.process_time() - c
+
+
+# ------------------------------------------------------------------ other formulations (table 2)
+def engine_kernels_objective(problem, settings):
+    """The step's objective through the engine's own ``mosse_objective``: its fused
+    ``autograd.Function`` kernels (hand-made backward) and ``torch.autograd.grad``."""
+    from ergosense.core.sensing import option_mask
+
+    opts = option_mask(problem.sensor_mask, problem.agent_mask).transpose(1, 2).unsqueeze(-1)
+
+    def objective(spec, dynamics, theta, data, ramp):
+        with torch.enable_grad():
+            th = theta.detach().requires_grad_()
+            S, M = spec.S, spec.M
+            v = th[:, :spec.Dv].view(S, spec.C_ctrl, M, T - 1).permute(0, 2, 3, 1)
+            z = th[:, spec.Dv:].view(S, N_OBJ + 1, M, T)
+            x = dynamics.rollout(problem.start_states, v, problem.dt)[..., :2]
+            lam = torch.softmax(torch.where(opts, z, -math.inf), dim=1)[:, :-1]
+            loss, _ = mosse_objective(problem, x, None, lam.permute(0, 2, 3, 1),
+                                      settings.objective)
+            (grad,) = torch.autograd.grad(loss.sum(), [th])
+        return loss.detach(), grad
+
+    return objective
+
+
+def autodiff_metric_objective(spec, dynamics, theta, data, ramp):
+    """Everything, the metric too, as plain tensor code under one ``torch.func.vjp``."""
+    S, M, N, P = spec.S, spec.M, spec.N, spec.P
+    om1, ih1, om2, ih2 = data.tables
+
+    def f(theta):
+        v = theta[:, :spec.Dv].view(S, spec.C_ctrl, M, T - 1).permute(0, 2, 3, 1)
+        x = dynamics.rollout(data.start, v, spec.dt)[..., :2].permute(0, 3, 1, 2)
+        z = theta[:, spec.Dv:].view(S, N + 1, M, T)
+        lam, other = cc._terms(spec, dynamics, data, x, None, z, ramp)
+        X = x.reshape(S, 2, P)
+        fx = torch.cos(X[:, 0, None] * om1[:, None]) * ih1[:, None]
+        fy = torch.cos(X[:, 1, None] * om2[:, None]) * ih2[:, None]
+        w = torch.cat([lam, data.mask[:, None, :, None].expand(S, 1, M, T).reshape(S, 1, P)], 1)
+        a = (w[:, :, None] * fx[:, None]).reshape(S, -1, P)
+        raw = torch.bmm(a, fy.transpose(1, 2)).view(S, N + 1, K, K)
+        c = raw / w.sum(-1)[..., None, None]
+        phi = ((c - data.xi) ** 2 * data.Lambda).sum(dim=(-2, -1))
+        return phi.sum(-1) + other
+
+    loss, back = torch.func.vjp(f, theta)
+    (grad,) = back(torch.ones_like(loss))
+    return loss, grad
+
+
+def variant_step(problem, settings, *, objective=None, options=None, trace_autograd=False):
+    """A compiled chunk function of the MO-SS-E step: ``(call(state), state)``."""
+    options = options or cc.CompileOptions()
+    step = cc.CompiledStep(problem, settings, "mosse", compile=False, options=options)
+    fn = cc._chunk_fn(step.spec, step.dynamics, objective=objective)
+    compiled = torch.compile(fn, fullgraph=True, dynamic=options.dynamic,
+                             options=cc._inductor_options(options))
+    limit = torch.tensor(1e9, dtype=torch.float64)
+
+    def call(state):
+        if trace_autograd:
+            with torch._dynamo.config.patch(trace_autograd_ops=True):
+                return compiled(state, step.data, limit)[0]
+        return compiled(state, step.data, limit)[0]
+
+    return call, step.init(cc.initial_parameters(problem, settings)), step.spec.chunk
+
+
+def time_calls(call, state, chunk: int, n: int, repeats: int) -> tuple[float, object]:
+    best = float("inf")
+    calls = max(1, n // chunk)
+    for _ in range(repeats):
+        t0 = CLOCK()
+        for _ in range(calls):
+            state = call(state)
+        best = min(best, (CLOCK() - t0) / (calls * chunk))
+    return best, state
+
+
+# --------------------------------------------------------------------------- cold start (3)
+def child_cold_start(kind: str, S: int) -> None:
+    """Run in a fresh process: print the seconds to the first compiled call as JSON."""
+    t0 = time.perf_counter()
+    problem = problem_of(S)
+    settings = SolverSettings()
+    init = cc.initial_parameters(problem, settings)
+    if kind == "plain":
+        init = {"v": init["v"]}
+    ready = time.perf_counter()
+    step = cc.CompiledStep(problem, settings, kind)
+    state = step.init(init)
+    wall, cpu = first_call(lambda: step.call(state, 1))
+    print(json.dumps({"setup_s": ready - t0, "first_call_s": wall, "first_call_cpu_s": cpu}))
+
+
+def fresh_process(kind: str, S: int, cache: str) -> dict:
+    env = dict(os.environ, TORCHINDUCTOR_CACHE_DIR=cache)
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, __file__, "--child-cold", kind, str(S)], cwd=REPO,
+                         env=env, capture_output=True, text=True, timeout=1800)
+    total = time.perf_counter() - t0
+    lines = [line for line in out.stdout.splitlines() if line.startswith("{")]
+    if out.returncode or not lines:
+        raise RuntimeError(f"child failed: {out.stderr[-2000:]}")
+    return {**json.loads(lines[-1]), "process_s": total}
+
+
+# --------------------------------------------------------------------------------- the peer
+def peer_plain_seconds(problem, n: int, repeats: int) -> tuple[float, float]:
+    """The JAX peer's plain solver (``benchmarks/peers``): ``(s per iteration, compile s)``."""
+    from peers import jax_peer as jp
+
+    from ergosense.core.optimise import initial_controls
+
+    settings = SolverSettings()
+    v0 = initial_controls(problem, settings).numpy()
+    args = jp.plain_args(problem.xi_combined.numpy(), problem.starts.numpy(),
+                         problem.agent_mask.numpy(), v0)
+    exes, compile_s = {}, 0.0
+    for k in (1, n):
+        solver = jp.make_plain_solver(iterations=k, lr=settings.lr, dt=problem.dt,
+                                      u_max=problem.u_max)
+        t0 = CLOCK()
+        exes[k] = solver.lower(*args).compile()
+        compile_s = CLOCK() - t0
+    runs = {k: [] for k in exes}
+    for _ in range(repeats):
+        for k, exe in exes.items():
+            t0 = CLOCK()
+            for _ in range(2 if k == 1 else 1):
+                import jax
+
+                jax.block_until_ready(exe(*args))
+            runs[k].append((CLOCK() - t0) / (2 if k == 1 else 1))
+    return (min(runs[n]) - min(runs[1])) / (n - 1), compile_s
+
+
+def us(seconds: float) -> str:
+    return f"{1e6 * seconds:,.1f}"
+
+
+def main() -> None:
+    global CLOCK
+    if "--child-cold" in sys.argv:
+        i = sys.argv.index("--child-cold")
+        child_cold_start(sys.argv[i + 1], int(sys.argv[i + 2]))
+        return
+    peer = "--peer" in sys.argv
+    argv = [a for a in sys.argv if a != "--peer"]
+    sys.argv = argv
+    args = parse_args(__doc__.splitlines()[0], with_clock=True)
+    CLOCK = clock(args.clock)
+    cfg = QUICK if args.quick else FULL
+    report = Report(
+        "ergosense compiled step vs eager engine" + (" (--quick)" if args.quick else ""),
+        [f"workload: single agent with all N={N_OBJ} sensors, T={T}, K={K}, {GRID}x{GRID} "
+         f"synthetic maps, float32, budget {BUDGET}, default SolverSettings",
+         f"per-iteration time: difference of 1 and n iterations ({args.clock} clock), each the "
+         f"min over {cfg['repeats']} interleaved repeat(s), after a warm-up; cold starts: wall",
+         "compiled step: ergosense.core.compiled, default CompileOptions (static shapes, "
+         "cpp_wrapper, one iteration per call)"])
+    eager_seconds("mosse", problem_of(2), 3)  # first-call warm-up of torch
+
+    # ---- 1. eager vs compiled -------------------------------------------------------------
+    main_table = Table("1. eager engine vs compiled step, per setup-iteration",
+                       ["objective", "batch", "iters", "eager us/setup-iter",
+                        "compiled us/setup-iter", "speedup", "eager ms/iter",
+                        "compiled ms/iter", "first call s (wall / cpu)"])
+    measured = {}
+    for kind in ("mosse", "plain"):
+        for S, n in cfg["batches"]:
+            problem = problem_of(S)
+            cold = first_call(lambda k=kind, p=problem: compiled_seconds(k, p, 1))
+            per = per_iteration({"eager": lambda k, p=problem, kd=kind: eager_seconds(kd, p, k),
+                                 "compiled": lambda k, p=problem, kd=kind: compiled_seconds(
+                                     kd, p, k)}, n, cfg["repeats"])
+            measured[kind, S] = (per["eager"], per["compiled"], cold[0])
+            main_table.add("MO-SS-E" if kind == "mosse" else "plain", S, f"1->{n}",
+                           us(per["eager"] / S), us(per["compiled"] / S),
+                           f"{per['eager'] / per['compiled']:.2f}x", f"{1e3 * per['eager']:.2f}",
+                           f"{1e3 * per['compiled']:.2f}", f"{cold[0]:.1f} / {cold[1]:.1f}")
+    main_table.notes += [
+        "both through the same entry point: optimise_mosse / optimise_plain (the eager Solver) "
+        "and optimise_*_compiled (the compiled step, record by the engine's loss)",
+        "first call s: the first compiled solve of the shape in this process (trace, compile, "
+        "or load from the inductor cache of earlier runs on this machine)",
+    ]
+    if peer:
+        problem = problem_of(1)
+        per, compile_s = peer_plain_seconds(problem, 200, cfg["repeats"])
+        main_table.notes.append(
+            f"JAX peer (benchmarks/peers, trig=xla), plain, batch 1: {us(per)} us/setup-iter "
+            f"(compile {compile_s:.1f} s); compiled step / peer = "
+            f"{measured['plain', 1][1] / per:.2f}")
+    report.add(main_table)
+
+    # ---- 2. formulations and options --------------------------------------------------------
+    options_table = Table("2. MO-SS-E step: formulations and compile options (raw calls)",
+                          ["batch", "variant", "us/setup-iter", "vs default", "vs eager",
+                           "compile s (wall)", "graphs"])
+    settings = SolverSettings()
+    for S in cfg["option_batches"]:
+        problem = problem_of(S)
+        n = {1: 200, 25: 60, 200: 15}.get(S, 20)
+        eager = measured.get(("mosse", S), (None,))[0]
+        variants = [("default", {}),
+                    ("chunk=4 (4 iterations per call)", {"options": cc.CompileOptions(chunk=4)})]
+        if S > 1:
+            variants.append(("dynamic=True", {"options": cc.CompileOptions(dynamic=True)}))
+        if S == max(cfg["option_batches"]):
+            variants.append(("mode=max-autotune-no-cudagraphs", {"options": cc.CompileOptions(
+                mode="max-autotune-no-cudagraphs")}))
+        variants += [("engine autograd.Functions + autograd.grad",
+                      {"objective": engine_kernels_objective(problem, settings),
+                       "trace_autograd": True}),
+                     ("plain-tensor metric, torch.func.vjp",
+                      {"objective": autodiff_metric_objective})]
+        if args.quick:
+            variants = [variants[0], variants[-2]]
+        base = None
+        for name, kw in variants:
+            g0 = graphs()
+            call, state, chunk = variant_step(problem, settings, **kw)
+            holder = {}
+            wall, _ = first_call(lambda c=call, s=state, h=holder: h.update(s=c(s)))
+            t, _ = time_calls(call, holder["s"], chunk, n, cfg["repeats"])
+            base = t if base is None else base
+            options_table.add(S, name, us(t / S), f"{t / base:.2f}",
+                              "-" if eager is None else f"{eager / t:.2f}x", f"{wall:.1f}",
+                              graphs() - g0)
+    options_table.notes += [
+        "raw calls of the compiled chunk function (no record, no host work per call); "
+        "vs default > 1: slower than the default step; vs eager: the engine's time from table 1",
+        "engine autograd.Functions: the step's loss through ergosense.core.objective."
+        "mosse_objective (dynamo traces both fused Functions, keeping their hand-made "
+        "backward) and torch.autograd.grad inside the graph (trace_autograd_ops=True)",
+        "plain-tensor metric: the metric too differentiated by torch.func.vjp (autograd's "
+        "backward of the contraction) instead of the hand-derived backward",
+    ]
+    report.add(options_table)
+
+    # ---- 3. cold start in fresh processes -----------------------------------------------------
+    cold = Table("3. cold start of the MO-SS-E step, batch 25 (fresh processes)",
+                 ["process", "inductor cache", "to first compiled call s", "cpu s",
+                  "whole process s"])
+    with tempfile.TemporaryDirectory() as cache:
+        for label in ("first", "second"):
+            r = fresh_process("mosse", 25, cache)
+            cold.add(label, "empty" if label == "first" else "warm (the first's)",
+                     f"{r['first_call_s']:.1f}", f"{r['first_call_cpu_s']:.1f}",
+                     f"{r['process_s']:.1f}")
+    cold.notes += ["to first compiled call: building the step and its first call (dynamo trace,"
+                   " AOT, inductor: C++ compile or cache load); whole process: python start, "
+                   "imports, problem, first call",
+                   "the on-disk caches are torch's own (FX graph cache, AOTAutograd cache) under "
+                   "TORCHINDUCTOR_CACHE_DIR (default /tmp/torchinductor_<user>)"]
+    report.add(cold)
+
+    # ---- 4. recompiles ----------------------------------------------------------------------
+    if cfg["recompiles"]:
+        rec = Table("4. recompiles of the MO-SS-E step", ["sequence", "graphs compiled"])
+
+        def count(seq):
+            g0 = graphs()
+            for S, M, options, iters in seq:
+                problem = problem_of(S, M)
+                step = cc.CompiledStep(problem, settings, "mosse", options=options,
+                                       rows=cc.bucket_size(S) if options.bucket else None)
+                step.run(step.init(cc.initial_parameters(problem, settings)), iters)
+            return graphs() - g0
+
+        static, bucket = cc.CompileOptions(), cc.CompileOptions(bucket=True)
+        dynamic = cc.CompileOptions(dynamic=True)
+        rec.add("300 iterations, batch 25 (one shape)", count([(25, 1, static, 300)]))
+        rec.add("batches 20, 21, 25: static shapes",
+                count([(20, 1, static, 3), (21, 1, static, 3), (25, 1, static, 3)]))
+        rec.add("batches 20, 21, 25: bucketed (all padded to 25)",
+                count([(20, 1, bucket, 3), (21, 1, bucket, 3), (25, 1, bucket, 3)]))
+        rec.add("batches 20, 21, 25, 200: dynamic=True",
+                count([(20, 1, dynamic, 3), (21, 1, dynamic, 3), (25, 1, dynamic, 3),
+                       (200, 1, dynamic, 3)]))
+        rec.add("teams of 2, 3, 4 (batch 8): static shapes",
+                count([(8, 2, static, 3), (8, 3, static, 3), (8, 4, static, 3)]))
+        rec.add("teams of 2, 3, 4 (batch 8): dynamic=True",
+                count([(8, 2, dynamic, 3), (8, 3, dynamic, 3), (8, 4, dynamic, 3)]))
+        rec.notes += ["graphs: torch._dynamo.utils.counters['stats']['unique_graphs'] before "
+                      "and after (a graph compiled earlier in this process is reused, not "
+                      "counted)",
+                      "dynamic=True treats the spec's ints (agents, T) as symbols too; sizes 0 "
+                      "and 1 are always specialised by dynamo"]
+        report.add(rec)
+
+    # ---- 5. break-even ----------------------------------------------------------------------
+    cached_s = float(cold.rows[1][2])
+    first_s = float(cold.rows[0][2])
+    be = Table("5. break-even of the compiled MO-SS-E step",
+               ["batch", "eager ms/iter", "compiled ms/iter", "saving ms/iter", "speedup",
+                f"iterations to repay a cold compile ({first_s:.0f} s)",
+                f"iterations to repay a cached compile ({cached_s:.1f} s)"])
+    rows = [(S, *measured["mosse", S][:2]) for S, _ in cfg["batches"]]
+    for S, n in cfg["breakeven"]:
+        problem = problem_of(S)
+        compiled_seconds("mosse", problem, 1)
+        per = per_iteration({"eager": lambda k, p=problem: eager_seconds("mosse", p, k),
+                             "compiled": lambda k, p=problem: compiled_seconds("mosse", p, k)},
+                            n, max(2, cfg["repeats"] - 2))
+        rows.append((S, per["eager"], per["compiled"]))
+    for S, e, c in sorted(rows):
+        save = e - c
+        be.add(S, f"{1e3 * e:.2f}", f"{1e3 * c:.2f}", f"{1e3 * save:.2f}", f"{e / c:.2f}x",
+               f"{first_s / save:,.0f}" if save > 0 else "never",
+               f"{cached_s / save:,.0f}" if save > 0 else "never")
+    be.notes += ["a run of n iterations pays for its compile when n x saving > compile time; "
+                 "compile='auto' (ergosense.core.compiled) compiles a shape once this "
+                 "process's eager solves of it would have cost AUTO_COMPILE_SECONDS = "
+                 f"{cc.AUTO_COMPILE_SECONDS:.0f} s (estimated from "
+                 f"{1e3 * cc.EAGER_FIXED_SECONDS:.1f} ms + "
+                 f"{1e6 * cc.EAGER_POINT_SECONDS:.2f} us per agent-step per iteration)"]
+    report.add(be)
+
+    # ---- 6. agreement -------------------------------------------------------------------------
+    agree = Table("6. agreement with the eager engine",
+                  ["objective", "dtype", "batch", "iterations", "max abs d params",
+                   "max abs d positions", "max rel d loss", "engine f32 vs f64: max abs d "
+                   "positions"])
+    for dtype, iters in ((torch.float32, 300), (torch.float64, 60)):
+        for kind in ("mosse", "plain"):
+            S = 25
+            problem = problem_of(S, dtype=dtype)
+            st = SolverSettings(iterations=iters)
+            init = cc.initial_parameters(problem, st)
+            if kind == "mosse":
+                eng = optimise_mosse(problem, st)
+                got = cc.optimise_mosse_compiled(problem, st, init["v"], init["z"])
+                d_par = max(float((got.params["v"] - eng.parameters).abs().max()),
+                            float((got.params["z"].permute(0, 2, 3, 1) - eng.logits)
+                                  .abs().max()))
+            else:
+                eng = optimise_plain(problem, st)
+                got = cc.optimise_plain_compiled(problem, st, init["v"])
+                d_par = float((got.params["v"] - eng.parameters).abs().max())
+            x = problem.dynamics.rollout(problem.start_states, got.params["v"],
+                                         problem.dt)[..., :2]
+            rel = np.abs(got.loss - eng.record.loss) / np.abs(eng.record.loss)
+            yard = "-"
+            if dtype == torch.float32:
+                p64 = problem_of(S, dtype=torch.float64)
+                e64 = (optimise_mosse if kind == "mosse" else optimise_plain)(p64, st)
+                yard = f"{float((eng.positions.double() - e64.positions).abs().max()):.1e}"
+            agree.add("MO-SS-E" if kind == "mosse" else "plain",
+                      str(dtype).replace("torch.", ""), S, iters, f"{d_par:.1e}",
+                      f"{float((x - eng.positions).abs().max()):.1e}", f"{rel.max():.1e}", yard)
+    agree.notes.append("the last column is the yardstick: how far the eager engine's own "
+                       "float32 run is from its float64 run (rounding amplified by the "
+                       "iterations)")
+    report.add(agree)
+    report.finish()
+    report.write(args.out)
+
+
+if __name__ == "__main__":
+    main()
