@@ -109,6 +109,8 @@ from dataclasses import dataclass
 
 import torch
 
+from .exact import _hyper
+
 __all__ = [
     "KERNELS",
     "INTERPOLATIONS",
@@ -182,17 +184,7 @@ def _check_dtype(dtype) -> torch.dtype:
 
 def _per_element(value, B: int, name: str, *, dtype, device, zero_ok: bool = False):
     """A scalar or ``(B,)`` hyperparameter as a ``(B,)`` tensor, checked positive and finite."""
-    t = torch.as_tensor(value, dtype=torch.float64).detach().cpu()
-    if t.ndim > 1 or (t.ndim == 1 and t.shape[0] not in (1, B)):
-        raise ValueError(
-            f"{name} must be a scalar or have shape ({B},), got shape {tuple(t.shape)}"
-        )
-    bad = ~torch.isfinite(t) | ((t < 0) if zero_ok else (t <= 0))
-    if bool(bad.any()):
-        what = "finite numbers >= 0" if zero_ok else "positive finite numbers"
-        shown = t.item() if t.ndim == 0 else t[bad][0].item()
-        raise ValueError(f"{name} must be {what}, got {shown!r}")
-    return t.to(dtype=dtype, device=device).expand(B).clone()
+    return _hyper(value, B, name, zero_ok=zero_ok).to(dtype=dtype, device=device)
 
 
 def _check_prior_map(prior_map, dtype) -> torch.Tensor:

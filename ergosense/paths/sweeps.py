@@ -102,17 +102,22 @@ def _check_agent_mask(agent_mask, S: int, M: int) -> np.ndarray:
     return mask
 
 
-def _check_seeds(seeds, S: int) -> list[int]:
-    if isinstance(seeds, torch.Tensor):
-        seeds = seeds.detach().cpu().numpy()
-    arr = np.asarray(seeds)
+def _check_counts(values, S: int, name: str) -> np.ndarray:
+    """``(S,)`` non-negative integers (a tensor or array-like) as an int64 array."""
+    if isinstance(values, torch.Tensor):
+        values = values.detach().cpu().numpy()
+    arr = np.asarray(values)
     if arr.shape != (S,):
-        raise ValueError(f"seeds must have shape ({S},), got {tuple(arr.shape)}")
+        raise ValueError(f"{name} must have shape ({S},), got {tuple(arr.shape)}")
     if not np.issubdtype(arr.dtype, np.integer):
-        raise ValueError(f"seeds must be integers, got dtype {arr.dtype}")
+        raise ValueError(f"{name} must be integers, got dtype {arr.dtype}")
     if np.any(arr < 0):
-        raise ValueError(f"seeds must be non-negative integers, got min {int(arr.min())}")
-    return [int(s) for s in arr.tolist()]
+        raise ValueError(f"{name} must be non-negative integers, got min {int(arr.min())}")
+    return arr.astype(np.int64)
+
+
+def _check_seeds(seeds, S: int) -> list[int]:
+    return [int(s) for s in _check_counts(seeds, S, "seeds").tolist()]
 
 
 def _check_starts(starts, agent_mask, lengths) -> tuple[np.ndarray, np.ndarray]:

@@ -24,23 +24,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..paths.sweeps import _check_agent_mask, _check_int, _check_seeds
+from ..paths.sweeps import _check_agent_mask, _check_counts, _check_int, _check_seeds
 
 SAMPLE_STREAM = 1
 """The stream index of :func:`random_samples` in an agent's seed ``[seed, stream, k]``."""
-
-
-def _check_counts(n_samples, S: int) -> np.ndarray:
-    if isinstance(n_samples, torch.Tensor):
-        n_samples = n_samples.detach().cpu().numpy()
-    arr = np.asarray(n_samples)
-    if arr.shape != (S,):
-        raise ValueError(f"n_samples must have shape ({S},), got {tuple(arr.shape)}")
-    if not np.issubdtype(arr.dtype, np.integer):
-        raise ValueError(f"n_samples must be integers, got dtype {arr.dtype}")
-    if np.any(arr < 0):
-        raise ValueError(f"n_samples must be non-negative, got min {int(arr.min())}")
-    return arr.astype(np.int64)
 
 
 def random_samples(sensor_mask: torch.Tensor, agent_mask: torch.Tensor, n_samples, seeds, *,
@@ -74,7 +61,7 @@ def random_samples(sensor_mask: torch.Tensor, agent_mask: torch.Tensor, n_sample
     S, M, N = sensor_mask.shape
     T = _check_int(T, name="T (time steps)", minimum=1)
     mask = _check_agent_mask(agent_mask, S, M)
-    counts = _check_counts(n_samples, S)
+    counts = _check_counts(n_samples, S, "n_samples")
     seed_list = _check_seeds(seeds, S)
     onboard = sensor_mask.detach().cpu().numpy() & mask[:, :, None]
     out = np.zeros((S, M, T, N), dtype=bool)
