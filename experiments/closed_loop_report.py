@@ -85,6 +85,18 @@ def by_factor(comp: pd.DataFrame, factor: str) -> str:
     return "\n".join(lines)
 
 
+def uniform_wins(sm: pd.DataFrame, pn: float, R: int) -> list[str]:
+    """The (dataset/scenario/budget) cells where uniform sampling is significantly better."""
+    out = []
+    g = sm[(sm["prior_noise"] == pn) & (sm["rounds"] == R)]
+    for (d, sc, b), c in g.groupby(["dataset", "scenario", "budget"]):
+        w = c.pivot_table(index="setup", columns="method", values="metric")
+        if BEST in w and "uniform" in w and wilcoxon(w[BEST], w["uniform"]) < 0.05 \
+                and w[BEST].mean() > w["uniform"].mean():
+            out.append(f"{d} {sc} {b:.0%}")
+    return out
+
+
 def lead(sm: pd.DataFrame) -> tuple[str, dict]:
     """Is MO-SS-E (the best variant) better than each baseline, offline and closed loop?"""
     lines = ["| prior noise | rounds | vs | cells x budgets | MO-SS-E significantly better | "
@@ -150,10 +162,57 @@ def figures(sweep: Path, out: Path) -> list[str]:
             "![the same mission, step by step](mission.gif)"]
 
 
+def answer(comp: pd.DataFrame, counts: dict, df: pd.DataFrame, sm: pd.DataFrame) -> str:
+    """The README's answer, in numbers taken from the tables above."""
+    med = comp.groupby("method")["rel_change"].median()
+    sig = comp.assign(better=(comp.p_value < 0.05) & (comp.rel_change < 0),
+                      worse=(comp.p_value < 0.05) & (comp.rel_change > 0)).groupby("method")[
+        ["better", "worse"]].sum()
+    by_scen = comp.groupby(["method", "scenario"])["rel_change"].median().unstack()
+    by_budget = comp.groupby(["method", "budget"])["rel_change"].median().unstack()
+    lines = ["**Does replanning recover MO-SS-E's lead under a wrong prior? Not where it had lost "
+             "it:** replanning helps most the methods that fit the prior worst, and it does not "
+             "win back the near-uniform terrain cells where spreading samples evenly beats "
+             "fitting a wrong prior.", "",
+             "- **Which methods gain.** Median change of the final metric, closed loop vs offline "
+             "(negative = better), over the 36 (cell, noise, budget) comparisons: "
+             + "; ".join(f"{m} {med[m]:+.0%} (significantly better in {int(sig.better[m])}, "
+                         f"worse in {int(sig.worse[m])})" for m in med.index) + "."]
+    if BEST in by_scen.index:
+        lines.append(
+            f"- **{BEST}** gains in teams ({by_scen.loc[BEST, 'homogeneous']:+.0%} homogeneous, "
+            f"{by_scen.loc[BEST, 'heterogeneous']:+.0%} heterogeneous) and at higher budgets "
+            f"({', '.join(f'{b:.0%}: {v:+.0%}' for b, v in by_budget.loc[BEST].items())}), "
+            f"but not for a single agent ({by_scen.loc[BEST, 'single']:+.0%}).")
+    for pn in sorted({k[0] for k in counts}):
+        off, cl = counts.get((pn, 1, "uniform")), counts.get((pn, 4, "uniform"))
+        if off and cl:
+            lines.append(
+                f"- **MO-SS-E's lead under prior noise {pn}.** {BEST} is significantly better "
+                f"than uniform sampling in {off[0]} and worse in {off[1]} of {off[2]} (cell, "
+                f"budget) comparisons offline, and in {cl[0]} / {cl[1]} with replanning; against "
+                f"the heuristic in {counts[(pn, 1, 'heuristic')][0]} and "
+                f"{counts[(pn, 4, 'heuristic')][0]} of {off[2]}. Uniform sampling stays "
+                f"better offline in {', '.join(uniform_wins(sm, pn, 1)) or 'no cell'} and with "
+                f"replanning in {', '.join(uniform_wins(sm, pn, 4)) or 'no cell'}.")
+    jobs = df.drop_duplicates(["dataset", "scenario", "method", "prior_noise", "rounds"])
+    t = jobs.groupby(["method", "rounds"])["wall_time_s"].mean().unstack("rounds")
+    if BEST in t.index:
+        lines.append(
+            f"- **Cost.** A 4-round {BEST} job took {t.loc[BEST, 4]:.1f} s against "
+            f"{t.loc[BEST, 1]:.1f} s offline ({t.loc[BEST, 4] / t.loc[BEST, 1]:.1f}x, i.e. "
+            f"{t.loc[BEST, 4] / t.loc[BEST, 1] / 4:.2f} of an offline solve per round: the "
+            "rounds replan shorter horizons with 100 warm-started steps, and every round adds "
+            "a batched GP update with an evidence fit). The uniform jobs' offline time includes "
+            "the cell's MO-ES, which every other job of the cell reuses from the cache.")
+    return "\n".join(lines)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--results", default="results/closed_loop")
     parser.add_argument("--sweep", default="multirun/closed_loop")
+    parser.add_argument("--wall", help="the sweep's wall time, to quote (e.g. '23 min 08 s')")
     args = parser.parse_args()
     out = Path(args.results)
     df = pd.read_parquet(out / "results.parquet")
@@ -175,6 +234,8 @@ def main():
         "steps (the first round: 300). "
         "Every metric is the ergodic metric of each sensor's executed samples against its TRUE "
         "map (lower is better).", "",
+        *([f"The sweep (96 jobs, 2 parallel) took {args.wall} wall on the 2-core development "
+           "machine."] if args.wall else []), "",
         "## Mean metric, offline vs closed loop", "", overview(sm), "",
         "## Closed loop vs offline, paired over setups (Wilcoxon), per method, cell, noise and "
         "budget", "", table, "",
@@ -183,6 +244,7 @@ def main():
         "Median relative change by dataset:", "", by_factor(comp, "dataset"), "",
         f"## Does replanning recover MO-SS-E's lead? ({BEST} vs each baseline, per cell and "
         "budget)", "", lead_table, "",
+        "## Answer", "", answer(comp, counts, df, sm), "",
         "## The belief, round by round (R = 4)", "", belief_table(df), "",
         "## Compute cost", "", cost(df), "",
         "## One mission", "", *figures(Path(args.sweep), out), "",
