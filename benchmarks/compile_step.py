@@ -170,36 +170,39 @@ def autodiff_metric_objective(spec, dynamics, theta, data, ramp):
 
 
 def variant_step(problem, settings, *, objective=None, options=None, trace_autograd=False):
-    """A compiled chunk function of the MO-SS-E step: ``(call(state), state)``."""
+    """A compiled MO-SS-E step function: ``(advance(state, k) -> state, initial state)``."""
     options = options or cc.CompileOptions()
     step = cc.CompiledStep(problem, settings, "mosse", compile=False, options=options)
-    fn = cc._chunk_fn(step.spec, step.dynamics, objective=objective)
+    fn = (cc._loop_fn if options.loop else cc._chunk_fn)(step.spec, step.dynamics,
+                                                          objective=objective)
     compiled = torch.compile(fn, fullgraph=True, dynamic=options.dynamic,
                              options=cc._inductor_options(options))
-    limit = torch.tensor(1e9, dtype=torch.float64)
 
-    def call(state):
-        if trace_autograd:
-            with torch._dynamo.config.patch(trace_autograd_ops=True):
-                return compiled(state, step.data, limit)[0]
-        return compiled(state, step.data, limit)[0]
+    def advance(state, k: int):
+        limit = state.it + k
+        for _ in range(1 if options.loop else math.ceil(k / options.chunk)):
+            if trace_autograd:
+                with torch._dynamo.config.patch(trace_autograd_ops=True):
+                    state = compiled(state, step.data, limit)
+            else:
+                state = compiled(state, step.data, limit)
+        return state
 
-    return call, step.init(cc.initial_parameters(problem, settings)), step.spec.chunk
+    return advance, step.init(cc.initial_parameters(problem, settings))
 
 
-def time_calls(call, state, chunk: int, n: int, repeats: int) -> tuple[float, object]:
+def time_iterations(advance, state, n: int, repeats: int) -> tuple[float, object]:
+    """Seconds per iteration of ``advance(state, n)`` (min over ``repeats``)."""
     best = float("inf")
-    calls = max(1, n // chunk)
     for _ in range(repeats):
         t0 = CLOCK()
-        for _ in range(calls):
-            state = call(state)
-        best = min(best, (CLOCK() - t0) / (calls * chunk))
+        state = advance(state, n)
+        best = min(best, (CLOCK() - t0) / n)
     return best, state
 
 
 # --------------------------------------------------------------------------- cold start (3)
-def child_cold_start(kind: str, S: int) -> None:
+def child_cold_start(kind: str, S: int, loop: bool) -> None:
     """Run in a fresh process: print the seconds to the first compiled call as JSON."""
     t0 = time.perf_counter()
     problem = problem_of(S)
@@ -208,16 +211,17 @@ def child_cold_start(kind: str, S: int) -> None:
     if kind == "plain":
         init = {"v": init["v"]}
     ready = time.perf_counter()
-    step = cc.CompiledStep(problem, settings, kind)
+    step = cc.CompiledStep(problem, settings, kind, options=cc.CompileOptions(loop=loop))
     state = step.init(init)
-    wall, cpu = first_call(lambda: step.call(state, 1))
+    wall, cpu = first_call(lambda: step.advance(state, 1))
     print(json.dumps({"setup_s": ready - t0, "first_call_s": wall, "first_call_cpu_s": cpu}))
 
 
-def fresh_process(kind: str, S: int, cache: str) -> dict:
+def fresh_process(kind: str, S: int, cache: str, loop: bool) -> dict:
     env = dict(os.environ, TORCHINDUCTOR_CACHE_DIR=cache)
     t0 = time.perf_counter()
-    out = subprocess.run([sys.executable, __file__, "--child-cold", kind, str(S)], cwd=REPO,
+    out = subprocess.run([sys.executable, __file__, "--child-cold", kind, str(S), str(int(loop))],
+                         cwd=REPO,
                          env=env, capture_output=True, text=True, timeout=1800)
     total = time.perf_counter() - t0
     lines = [line for line in out.stdout.splitlines() if line.startswith("{")]
@@ -264,7 +268,7 @@ def main() -> None:
     global CLOCK
     if "--child-cold" in sys.argv:
         i = sys.argv.index("--child-cold")
-        child_cold_start(sys.argv[i + 1], int(sys.argv[i + 2]))
+        child_cold_start(sys.argv[i + 1], int(sys.argv[i + 2]), sys.argv[i + 3] == "1")
         return
     peer = "--peer" in sys.argv
     argv = [a for a in sys.argv if a != "--peer"]
@@ -279,7 +283,7 @@ def main() -> None:
          f"per-iteration time: difference of 1 and n iterations ({args.clock} clock), each the "
          f"min over {cfg['repeats']} interleaved repeat(s), after a warm-up; cold starts: wall",
          "compiled step: ergosense.core.compiled, default CompileOptions (static shapes, "
-         "cpp_wrapper, one iteration per call)"])
+         "cpp_wrapper, all iterations of a solve in one while_loop call)"])
     eager_seconds("mosse", problem_of(2), 3)  # first-call warm-up of torch
 
     # ---- 1. eager vs compiled -------------------------------------------------------------
@@ -322,39 +326,46 @@ def main() -> None:
     settings = SolverSettings()
     for S in cfg["option_batches"]:
         problem = problem_of(S)
-        n = {1: 200, 25: 60, 200: 15}.get(S, 20)
+        n = {1: 300, 25: 100, 200: 20}.get(S, 20)
         eager = measured.get(("mosse", S), (None,))[0]
-        variants = [("default", {}),
-                    ("chunk=4 (4 iterations per call)", {"options": cc.CompileOptions(chunk=4)})]
+        per_call = cc.CompileOptions(loop=False)
+        variants = [("while_loop, one call per solve (default)", {}),
+                    ("one call per iteration (loop=False)", {"options": per_call}),
+                    ("loop=False, chunk=4 (4 unrolled iterations per call)",
+                     {"options": cc.CompileOptions(loop=False, chunk=4)})]
         if S > 1:
-            variants.append(("dynamic=True", {"options": cc.CompileOptions(dynamic=True)}))
+            variants.append(("dynamic=True (implies loop=False)",
+                             {"options": cc.CompileOptions(dynamic=True, loop=False)}))
         if S == max(cfg["option_batches"]):
             variants.append(("mode=max-autotune-no-cudagraphs", {"options": cc.CompileOptions(
                 mode="max-autotune-no-cudagraphs")}))
-        variants += [("engine autograd.Functions + autograd.grad",
+        variants += [("plain-tensor metric, torch.func.vjp",
+                      {"objective": autodiff_metric_objective}),
+                     ("engine autograd.Functions + autograd.grad (loop=False)",
                       {"objective": engine_kernels_objective(problem, settings),
-                       "trace_autograd": True}),
-                     ("plain-tensor metric, torch.func.vjp",
-                      {"objective": autodiff_metric_objective})]
+                       "trace_autograd": True, "options": per_call})]
         if args.quick:
-            variants = [variants[0], variants[-2]]
+            variants = [variants[0], variants[1], variants[-1]]
         base = None
         for name, kw in variants:
             g0 = graphs()
-            call, state, chunk = variant_step(problem, settings, **kw)
+            advance, state = variant_step(problem, settings, **kw)
             holder = {}
-            wall, _ = first_call(lambda c=call, s=state, h=holder: h.update(s=c(s)))
-            t, _ = time_calls(call, holder["s"], chunk, n, cfg["repeats"])
+            wall, _ = first_call(lambda a=advance, s=state, h=holder: h.update(s=a(s, 1)))
+            t, _ = time_iterations(advance, holder["s"], n, cfg["repeats"])
             base = t if base is None else base
             options_table.add(S, name, us(t / S), f"{t / base:.2f}",
                               "-" if eager is None else f"{eager / t:.2f}x", f"{wall:.1f}",
                               graphs() - g0)
     options_table.notes += [
-        "raw calls of the compiled chunk function (no record, no host work per call); "
-        "vs default > 1: slower than the default step; vs eager: the engine's time from table 1",
+        "raw calls of the compiled function for n iterations (no record); vs default > 1: "
+        "slower than the default step; vs eager: the engine's time from table 1; compile s: "
+        "the first call (a compile, or a load from the inductor cache of earlier runs)",
         "engine autograd.Functions: the step's loss through ergosense.core.objective."
         "mosse_objective (dynamo traces both fused Functions, keeping their hand-made "
-        "backward) and torch.autograd.grad inside the graph (trace_autograd_ops=True)",
+        "backward) and torch.autograd.grad inside the graph (trace_autograd_ops=True); it "
+        "cannot go inside a while_loop body (fake-tensor tracing fails), so one call per "
+        "iteration: compare it with that row",
         "plain-tensor metric: the metric too differentiated by torch.func.vjp (autograd's "
         "backward of the contraction) instead of the hand-derived backward",
     ]
@@ -362,19 +373,25 @@ def main() -> None:
 
     # ---- 3. cold start in fresh processes -----------------------------------------------------
     cold = Table("3. cold start of the MO-SS-E step, batch 25 (fresh processes)",
-                 ["process", "inductor cache", "to first compiled call s", "cpu s",
+                 ["step", "process", "inductor cache", "to first compiled call s", "cpu s",
                   "whole process s"])
-    with tempfile.TemporaryDirectory() as cache:
-        for label in ("first", "second"):
-            r = fresh_process("mosse", 25, cache)
-            cold.add(label, "empty" if label == "first" else "warm (the first's)",
-                     f"{r['first_call_s']:.1f}", f"{r['first_call_cpu_s']:.1f}",
-                     f"{r['process_s']:.1f}")
+    for loop in (True, False):
+        with tempfile.TemporaryDirectory() as cache:
+            for label in ("first", "second"):
+                r = fresh_process("mosse", 25, cache, loop)
+                cold.add("while_loop (default)" if loop else "loop=False", label,
+                         "empty" if label == "first" else "warm (the first's)",
+                         f"{r['first_call_s']:.1f}", f"{r['first_call_cpu_s']:.1f}",
+                         f"{r['process_s']:.1f}")
     cold.notes += ["to first compiled call: building the step and its first call (dynamo trace,"
                    " AOT, inductor: C++ compile or cache load); whole process: python start, "
                    "imports, problem, first call",
-                   "the on-disk caches are torch's own (FX graph cache, AOTAutograd cache) under "
-                   "TORCHINDUCTOR_CACHE_DIR (default /tmp/torchinductor_<user>)"]
+                   "the on-disk caches are torch's own under TORCHINDUCTOR_CACHE_DIR (default "
+                   "/tmp/torchinductor_<user>): the FX graph and AOTAutograd caches take the "
+                   "loop=False graph whole, but bypass a while_loop graph ('Can't cache "
+                   "HigherOrderOperator: while_loop', torch 2.13), whose second process still "
+                   "traces and lowers it and only finds its generated C++ compiled",
+                   "cpu s: this process only (inductor compiles C++ in worker processes)"]
     report.add(cold)
 
     # ---- 4. recompiles ----------------------------------------------------------------------
@@ -391,15 +408,15 @@ def main() -> None:
             return graphs() - g0
 
         static, bucket = cc.CompileOptions(), cc.CompileOptions(bucket=True)
-        dynamic = cc.CompileOptions(dynamic=True)
-        rec.add("300 iterations, batch 25 (one shape)", count([(25, 1, static, 300)]))
-        rec.add("batches 20, 21, 25: static shapes",
-                count([(20, 1, static, 3), (21, 1, static, 3), (25, 1, static, 3)]))
-        rec.add("batches 20, 21, 25: bucketed (all padded to 25)",
-                count([(20, 1, bucket, 3), (21, 1, bucket, 3), (25, 1, bucket, 3)]))
-        rec.add("batches 20, 21, 25, 200: dynamic=True",
-                count([(20, 1, dynamic, 3), (21, 1, dynamic, 3), (25, 1, dynamic, 3),
-                       (200, 1, dynamic, 3)]))
+        dynamic = cc.CompileOptions(dynamic=True, loop=False)
+        rec.add("batch 30: first call + 300 iterations", count([(30, 1, static, 300)]))
+        rec.add("batches 10, 12, 14: static shapes",
+                count([(10, 1, static, 3), (12, 1, static, 3), (14, 1, static, 3)]))
+        rec.add("batches 10, 12, 14: bucketed (all padded to 16)",
+                count([(10, 1, bucket, 3), (12, 1, bucket, 3), (14, 1, bucket, 3)]))
+        rec.add("batches 10, 12, 14, 30: dynamic=True",
+                count([(10, 1, dynamic, 3), (12, 1, dynamic, 3), (14, 1, dynamic, 3),
+                       (30, 1, dynamic, 3)]))
         rec.add("teams of 2, 3, 4 (batch 8): static shapes",
                 count([(8, 2, static, 3), (8, 3, static, 3), (8, 4, static, 3)]))
         rec.add("teams of 2, 3, 4 (batch 8): dynamic=True",
@@ -407,13 +424,15 @@ def main() -> None:
         rec.notes += ["graphs: torch._dynamo.utils.counters['stats']['unique_graphs'] before "
                       "and after (a graph compiled earlier in this process is reused, not "
                       "counted)",
-                      "dynamic=True treats the spec's ints (agents, T) as symbols too; sizes 0 "
-                      "and 1 are always specialised by dynamo"]
+                      "dynamic=True (one call per iteration: a dynamic while_loop does not "
+                      "lower in torch 2.13) treats the spec's ints (agents, T) as symbols too; "
+                      "sizes 0 and 1 are always specialised; 0 graphs: table 2's dynamic graph "
+                      "serves them"]
         report.add(rec)
 
     # ---- 5. break-even ----------------------------------------------------------------------
-    cached_s = float(cold.rows[1][2])
-    first_s = float(cold.rows[0][2])
+    cached_s = float(cold.rows[1][3])
+    first_s = float(cold.rows[0][3])
     be = Table("5. break-even of the compiled MO-SS-E step",
                ["batch", "eager ms/iter", "compiled ms/iter", "saving ms/iter", "speedup",
                 f"iterations to repay a cold compile ({first_s:.0f} s)",

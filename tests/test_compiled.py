@@ -8,6 +8,8 @@ shape and settings, ~5-15 s each), and the slow ones are marked ``slow``.
 from __future__ import annotations
 
 import dataclasses
+import math
+import types
 import warnings
 
 import numpy as np
@@ -39,7 +41,8 @@ def _problem(S=3, teams=None, dtype=torch.float64, seed=1, **kw):
 
 
 def _settings(iterations=ITERATIONS, **objective):
-    return SolverSettings(iterations=iterations, objective=ObjectiveSettings(**objective))
+    return SolverSettings(iterations=iterations, compile="false",
+                          objective=ObjectiveSettings(**objective))
 
 
 def _engine(problem, settings, kind, targets=None):
@@ -94,8 +97,8 @@ def test_eager_step_equals_engine_float64(kind, feature):
     settings = _settings(**objective)
     want, _ = _engine(problem, settings, kind)
     step, state = _step(problem, settings, kind)
-    state, losses = step.run(state, ITERATIONS)
-    assert len(losses) == ITERATIONS
+    state = step.run(state, ITERATIONS)
+    assert int(state.it) == ITERATIONS
     _assert_params_close(step.params(state), want, atol=1e-12)
 
 
@@ -111,7 +114,7 @@ def test_eager_step_equals_engine_with_targets_temperature_and_padded_agents():
     for kind in ("plain", "mosse"):
         want, _ = _engine(problem, settings, kind, targets=targets)
         step, state = _step(problem, settings, kind, targets=targets)
-        state, _ = step.run(state, ITERATIONS)
+        state = step.run(state, ITERATIONS)
         _assert_params_close(step.params(state), want, atol=1e-12)
 
 
@@ -127,7 +130,7 @@ def test_eager_step_equals_engine_with_past_statistics_and_no_samples_left():
     for kind in ("plain", "mosse"):
         want, _ = _engine(problem, settings, kind)
         step, state = _step(problem, settings, kind)
-        state, _ = step.run(state, ITERATIONS)
+        state = step.run(state, ITERATIONS)
         _assert_params_close(step.params(state), want, atol=1e-12)
 
 
@@ -135,9 +138,9 @@ def test_chunked_calls_mask_the_surplus_iterations():
     problem = _problem()
     settings = _settings(iterations=7)
     want, _ = _engine(problem, settings, "mosse")
-    step, state = _step(problem, settings, "mosse", chunk=3)
-    state, losses = step.run(state, 7)  # calls of 3 + 3 + 3, the last two iterations masked
-    assert int(state.it) == 7 and len(losses) == 7
+    step, state = _step(problem, settings, "mosse", loop=False, chunk=3)
+    state = step.run(state, 7)  # calls of 3 + 3 + 3, the last two iterations masked
+    assert int(state.it) == 7
     _assert_params_close(step.params(state), want, atol=1e-12)
 
 
@@ -165,10 +168,10 @@ def test_divergence_guard_restores_the_last_finite_iterate_and_freezes():
 
     _diverge(lambda: solver.update(es), poke_engine, 5, 4)
     step, state = _step(problem, settings, "mosse")
-    state, _ = step.run(state, 5)
+    state = step.run(state, 5)
     theta = state.theta.clone()
     theta[1, 3] = float("nan")  # v[1, 0, 3, 0]: coordinate 0, agent 0, step 3
-    state, _ = step.run(state._replace(theta=theta), 4)
+    state = step.run(state._replace(theta=theta), 4)
     assert es.diverged.tolist() == state.diverged.tolist() == [False, True, False]
     assert es.diverged_at.tolist() == state.diverged_at.tolist() == [-1, 5, -1]
     got = step.params(state)
@@ -189,49 +192,100 @@ def test_plateau_rule_stops_setups_like_the_engine():
                                                               "z": settings.lr_sensing},
                                 "mosse", None, cc.CompileOptions(), compile=False)
     np.testing.assert_array_equal(record.stopped_at, traj.record.stopped_at)
-    assert (record.stopped_at >= 0).any()
-    assert record.iterations == traj.record.iterations
+    assert (record.stopped_at >= 0).all()
+    assert record.iterations == traj.record.iterations < 40  # every setup stopped: early end
     np.testing.assert_allclose(record.loss, traj.record.loss, rtol=1e-12)
 
 
 # --------------------------------------------------------------- the hook: when it applies
 def test_unsupported_cases_fall_back_to_the_eager_solver():
-    mixed = _problem(teams=[np.ones((1, 3), bool), np.ones((2, 3), bool), np.ones((1, 3), bool)])
+    problem = _problem()
     settings = _settings(iterations=5)
-    assert "team sizes" in cc.unsupported(mixed, settings, "mosse")
-    assert cc.unsupported(_problem(), settings, "polish") is not None
-    assert cc.unsupported(_problem(), settings, "mosse", stopping=[object()]) is not None
-    assert cc.unsupported(_problem(), settings, "mosse") is None
-    init = cc.initial_parameters(mixed, settings)
-    with pytest.warns(UserWarning, match="team sizes"):
-        record = cc.optimise_plain_compiled(mixed, settings, init["v"])
-    want, traj = _engine(mixed, settings, "plain")
+
+    def never(loss, iteration):  # a stopping rule the compiled step does not know
+        return torch.zeros_like(loss, dtype=torch.bool)
+
+    assert cc.unsupported(problem, settings, "mosse") is None
+    assert cc.unsupported(problem, settings, "polish") is not None
+    assert "stopping rule" in cc.unsupported(problem, settings, "mosse", stopping=[never])
+    long = dataclasses.replace(settings, iterations=cc.MAX_ITERATIONS + 1)
+    assert "iterations" in cc.unsupported(problem, long, "mosse")
+    init = cc.initial_parameters(problem, settings)
+    with pytest.warns(UserWarning, match="stopping rule"):
+        record = cc.optimise_plain_compiled(problem, settings, init["v"], stopping=[never])
+    want, _ = _engine(problem, settings, "plain")
     torch.testing.assert_close(record.params["v"], want["v"], atol=0, rtol=0)
+
+
+def test_a_failing_compile_falls_back_once_and_is_not_retried(monkeypatch):
+    calls = []
+
+    def broken(*args, **kwargs):
+        calls.append(1)
+        raise RuntimeError("no compiler here")
+
+    monkeypatch.setattr(cc, "_loop_fn", broken)
+    monkeypatch.setattr(cc, "_chunk_fn", broken)
+    monkeypatch.setattr(cc, "_FAILED", {})
+    monkeypatch.setattr(cc, "_WARNED", set())
+    problem = _problem()
+    settings = _settings(iterations=5)
+    init = cc.initial_parameters(problem, settings)
+    with pytest.warns(UserWarning, match="no compiler here"):
+        record = cc.optimise_plain_compiled(problem, settings, init["v"])
+    assert len(calls) == 2  # the while_loop step, then one call per iteration
+    want, _ = _engine(problem, settings, "plain")
+    torch.testing.assert_close(record.params["v"], want["v"], atol=0, rtol=0)
+    cc.optimise_plain_compiled(problem, settings, init["v"])
+    assert len(calls) == 2  # not tried again
 
 
 def test_modes():
     problem = _problem()
-    assert not cc.wanted(problem, _settings(), "off")
-    assert cc.wanted(problem, _settings(), "on")
-    assert not cc.wanted(problem, _settings(), None)  # SolverSettings has no compile field: off
-    with pytest.raises(ValueError, match="compile must be one of"):
+    assert not cc.wanted(problem, _settings(), "false")
+    assert cc.wanted(problem, _settings(), "true")
+    assert cc.wanted(problem, _settings(), "on") and not cc.wanted(problem, _settings(), False)
+    assert not cc.wanted(problem, _settings())  # these tests' settings say false
+    assert SolverSettings().compile == "auto" and SolverSettings(compile=True).compile == "true"
+    with pytest.raises(ValueError, match="compile must be one of .*'sometimes'"):
         cc.wanted(problem, _settings(), "sometimes")
+    with pytest.raises(ValueError, match="compile must be one of"):
+        SolverSettings(compile="sometimes")
     assert cc.bucket_size(1) == 1 and cc.bucket_size(5) == 8 and cc.bucket_size(7) == 8
     assert cc.bucket_size(201) == 256 and cc.bucket_size(257) == 300
 
 
-def test_auto_compiles_once_the_eager_time_would_have_paid_for_it():
-    tiny = _problem(S=1)
-    assert not cc.wanted(tiny, _settings(iterations=300), "auto")
-    assert cc.wanted(tiny, _settings(iterations=60000), "auto")
+def test_auto_compiles_a_solve_whose_eager_time_pays_for_the_compile():
+    tiny, big = _problem(S=1), _problem(S=2)
+    short, long = _settings(iterations=300), _settings(iterations=60000)
+    assert cc.estimated_eager_seconds(tiny, short) < cc.AUTO_COMPILE_SECONDS
+    assert cc.estimated_eager_seconds(big, short) > cc.estimated_eager_seconds(tiny, short)
+    assert not cc.wanted(tiny, short, "auto")
+    assert cc.wanted(tiny, long, "auto")  # one long solve pays for a compile
+    # the choice depends on this solve alone: the same answer however often it is asked
+    assert [cc.wanted(tiny, short, "auto") for _ in range(200)] == [False] * 200
+    # a batch large enough to take AUTO_COMPILE_SECONDS eagerly compiles at 300 iterations
+    per_point = cc.EAGER_POINT_SECONDS * short.iterations
+    points = math.ceil(cc.AUTO_COMPILE_SECONDS / per_point)
+    wide = types.SimpleNamespace(n_setups=math.ceil(points / (tiny.max_agents * tiny.T)),
+                                 max_agents=tiny.max_agents, T=tiny.T)
+    assert cc.wanted(wide, short, "auto")
+    assert not cc.wanted(types.SimpleNamespace(n_setups=1, max_agents=1, T=tiny.T), short, "auto")
+
+
+def test_settings_the_step_does_not_know_fall_back(monkeypatch):
+    monkeypatch.setattr(cc, "_OBJECTIVE_FIELDS", cc._OBJECTIVE_FIELDS - {"binarise"})
+    assert cc.unsupported(_problem(), _settings(), "mosse") is None  # binarise at its default
+    assert "objective.binarise" in cc.unsupported(_problem(), _settings(binarise=0.5), "mosse")
 
 
 # ------------------------------------------------------------------------ compiled graphs
-def test_compiled_mosse_and_plain_equal_the_engine_float64_and_do_not_recompile():
+def _compiled_equals_engine_float64_without_recompiles(kinds):
     problem = _problem()
     settings = _settings()
-    for kind, optimise in (("mosse", cc.optimise_mosse_compiled),
-                           ("plain", cc.optimise_plain_compiled)):
+    optimisers = {"mosse": cc.optimise_mosse_compiled, "plain": cc.optimise_plain_compiled}
+    for kind in kinds:
+        optimise = optimisers[kind]
         want, traj = _engine(problem, settings, kind)
         init = cc.initial_parameters(problem, settings)
         args = (init["v"], init["z"]) if kind == "mosse" else (init["v"],)
@@ -247,8 +301,17 @@ def test_compiled_mosse_and_plain_equal_the_engine_float64_and_do_not_recompile(
         before = _graphs()
         other = _problem(seed=7)
         step, state = _step(other, settings, kind, compile=True)
-        state, _ = step.run(state, 25)
+        state = step.run(state, 25)
         assert _graphs() == before
+
+
+def test_compiled_mosse_equals_the_engine_float64_and_does_not_recompile():
+    _compiled_equals_engine_float64_without_recompiles(["mosse"])
+
+
+@pytest.mark.slow
+def test_compiled_plain_equals_the_engine_float64_and_does_not_recompile():
+    _compiled_equals_engine_float64_without_recompiles(["plain"])
 
 
 def test_compiled_float32_after_300_steps_and_a_second_batch_size_in_the_bucket():
@@ -271,6 +334,40 @@ def test_compiled_float32_after_300_steps_and_a_second_batch_size_in_the_bucket(
     assert counts[1] == counts[0]
 
 
+class _Recorder:
+    def __init__(self):
+        self.events = []
+
+    def on_start(self, state, total):
+        self.events.append(("start", state.iteration, total))
+
+    def on_step(self, state):
+        self.events.append(("step", state.iteration))
+
+    def on_end(self, state):
+        self.events.append(("end", state.iteration))
+
+
+def test_compiled_solve_keeps_history_and_calls_callbacks_like_the_solver():
+    problem = _problem()
+    settings = dataclasses.replace(_settings(), log_every=10)  # the same graph as above
+    init = cc.initial_parameters(problem, settings)
+    records = []
+    for use in ("false", "true"):
+        rec = _Recorder()
+        records.append((cc.optimise_mosse_compiled(problem, settings, init["v"], init["z"],
+                                                   mode=use, callbacks=[rec]), rec.events))
+    (eager, eager_events), (comp, comp_events) = records
+    assert comp_events == eager_events
+    assert comp_events[0] == ("start", 0, ITERATIONS) and len(comp_events) == ITERATIONS + 2
+    assert comp.history.shape == eager.history.shape == (ITERATIONS // 10, 3)
+    np.testing.assert_allclose(comp.history, eager.history, rtol=1e-12)
+    before = _graphs()  # other segment ends (history every 7): the same graph
+    again = cc.optimise_mosse_compiled(problem, dataclasses.replace(settings, log_every=7),
+                                       init["v"], init["z"], mode="true")
+    assert _graphs() == before and again.history.shape == (math.ceil(ITERATIONS / 7), 3)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("feature", ["binarise ramp", "pooled normalisation", "double integrator",
                                      "several sensors at once"])
@@ -281,8 +378,23 @@ def test_compiled_features_equal_the_engine_float64(feature):
     for kind in ("plain", "mosse"):
         want, _ = _engine(problem, settings, kind)
         step, state = _step(problem, settings, kind, compile=True)
-        state, _ = step.run(state, ITERATIONS)
+        state = step.run(state, ITERATIONS)
         _assert_params_close(step.params(state), want, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_one_call_per_iteration_does_not_recompile_across_iterations():
+    """Without the while_loop the state goes out and back in every call: its layout must not
+    change (a stride guard would recompile)."""
+    problem = _problem()
+    settings = _settings()
+    want, _ = _engine(problem, settings, "mosse")
+    step, state = _step(problem, settings, "mosse", compile=True, loop=False)
+    state = step.run(state, 2)
+    before = _graphs()
+    state = step.run(state, ITERATIONS - 2)
+    assert _graphs() == before
+    _assert_params_close(step.params(state), want, atol=1e-12)
 
 
 @pytest.mark.slow
@@ -291,6 +403,6 @@ def test_compiled_padded_agents_and_chunks_float64():
     problem = _problem(teams=teams)
     settings = _settings()
     want, _ = _engine(problem, settings, "mosse")
-    step, state = _step(problem, settings, "mosse", compile=True, chunk=4)
-    state, _ = step.run(state, ITERATIONS)
+    step, state = _step(problem, settings, "mosse", compile=True, loop=False, chunk=4)
+    state = step.run(state, ITERATIONS)
     _assert_params_close(step.params(state), want, atol=1e-12)

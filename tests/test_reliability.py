@@ -84,10 +84,14 @@ def problems(draw):
     )
 
 
-def expected_counts(problem) -> np.ndarray:
-    sizes = problem.team_sizes.tolist()
-    return np.array([max(1, round(float(b) * m * problem.T))
-                     for b, m in zip(problem.budget.tolist(), sizes, strict=True)])
+def assert_counts_follow_the_budget(problem, counts) -> None:
+    """``counts`` ``(S,)`` are ``round(b M T)`` (at least 1): within half a measurement of the
+    budget's share (the stored budget may be float32: a half-way case can round either way)."""
+    share = problem.budget.double().cpu().numpy() * problem.team_sizes.cpu().numpy() * problem.T
+    counts = np.asarray(counts)
+    assert (counts >= 1).all(), counts
+    near = np.abs(counts - share) <= 0.5 + 1e-6 * np.maximum(share, 1)
+    assert (near | ((counts == 1) & (share < 1))).all(), (counts, share)
 
 
 def assert_valid_plan(problem, plan, *, excursion_tol: float | None):
@@ -111,7 +115,7 @@ def assert_valid_plan(problem, plan, *, excursion_tol: float | None):
     assert np.isfinite(ev.metric).all() and np.isfinite(ev.combined).all()
     assert np.isfinite(ev.max_excursion).all()
     np.testing.assert_array_equal(ev.total_samples, problem.n_samples.cpu().numpy())
-    np.testing.assert_array_equal(ev.total_samples, expected_counts(problem))
+    assert_counts_follow_the_budget(problem, ev.total_samples)
     np.testing.assert_array_equal(ev.n_samples.sum(-1), ev.total_samples)
     if excursion_tol is not None:
         assert ev.max_excursion.max() < excursion_tol * max(problem.domain.lengths), (
@@ -168,7 +172,10 @@ def test_select_and_with_budget_keep_per_setup_data(problem, data):
     assert sub.max_agents == int(problem.team_sizes[idx].max())
     new = data.draw(st.lists(budgets, min_size=len(idx), max_size=len(idx)), label="budgets")
     moved = sub.with_budget(new)
-    np.testing.assert_array_equal(moved.n_samples.numpy(), expected_counts(moved))
+    assert_counts_follow_the_budget(moved, moved.n_samples.numpy())
+    sizes = moved.team_sizes.tolist()
+    exact = [max(1, round(b * m * moved.T)) for b, m in zip(new, sizes, strict=True)]
+    np.testing.assert_array_equal(moved.n_samples.numpy(), exact)  # from the budgets as given
     assert moved.budget.tolist() == pytest.approx(new)
 
 

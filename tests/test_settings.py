@@ -111,7 +111,7 @@ def test_every_key_changes_the_job_hash_except_the_neutral_ones(preset):
 def test_neutral_keys_are_few_and_exist():
     keys = dict(_leaves(resolved()))
     assert set(cfgmod.NEUTRAL_KEYS) <= set(keys)
-    assert len(cfgmod.NEUTRAL_KEYS) <= 9
+    assert len(cfgmod.NEUTRAL_KEYS) <= 10
 
 
 def test_cell_cache_key_ignores_method_and_budget_only():

@@ -4,7 +4,9 @@ At small batches an eager iteration of :class:`~ergosense.core.solver.Solver` co
 fixed work (operator dispatch, autograd bookkeeping, Python), whatever the batch holds. This
 module writes one iteration as a pure function of plain tensors and hands it to
 ``torch.compile``, which turns it into a handful of fused C++ loops and three batched matrix
-products; the per-iteration fixed cost drops to ~0.1 ms (``benchmarks/compile_step.py``).
+products, and runs all the iterations of a solve inside one compiled ``while_loop``: no host
+work between iterations (``benchmarks/compile_step.py``: ~30 us per MO-SS-E iteration at batch 1
+against ~1.5 ms eager, ~2x faster at batch 200).
 
 The iteration is the engine's (:func:`~ergosense.core.optimise.optimise_plain`,
 :func:`~ergosense.core.optimise.optimise_mosse`), with the same numbers to rounding. Per setup
@@ -39,10 +41,13 @@ Entry points:
   one team size, through :func:`solve`;
 - :class:`CompiledStep` -- the step itself (``init`` / ``run`` / ``params``), for benchmarks.
 
-Shapes are static per compiled graph (``dynamic=False``): one compile per
-``(setups, agents, T, N, K)`` and settings; the batch can be padded up to a bucket
-(:func:`bucket_size`) so that many batch sizes share one graph. Compiled graphs are cached on
-disk by torch (``TORCHINDUCTOR_CACHE_DIR``), so a second process compiles much faster.
+Shapes are static per compiled graph (``dynamic=False``): one compile (~10-25 s on one core)
+per ``(setups, agents, T, N, K)`` and settings, reused for every later solve of that shape in
+the process; the batch can be padded up to a bucket (:func:`bucket_size`) so that nearby batch
+sizes share one graph. torch caches the generated C++ on disk (``TORCHINDUCTOR_CACHE_DIR``),
+which halves a later process's compile; the whole-graph cache does not take ``while_loop``
+graphs in torch 2.13 (``CompileOptions(loop=False)``: one call per iteration, slower steps, a
+cached compile of ~4 s).
 """
 
 from __future__ import annotations
@@ -62,24 +67,37 @@ from .dynamics import SingleIntegrator
 from .objective import mosse_objective, plain_objective
 from .problem import Problem
 from .sensing import option_mask, relaxed_decisions
-from .solver import Plateau, Solver, SolverResult, SolverSettings, SolverState
+from .solver import (
+    COMPILE_MODES,
+    Plateau,
+    Solver,
+    SolverResult,
+    SolverSettings,
+    SolverState,
+    compile_mode,
+)
 
-COMPILE_MODES = ("off", "on", "auto")
 MAX_ITERATIONS = 1 << 16  # the length of the bias-correction tables (longer runs: eager)
 KINDS = ("plain", "mosse")
 BETA1, BETA2, ADAM_EPS = 0.9, 0.999, 1e-8
 
-# ``auto`` (ski rental): compile a shape once this process's eager solves of it would have cost
-# about one compile. A first compile of a step takes ~5-15 s on one core (empty disk cache), a
-# cached one ~1-3 s; the eager engine costs ~1.2 ms per iteration plus ~0.3 us per
-# agent-step-iteration (``benchmarks/compile_step.py``, ``benchmarks/engine.py``).
-AUTO_COMPILE_SECONDS = 10.0
+# ``auto``: compile a solve whose estimated eager time would pay for the compile within it. A
+# first compile of the step takes ~24 s on one core (empty disk cache), ~10 s with the C++ of an
+# earlier process cached, and the compiled step is 2.4x (batch 200) to 45x (batch 1) faster; the
+# eager engine costs ~1.2 ms per iteration plus ~0.3 us per agent-step-iteration
+# (``benchmarks/compile_step.py``). A solve of ``E`` eager seconds gains from compiling once
+# ``E > C s / (s - 1)``: 40 s covers the cold compile at the large-batch speed-up.
+AUTO_COMPILE_SECONDS = 40.0
 EAGER_FIXED_SECONDS = 1.2e-3
 EAGER_POINT_SECONDS = 0.3e-6
 
 # the objective settings the compiled step implements; any other field must keep its default
 _OBJECTIVE_FIELDS = {"beta", "budget_weight", "boundary_weight", "control_weight", "binarise",
                      "normalisation"}
+# solver settings the compiled solve honours (the others only shape the batches before it)
+_SOLVER_FIELDS = {"iterations", "lr", "lr_sensing", "init_scale", "logit_noise", "temperature",
+                  "seed", "log_every", "chunk_points", "grouped", "pack_points", "stop_patience",
+                  "stop_tolerance", "objective", "compile"}
 # problem fields the compiled step reads (a new field with a non-default value falls back)
 _PROBLEM_FIELDS = {"basis", "xi", "xi_combined", "densities", "start_states", "sensor_mask",
                    "agent_mask", "budget", "n_samples", "seeds", "combine_weights", "T", "dt",
@@ -91,17 +109,23 @@ class CompileOptions:
     """How the step is compiled.
 
     Attributes:
-        chunk: iterations per compiled call (an unrolled loop; longer compiles, less per-call
-            overhead). A run of ``n`` iterations makes ``ceil(n / chunk)`` calls; the last
+        loop: run all the iterations of a solve in one compiled call, a
+            ``torch._higher_order_ops.while_loop`` whose body is one iteration (default; no
+            per-iteration host work; the solve is cut into segments only where callbacks or
+            ``log_every`` need per-iteration records).
+        chunk: without ``loop``: iterations per compiled call (an unrolled loop; the compile
+            grows with it). A run of ``n`` iterations makes ``ceil(n / chunk)`` calls; the last
             call's surplus iterations are masked out (no recompile).
         mode: ``torch.compile`` mode (``None``: default; ``"max-autotune-no-cudagraphs"``).
-        dynamic: ``torch.compile(dynamic=...)``; ``False`` (static shapes, the fastest code).
+        dynamic: ``torch.compile(dynamic=...)``; ``False`` (static shapes, the fastest code);
+            ``True`` implies ``loop=False`` (torch 2.13 cannot lower a dynamic ``while_loop``).
         cpp_wrapper: generate the graph's host code in C++ instead of Python (less per-kernel
             overhead; slower first compile).
         bucket: pad the batch up to :func:`bucket_size` so that nearby batch sizes share one
             compiled graph (padded rows are copies of the first setup, dropped at the end).
     """
 
+    loop: bool = True
     chunk: int = 1
     mode: str | None = None
     dynamic: bool | None = False
@@ -200,7 +224,9 @@ class _Data(NamedTuple):
 class _State(NamedTuple):
     """The optimiser state, all rows per setup: ``theta``, ``m``, ``v2``, ``held`` ``(S, D)``;
     ``diverged``, ``stopped`` ``(S,)`` bool; ``diverged_at``, ``stopped_at`` ``(S,)`` int64;
-    ``best`` ``(R, S)``, ``since`` ``(R, S)`` int64 for ``R`` Plateau rules; ``it`` 0-d float64."""
+    ``best`` ``(R, S)``, ``since`` ``(R, S)`` int64 for ``R`` Plateau rules; ``it`` 0-d float64
+    (iterations taken); ``loss`` ``(S,)`` the loss of the iterate the last iteration started from
+    (the eager solver's ``state.loss``)."""
 
     theta: torch.Tensor
     m: torch.Tensor
@@ -213,6 +239,7 @@ class _State(NamedTuple):
     best: torch.Tensor
     since: torch.Tensor
     it: torch.Tensor
+    loss: torch.Tensor
 
 
 # ------------------------------------------------------------------------------ the objective
@@ -495,26 +522,56 @@ def _iteration(spec: _Spec, dynamics, state: _State, data: _Data, active, object
     new = theta - (data.lr / bc1).to(dtype) * m / denom
     new = torch.where(frozen, held, new)
     out = _State(new, m, v2, held, diverged, stopped, diverged_at, stopped_at, best, since,
-                 it + 1)
+                 it + 1, loss)
     if active is not None:
         out = _State(*(torch.where(active, a, b) for a, b in zip(out, state, strict=True)))
-    return out, loss
+    return out
+
+
+def _frozen_all(state: _State):
+    return (state.diverged | state.stopped).all()
 
 
 def _chunk_fn(spec: _Spec, dynamics, objective=None):
-    """``(state, data, limit) -> (state, losses (chunk, S), all_frozen (chunk,))``: ``chunk``
-    iterations, those with ``it >= limit`` masked out."""
+    """``(state, data, limit) -> state``: ``spec.chunk`` iterations unrolled, each masked out
+    once ``it >= limit`` or every setup is frozen (where the eager solver stops)."""
 
     def run(state: _State, data: _Data, limit):
-        losses, done = [], []
         for _ in range(spec.chunk):
-            active = (state.it < limit) if spec.chunk > 1 else None
-            state, loss = _iteration(spec, dynamics, state, data, active, objective)
-            losses.append(loss)
-            done.append((state.diverged | state.stopped).all())
-        return state, torch.stack(losses), torch.stack(done)
+            active = (state.it < limit) & ~_frozen_all(state)
+            state = _iteration(spec, dynamics, state, data, active, objective)
+        return state
 
     return run
+
+
+def _loop_fn(spec: _Spec, dynamics, objective=None):
+    """``(state, data, limit) -> state``: iterations until ``it == limit`` or every setup is
+    frozen, as one compiled ``while_loop`` (its body is one iteration; no host work between
+    iterations)."""
+    from torch._higher_order_ops.while_loop import while_loop
+
+    def run(state: _State, data: _Data, limit):
+        def cond(*carry):
+            st = _State(*carry)
+            return (st.it < limit) & ~_frozen_all(st)
+
+        def body(*carry):
+            out = _iteration(spec, dynamics, _State(*carry), data, None, objective)
+            # a loop body may not return its inputs unchanged: copy those (e.g. unused rules)
+            return tuple(o.clone() if o is c else o for o, c in zip(out, carry, strict=True))
+
+        return _State(*while_loop(cond, body, tuple(state)))
+
+    return run
+
+
+def _loop_available() -> bool:
+    try:
+        from torch._higher_order_ops.while_loop import while_loop  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 # -------------------------------------------------------------------------------- the layout
@@ -556,7 +613,7 @@ class _Layout:
 
 
 # -------------------------------------------------------------------------------- the step
-_COMPILED: dict = {}  # (spec, dynamics key, options) -> compiled chunk function
+_COMPILED: dict = {}  # (spec, dynamics key, options) -> the compiled step function
 
 
 def _dynamics_key(dynamics) -> tuple:
@@ -572,12 +629,18 @@ class CompiledStep:
     """The compiled iteration for one problem shape (module docstring).
 
     Args:
-        problem: a batch of one team size (``Problem.select`` of one group), or padded agents.
+        problem: the batch (padded agents are masked, as in the eager solver).
         settings: the solver settings (learning rates, temperature, objective weights).
         kind: ``"plain"`` (:func:`~ergosense.core.optimise.optimise_plain`) or ``"mosse"``.
         targets: ``(S, N)`` per-sensor sample counts for the budget term (MO-SS-E), or ``None``.
         plateaus: ``(patience, tolerance)`` of each Plateau stopping rule, in order.
-        options: :class:`CompileOptions`; ``compile=False`` runs the same step eagerly.
+        options: :class:`CompileOptions`.
+        compile: ``False`` runs the same step eagerly (the reference for the compiled one).
+        rows: pad the batch to this many rows (copies of the first setup; :func:`bucket_size`).
+
+    ``init(params) -> state``, ``advance(state, upto)``/``run(state, n)`` and ``params(state)``
+    work on :class:`_State` tuples; the compiled function is shared by every step of the same
+    spec, dynamics and options in the process.
     """
 
     def __init__(self, problem: Problem, settings: SolverSettings, kind: str, *,
@@ -607,7 +670,10 @@ class CompiledStep:
         self.layout = _Layout(self.spec)
         self.data = self._data(problem, settings, targets)
         self.dynamics = problem.dynamics
-        fn = _chunk_fn(self.spec, self.dynamics)
+        # dynamic shapes inside a while_loop body fail to lower in torch 2.13; uncompiled, the
+        # plain Python loop of the chunk function is the cheaper eager path
+        self.loop = compile and options.loop and not options.dynamic and _loop_available()
+        fn = (_loop_fn if self.loop else _chunk_fn)(self.spec, self.dynamics)
         self.compiled = compile
         if compile:
             key = (self.spec, _dynamics_key(self.dynamics), options)
@@ -616,7 +682,6 @@ class CompiledStep:
                 _COMPILED[key] = torch.compile(fn, fullgraph=True, dynamic=options.dynamic,
                                                options=_inductor_options(options))
             fn = _COMPILED[key]
-            _COMPILED_SHAPES.add(_shape_key(problem))
         self.fn = fn
 
     # ------------------------------------------------------------------ data
@@ -680,22 +745,23 @@ class CompiledStep:
             stopped_at=torch.full((n,), -1, dtype=torch.int64),
             best=torch.full((R, n), float("inf"), dtype=theta.dtype),
             since=torch.zeros((R, n), dtype=torch.int64),
-            it=torch.zeros((), dtype=torch.float64))
+            it=torch.zeros((), dtype=torch.float64),
+            loss=torch.full((n,), float("nan"), dtype=theta.dtype))
 
-    def call(self, state: _State, limit: int):
-        """One compiled call: ``chunk`` iterations (those at ``it >= limit`` masked out)."""
-        return self.fn(state, self.data, torch.tensor(float(limit), dtype=torch.float64))
-
-    def run(self, state: _State, iterations: int) -> tuple[_State, list]:
-        """``iterations`` more iterations; returns the state and the per-iteration losses
-        (a list of ``(S,)`` tensors)."""
-        limit = int(state.it) + int(iterations)
-        losses = []
-        while int(state.it) < limit:
+    def advance(self, state: _State, upto: int) -> _State:
+        """Iterate until ``it == upto`` or every setup is frozen (then ``it`` is the number of
+        iterations the eager solver would have taken)."""
+        limit = torch.tensor(float(upto), dtype=torch.float64)
+        while True:
             before = int(state.it)
-            state, loss, _ = self.call(state, limit)
-            losses += list(loss[: int(state.it) - before])
-        return state, losses
+            state = self.fn(state, self.data, limit)
+            after = int(state.it)
+            if self.loop or after >= upto or after < before + self.spec.chunk:
+                return state
+
+    def run(self, state: _State, iterations: int) -> _State:
+        """``iterations`` more iterations (fewer if every setup freezes)."""
+        return self.advance(state, int(state.it) + int(iterations))
 
     def params(self, state: _State) -> dict:
         """The parameters of ``state`` in the engine's layout, the padding rows dropped."""
@@ -753,9 +819,8 @@ def unsupported(problem: Problem, settings: SolverSettings, kind: str, stopping:
         return f"dtype {problem.dtype}"
     if settings.iterations > MAX_ITERATIONS:
         return f"more than {MAX_ITERATIONS} iterations"
-    if bool((problem.team_sizes != problem.team_sizes[0]).any()):
-        return "mixed team sizes (group the batch by team size first)"
-    for obj, known, label in ((settings.objective, _OBJECTIVE_FIELDS, "objective"),
+    for obj, known, label in ((settings, _SOLVER_FIELDS, "settings"),
+                              (settings.objective, _OBJECTIVE_FIELDS, "objective"),
                               (problem, _PROBLEM_FIELDS, "problem")):
         for f in dataclasses.fields(obj):
             if f.name not in known and not _is_default(f, getattr(obj, f.name)):
@@ -789,12 +854,12 @@ def _compile_available() -> bool:
 
 
 def wanted(problem: Problem, settings: SolverSettings, mode: str | None = None) -> bool:
-    """Whether ``mode`` (default ``settings.compile``, else ``"off"``) asks for the compiled step
-    on this problem: ``"on"``; ``"off"``; ``"auto"``: once this shape has cost (or this solve
-    would cost) more eager time than a compile (:func:`estimated_eager_seconds` summed over this
-    process's solves of the shape against :data:`AUTO_COMPILE_SECONDS`), or when the shape is
-    compiled already."""
-    return _decide(problem, settings, mode, record=False)
+    """Whether ``mode`` (default ``settings.compile``) asks for the compiled step on this
+    problem: ``"true"``; ``"false"``; ``"auto"``: when this solve's estimated eager time
+    (:func:`estimated_eager_seconds`) is at least :data:`AUTO_COMPILE_SECONDS`, i.e. when a
+    compile pays for itself within the solve. The choice depends on the solve alone (never on
+    what the process solved before), so the same config always gives the same numbers."""
+    return _decide(problem, settings, mode)
 
 
 def estimated_eager_seconds(problem: Problem, settings: SolverSettings) -> float:
@@ -809,24 +874,30 @@ def _shape_key(problem: Problem) -> tuple:
             problem.basis.K, problem.dtype)
 
 
-_SPENT: dict = {}  # shape -> estimated eager seconds of this process's solves ("auto")
-_COMPILED_SHAPES: set = set()
-
-
-def _decide(problem: Problem, settings: SolverSettings, mode, record: bool) -> bool:
-    mode = mode or getattr(settings, "compile", "off")
-    if mode not in COMPILE_MODES:
-        raise ValueError(f"compile must be one of {COMPILE_MODES}, got {mode!r}")
+def _decide(problem: Problem, settings: SolverSettings, mode) -> bool:
+    mode = compile_mode(mode or settings.compile)
     if mode != "auto":
-        return mode == "on"
-    key = _shape_key(problem)
-    spent = _SPENT.get(key, 0.0) + estimated_eager_seconds(problem, settings)
-    if record:
-        _SPENT[key] = spent
-    return key in _COMPILED_SHAPES or spent >= AUTO_COMPILE_SECONDS
+        return mode == "true"
+    return estimated_eager_seconds(problem, settings) >= AUTO_COMPILE_SECONDS
 
 
 _WARNED: set = set()
+_FAILED: dict = {}  # (shape, kind, options) -> why compiling failed (not tried again)
+# with callbacks, the compiled solve hands back to the host every this many iterations (the
+# callbacks then see each iteration of the segment, with the state at its end)
+CALLBACK_SEGMENT = 10
+
+
+def _segments(total: int, every: int, callback_every: int) -> list[int]:
+    """Where a compiled solve returns to the host: after iteration ``k every`` (its loss goes
+    into the history: segment ends ``k every + 1``), every ``callback_every`` iterations, and at
+    ``total``."""
+    ends = {total}
+    if every:
+        ends |= {k + 1 for k in range(0, total, every)}
+    if callback_every:
+        ends |= set(range(callback_every, total, callback_every))
+    return sorted(e for e in ends if 0 < e <= total)
 
 
 def solve(solver: Solver, problem: Problem, params: dict, lr: dict, *, kind: str,
@@ -839,21 +910,30 @@ def solve(solver: Solver, problem: Problem, params: dict, lr: dict, *, kind: str
     one the optimiser built: its ``loss_fn`` gives the final record (so the record's terms are
     the engine's own), its callbacks and stopping rules are honoured. A parameter that is a leaf
     requiring grad is updated in place, as :meth:`Solver.init` does (the optimisers read the
-    logits through a view of their leaf).
+    logits through a view of their leaf). If compiling fails, the step is tried once more with
+    one call per iteration (``loop=False``), then the eager solver runs (a warning says why,
+    once per reason; a failed shape is not compiled again).
 
     Args:
-        mode: ``"on"``, ``"off"``, ``"auto"`` (:func:`wanted`); default ``settings.compile``.
+        mode: ``"true"``, ``"false"``, ``"auto"`` (:func:`wanted`); default
+            ``settings.compile``.
         options: :class:`CompileOptions`.
     """
     settings = solver.settings
-    if not _decide(problem, settings, mode, record=True):
+    if not _decide(problem, settings, mode):
         return solver.solve(params, lr)
     reason = unsupported(problem, settings, kind, solver.stopping, solver.callbacks)
-    if reason is None:
+    options = options or CompileOptions()
+    tries = [options] + ([dataclasses.replace(options, loop=False)] if options.loop else [])
+    for opts in tries if reason is None else ():
+        key = (_shape_key(problem), kind, opts)
+        if key in _FAILED:
+            reason = _FAILED[key]
+            continue
         try:
-            return _solve_compiled(solver, problem, params, lr, kind, targets, options)
-        except Exception as e:  # noqa: BLE001 - any compile failure: fall back, say so once
-            reason = f"compiling failed ({type(e).__name__}: {str(e)[:200]})"
+            return _solve_compiled(solver, problem, params, lr, kind, targets, opts)
+        except Exception as e:  # noqa: BLE001 - any compile failure: next try, then eager
+            reason = _FAILED[key] = f"compiling failed ({type(e).__name__}: {str(e)[:200]})"
     if reason not in _WARNED:
         _WARNED.add(reason)
         warnings.warn(f"compiled step not used: {reason}; solving eagerly", stacklevel=2)
@@ -878,28 +958,27 @@ def _solve_compiled(solver: Solver, problem: Problem, params: dict, lr: dict, ki
     for cb in solver.callbacks:
         if hasattr(cb, "on_start"):
             cb.on_start(record, total)
-    every = settings.log_every
-    while int(state.it) < total and not record.halt:
-        before = int(state.it)
-        state, losses, done = step.call(state, total)
-        taken = int(state.it) - before
-        done = done[:taken]
-        if bool(done.any()):  # every setup frozen: the eager solver stops here
-            taken = int(torch.nonzero(done)[0, 0]) + 1
-        for j in range(taken):
-            it = before + j
-            if every and it % every == 0:
-                record.history.append((it, losses[j, :S].cpu().numpy()))
-            record.iteration = it + 1
-            record.loss = losses[j, :S]
+    every, callbacks = settings.log_every, solver.callbacks
+    it = 0
+    for upto in _segments(total, every, CALLBACK_SEGMENT if callbacks else 0):
+        state = step.advance(state, upto)
+        done = int(state.it)
+        if every and (done - 1) % every == 0 and done > it:
+            record.history.append((done - 1, state.loss[:S].cpu().numpy()))
+        if callbacks:
+            record.params = step.params(state)
+            record.loss = state.loss[:S]
             _sync_record(record, state, S)
-            if solver.callbacks and j == 0:
-                record.params = step.params(state)
-            for cb in solver.callbacks:
-                if hasattr(cb, "on_step"):
-                    cb.on_step(record)
-        if bool(done.any()):
+            for j in range(it, done):
+                record.iteration = j + 1
+                for cb in callbacks:
+                    if hasattr(cb, "on_step"):
+                        cb.on_step(record)
+        stopped_early = done < upto
+        it = done
+        if stopped_early or record.halt:
             break
+    record.iteration = it
     final = step.params(state)
     held = {k: v[:S] for k, v in step.layout.unpack(state.held).items()}
     record.params = {}
@@ -948,7 +1027,7 @@ def _engine_loss(problem: Problem, settings: SolverSettings, kind: str, targets)
 
 
 def optimise_plain_compiled(problem: Problem, settings: SolverSettings, v0: torch.Tensor, *,
-                            mode: str = "on", options: CompileOptions | None = None,
+                            mode: str = "true", options: CompileOptions | None = None,
                             callbacks=(), stopping=()) -> SolverResult:
     """Plain ergodic trajectories from parameters ``v0`` ``(S, M, T-1, C)`` (one team size):
     the record of ``optimise_plain``'s solve."""
@@ -961,7 +1040,7 @@ def optimise_plain_compiled(problem: Problem, settings: SolverSettings, v0: torc
 
 def optimise_mosse_compiled(problem: Problem, settings: SolverSettings, v0: torch.Tensor,
                             z0: torch.Tensor, *, targets: torch.Tensor | None = None,
-                            mode: str = "on", options: CompileOptions | None = None,
+                            mode: str = "true", options: CompileOptions | None = None,
                             callbacks=(), stopping=()) -> SolverResult:
     """MO-SS-E from parameters ``v0`` ``(S, M, T-1, C)`` and channels-first logits ``z0``
     ``(S, N + 1, M, T)`` (one team size): the record of ``optimise_mosse``'s solve

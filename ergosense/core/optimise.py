@@ -16,6 +16,10 @@ A batch of mixed team sizes (or one larger than ``chunk_points`` agent-steps) is
 size and chunk at a time when ``settings.grouped`` (:mod:`ergosense.core.batching`): the same
 numbers as one padded batch, without the cost of padded agents, whose entries come back as their
 start (positions) and zeros (parameters, decisions).
+
+The trajectory and MO-SS-E solves run through the compiled whole step where
+``settings.compile`` asks for it (:mod:`ergosense.core.compiled`: the same iterations, equal to
+float32 rounding); the polish stays eager.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
+from . import compiled
 from .batching import by_team_size, needs_grouping
 from .boundary import boundary_penalty
 from .objective import coverage_terms, mosse_objective, plain_objective
@@ -200,7 +205,7 @@ def optimise_plain(problem: Problem, settings: SolverSettings | None = None, *, 
                                settings.objective)
 
     solver = _solver(loss_fn, settings, callbacks, stopping, "ergodic")
-    record = solver.solve({"v": v0}, {"v": settings.lr})
+    record = compiled.solve(solver, problem, {"v": v0}, {"v": settings.lr}, kind="plain")
     v = record.params["v"]
     with torch.no_grad():
         x = _rollout(problem, v)
@@ -256,7 +261,9 @@ def optimise_mosse(problem: Problem, settings: SolverSettings | None = None, *, 
                                settings.objective, binarise=ramp, targets=targets)
 
     solver = _solver(loss_fn, settings, callbacks, stopping, "mo-ss-e")
-    record = solver.solve({"v": v0, "z": z_leaf}, {"v": settings.lr, "z": settings.lr_sensing})
+    record = compiled.solve(solver, problem, {"v": v0, "z": z_leaf},
+                            {"v": settings.lr, "z": settings.lr_sensing}, kind="mosse",
+                            targets=targets)
     v = record.params["v"]
     with torch.no_grad():
         x = _rollout(problem, v)

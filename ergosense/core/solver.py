@@ -40,6 +40,19 @@ from .validation import check_non_negative, check_positive, check_positive_int
 
 LossFn = Callable[[dict, int], tuple[torch.Tensor, dict]]
 
+# ``solver.compile``: the compiled whole step (:mod:`ergosense.core.compiled`)
+COMPILE_MODES = ("auto", "true", "false")
+
+
+def compile_mode(value) -> str:
+    """``value`` as one of :data:`COMPILE_MODES` (``on``/``off``, ``1``/``0`` and booleans are
+    accepted); a clear error otherwise."""
+    text = str(value).strip().lower()
+    text = {"on": "true", "off": "false", "1": "true", "0": "false"}.get(text, text)
+    if text not in COMPILE_MODES:
+        raise ValueError(f"solver.compile must be one of {list(COMPILE_MODES)}, got {value!r}")
+    return text
+
 
 @dataclass(frozen=True)
 class SolverSettings:
@@ -65,6 +78,11 @@ class SolverSettings:
             loss has not improved by ``stop_tolerance`` (relative) for this many iterations;
             0 (default) never stops early.
         stop_tolerance: the relative improvement that counts for ``stop_patience``.
+        compile: the compiled whole step (:mod:`ergosense.core.compiled`) for the trajectory
+            and MO-SS-E solves: ``"true"``, ``"false"`` or ``"auto"`` (default: compile a solve
+            whose estimated eager time, from the batch size, team, horizon and iterations, is
+            long enough to pay for the compile; short solves stay eager). Compiled and eager
+            agree to float32 rounding; where compiling is unavailable or fails, eager runs.
         objective: the weights of the objective's terms.
     """
 
@@ -81,6 +99,7 @@ class SolverSettings:
     pack_points: int = 5000
     stop_patience: int = 0
     stop_tolerance: float = 1e-4
+    compile: str = "auto"
     objective: ObjectiveSettings = field(default_factory=ObjectiveSettings)
 
     def __post_init__(self):
@@ -95,6 +114,7 @@ class SolverSettings:
         check_positive_int(self.pack_points, name="pack_points", minimum=0)
         check_positive_int(self.stop_patience, name="stop_patience", minimum=0)
         check_non_negative(self.stop_tolerance, name="stop_tolerance")
+        object.__setattr__(self, "compile", compile_mode(self.compile))
         if not isinstance(self.objective, ObjectiveSettings):
             raise TypeError(f"objective must be an ObjectiveSettings, got {self.objective!r}")
 

@@ -29,7 +29,7 @@ from ..core.validation import check_budget, check_choice
 # keys that cannot change any result row (dotted paths into the job config)
 NEUTRAL_KEYS = ("name", "progress", "threads", "cache_dir", "memory_limit_gb",
                 "solver.log_every", "solver.chunk_points", "solver.grouped",
-                "solver.pack_points")
+                "solver.pack_points", "solver.compile")
 # keys a cell-wide cache entry (combined map, shared trajectory) does not depend on
 CELL_KEYS = ("method", "budget", "save_plans")
 # keys that moved: old dotted key -> new one (the app's error names the new key)
