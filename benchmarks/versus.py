@@ -37,11 +37,13 @@ except ImportError:  # older layout
     from ergosense.solver import optimise_mosse, optimise_plain
 from ergosense.maps import synthetic_maps
 kind, S, n, repeats = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+extra = {} if sys.argv[5] == "-" else {"compile": sys.argv[5]}  # older engines: no such field
 maps = synthetic_maps(S, seed=0)
 p = es.make_problem(maps, np.ones((1, 3), bool), 0.25, K=10, T=100, dtype=torch.float32)
 fn = optimise_mosse if kind == "mosse" else optimise_plain
 def seconds(k):
-    t = time.process_time(); fn(p, es.SolverSettings(iterations=k)); return time.process_time() - t
+    t = time.process_time(); fn(p, es.SolverSettings(iterations=k, **extra))
+    return time.process_time() - t
 seconds(2)
 best = {1: 1e9, n: 1e9}
 for _ in range(repeats):
@@ -58,14 +60,23 @@ def child(root: Path, *args) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def cell_seconds(root: Path, overrides: list[str]) -> float:
+def best(root: Path, *args) -> float:
+    """The smaller per-iteration time of two child processes."""
+    return min(child(root, *args)["per_iteration"] for _ in range(2))
+
+
+def cell_run(root: Path, overrides: list[str]) -> tuple[float, float]:
+    """Wall seconds and peak resident memory (GB, ``/usr/bin/time``) of one Hydra job."""
     env = {**os.environ, "PYTHONPATH": str(root), "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "1"}
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "ergosense", *overrides, "progress=false",
-                        f"hydra.run.dir={tmp}/job"], env=env, cwd=root, check=True,
-                       capture_output=True)
-        return time.perf_counter() - t0
+        out = subprocess.run(["/usr/bin/time", "-f", "maxrss_kb=%M", sys.executable, "-m",
+                              "ergosense", *overrides, "progress=false",
+                              f"hydra.run.dir={tmp}/job"], env=env, cwd=root, check=True,
+                             capture_output=True, text=True)
+        seconds = time.perf_counter() - t0
+    kb = [line for line in out.stderr.splitlines() if line.startswith("maxrss_kb=")][-1]
+    return seconds, int(kb.split("=")[1]) / 1e6
 
 
 def main():
@@ -83,21 +94,28 @@ def main():
     steps = {1: 40, 25: 30, 200: 20} if args.quick else {1: 120, 25: 80, 200: 40}
     repeats = 2 if args.quick else 3
     for kind in ("plain", "mosse"):
-        table = Table(f"{kind}: us per setup-iteration", ["batch", "this", "other",
-                                                           "speed-up (other / this)"])
+        table = Table(f"{kind}: us per setup-iteration (compile excluded: a warm-up solve first)",
+                      ["batch", "this eager", "this compiled", "other",
+                       "speed-up eager (other / this)", "speed-up compiled (other / this)"])
         for S in sizes:
-            this = min(child(HERE, kind, S, steps[S], repeats)["per_iteration"]
-                       for _ in range(2))
-            that = min(child(other, kind, S, steps[S], repeats)["per_iteration"]
-                       for _ in range(2))
-            table.add(S, f"{1e6 * this / S:.1f}", f"{1e6 * that / S:.1f}", f"{that / this:.2f}")
+            args_ = (kind, S, steps[S], repeats)
+            eager, that, comp = best(HERE, *args_, "false"), best(other, *args_, "-"), best(
+                HERE, *args_, "true")
+            table.add(S, f"{1e6 * eager / S:.1f}", f"{1e6 * comp / S:.1f}", f"{1e6 * that / S:.1f}",
+                      f"{that / eager:.2f}", f"{that / comp:.2f}")
         report.add(table)
     if args.cell:
         overrides = args.cell.split()
-        table = Table("one Hydra job, wall seconds: " + " ".join(overrides),
-                      ["this", "other", "speed-up (other / this)"])
-        this, that = cell_seconds(HERE, overrides), cell_seconds(other, overrides)
-        table.add(f"{this:.1f}", f"{that:.1f}", f"{that / this:.2f}")
+        table = Table("one Hydra job (wall seconds, compile included; peak memory): "
+                      + " ".join(overrides),
+                      ["engine", "seconds", "peak GB", "speed-up (other / this)"])
+        that, that_gb = cell_run(other, overrides)
+        for label, extra in (("this, solver.compile=auto", ["solver.compile=auto"]),
+                             ("this, solver.compile=true", ["solver.compile=true"]),
+                             ("this, solver.compile=false", ["solver.compile=false"])):
+            this, gb = cell_run(HERE, overrides + extra)
+            table.add(label, f"{this:.1f}", f"{gb:.2f}", f"{that / this:.2f}")
+        table.add("other", f"{that:.1f}", f"{that_gb:.2f}", "1.00")
         report.add(table)
     report.finish()
     report.write(args.out)
