@@ -24,6 +24,9 @@ batch's shapes, what the first call of a new shape costs) is reported on its own
 start-up is excluded from it (a small solve at the start; its time is in the header). The peer
 runs with ``trig="xla"`` (``jnp.cos``, its default) and ``trig="poly"`` (its vectorisable
 cosine polynomial).
+The engine runs eagerly (``solver.compile=false``) and through its compiled whole step
+(``solver.compile=true``, :mod:`ergosense.core.compiled`), side by side in the same repeats;
+the compiled step's first solve of a shape (its compile) is reported on its own as well.
 
 One core for both: the process is pinned to one core (``os.sched_setaffinity``) before jax
 starts, torch runs one thread, and ``XLA_FLAGS`` asks XLA for one thread
@@ -170,9 +173,11 @@ def check_covered(problem, settings: SolverSettings) -> None:
 # --------------------------------------------------------------------------- the two solvers
 
 
-def engine_run(case: Case, iterations: int, v0: torch.Tensor | None = None):
-    """The engine's trajectory after ``iterations`` steps from ``case``'s initial iterate."""
-    s = replace(case.settings, iterations=iterations)
+def engine_run(case: Case, iterations: int, v0: torch.Tensor | None = None,
+               compile: str = "false"):
+    """The engine's trajectory after ``iterations`` steps from ``case``'s initial iterate, eager
+    (``compile="false"``) or through the compiled whole step (``"true"``)."""
+    s = replace(case.settings, iterations=iterations, compile=compile)
     v0 = case.v0 if v0 is None else v0
     if case.kind == "plain":
         return optimise_plain(case.problem, s, init=v0)
@@ -281,13 +286,19 @@ def batch_row(kind: str, S: int, n: int, cfg: dict) -> dict:
     row = {"S": S, "n": n, "compile": {}, "agree": {}}
     engine = engine_run(case, iterations)
     row["yard"] = yardstick(case, engine, iterations)
+    t0 = time.perf_counter()
+    compiled = engine_run(case, iterations, compile="true")  # compiles this shape (cold start)
+    row["compile"]["engine"] = time.perf_counter() - t0
+    row["agree"]["compiled"] = {
+        "loss_max": float(rel_diff(compiled.record.loss, engine.record.loss).max())}
     exes = {}
     for trig in TRIGS:
         full, row["compile"][trig] = peer_compiled(case, iterations, trig)
         row["agree"][trig] = agreement(case, engine, peer_run(full, args))
         exes[trig] = {N1: peer_compiled(case, N1, trig)[0],
                       n: full if n == iterations else peer_compiled(case, n, trig)[0]}
-    runs = {"engine": lambda k: engine_run(case, k)}
+    runs = {"engine": lambda k: engine_run(case, k),
+            "compiled": lambda k: engine_run(case, k, compile="true")}
     for trig in TRIGS:
         runs[trig] = lambda k, e=exes[trig]: jax.block_until_ready(e[k](*args))
     row["per"] = {k: v / S for k, v in per_iteration(runs, n, cfg["repeats"]).items()}
@@ -416,9 +427,11 @@ def main() -> None:
 
     # ---- timing and agreement per problem --------------------------------------------------
     for kind, title in PROBLEMS.items():
-        headers = ["batch", "iters", "engine us/setup-iter", "peer xla us/setup-iter",
-                   "peer poly us/setup-iter", "engine / xla", "engine / poly",
-                   "compile s xla", "compile s poly", "rel d loss max (xla / poly)",
+        headers = ["batch", "iters", "engine us/setup-iter", "engine compiled us/setup-iter",
+                   "peer xla us/setup-iter", "peer poly us/setup-iter", "engine / xla",
+                   "engine / poly", "compiled / xla", "compiled / poly", "compile s engine",
+                   "compile s xla", "compile s poly", "compiled vs eager rel d loss max",
+                   "rel d loss max (xla / poly)",
                    "rel d loss median (xla / poly)", "max abs d positions (xla / poly)"]
         if kind == "mosse":
             headers.append("max abs d decisions (xla / poly)")
@@ -427,9 +440,12 @@ def main() -> None:
         for S, n in cfg["batches"]:
             r = batch_row(kind, S, n, cfg)
             per, agree = r["per"], r["agree"]
-            cells = [S, f"{N1}->{n}", us(per["engine"]), us(per["xla"]), us(per["poly"]),
-                     f"{per['engine'] / per['xla']:.2f}", f"{per['engine'] / per['poly']:.2f}",
+            cells = [S, f"{N1}->{n}", us(per["engine"]), us(per["compiled"]), us(per["xla"]),
+                     us(per["poly"]), f"{per['engine'] / per['xla']:.2f}",
+                     f"{per['engine'] / per['poly']:.2f}", f"{per['compiled'] / per['xla']:.2f}",
+                     f"{per['compiled'] / per['poly']:.2f}", f"{r['compile']['engine']:.1f}",
                      f"{r['compile']['xla']:.2f}", f"{r['compile']['poly']:.2f}",
+                     f"{agree['compiled']['loss_max']:.1e}",
                      pair(agree, "loss_max"), pair(agree, "loss_median"),
                      pair(agree, "positions")]
             if kind == "mosse":
@@ -437,11 +453,14 @@ def main() -> None:
             cells += [f"{r['yard']['loss_max']:.1e}", f"{r['yard']['positions']:.1e}"]
             table.add(*cells)
         table.notes += [
-            "us/setup-iter: one Adam step (forward, backward, update) per setup; engine / peer "
-            "< 1: the engine is faster",
-            f"compile s: lower + compile of the peer's {iterations}-step solver for this "
-            f"batch's shapes ({args.clock} clock), paid on the first call of a new shape; the "
-            "engine compiles nothing",
+            "us/setup-iter: one Adam step (forward, backward, update) per setup; engine: eager "
+            "(solver.compile=false); engine compiled: solver.compile=true (the compiled whole "
+            "step, ergosense.core.compiled); ratio < 1: the engine is faster",
+            f"compile s: the peer's lower + compile of its {iterations}-step solver for this "
+            f"batch's shapes ({args.clock} clock); the engine's first compiled solve of this "
+            "shape in this process (wall, compile included; torch's on-disk cache may be warm); "
+            "both paid on the first call of a new shape",
+            "compiled vs eager: the relative difference of the final loss per setup, max",
             f"agreement after {iterations} steps from the same start (float32): relative "
             "difference of the final loss per setup (max, median), max abs difference of the "
             "positions" + (" and relaxed decisions" if kind == "mosse" else "")

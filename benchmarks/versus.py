@@ -118,7 +118,7 @@ def main():
         table.add("other", f"{that:.1f}", f"{that_gb:.2f}", "1.00")
         report.add(table)
     report.finish()
-    report.write(args.out)
+    report.write(Path(args.out) if args.out else None)
 
 
 if __name__ == "__main__":
