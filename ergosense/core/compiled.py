@@ -1,12 +1,11 @@
 """A compiled optimiser step: forward, backward, Adam and the divergence guard in one graph.
 
-At small batches an eager iteration of :class:`~ergosense.core.solver.Solver` costs about 1 ms of
-fixed work (operator dispatch, autograd bookkeeping, Python), whatever the batch holds. This
+At small batches an eager iteration of :class:`~ergosense.core.solver.Solver` is mostly fixed
+work (operator dispatch, autograd bookkeeping, Python), whatever the batch holds. This
 module writes one iteration as a pure function of plain tensors and hands it to
 ``torch.compile``, which turns it into a handful of fused C++ loops and three batched matrix
 products, and runs all the iterations of a solve inside one compiled ``while_loop``: no host
-work between iterations (``benchmarks/compile_step.py``: ~30 us per MO-SS-E iteration at batch 1
-against ~1.5 ms eager, ~2x faster at batch 200).
+work between iterations (measurements: ``benchmarks/compile_step.py``, ``benchmarks/README.md``).
 
 The iteration is the engine's (:func:`~ergosense.core.optimise.optimise_plain`,
 :func:`~ergosense.core.optimise.optimise_mosse`), with the same numbers to rounding. Per setup
@@ -41,13 +40,13 @@ Entry points:
   one team size, through :func:`solve`;
 - :class:`CompiledStep` -- the step itself (``init`` / ``run`` / ``params``), for benchmarks.
 
-Shapes are static per compiled graph (``dynamic=False``): one compile (~10-25 s on one core)
-per ``(setups, agents, T, N, K)`` and settings, reused for every later solve of that shape in
+Shapes are static per compiled graph (``dynamic=False``): one compile per
+``(setups, agents, T, N, K)`` and settings, reused for every later solve of that shape in
 the process; the batch can be padded up to a bucket (:func:`bucket_size`) so that nearby batch
 sizes share one graph. torch caches the generated C++ on disk (``TORCHINDUCTOR_CACHE_DIR``),
-which halves a later process's compile; the whole-graph cache does not take ``while_loop``
+which shortens a later process's compile; the whole-graph cache does not take ``while_loop``
 graphs in torch 2.13 (``CompileOptions(loop=False)``: one call per iteration, slower steps, a
-cached compile of ~4 s).
+shorter cached compile). Compile times and speed-ups: ``benchmarks/README.md``.
 """
 
 from __future__ import annotations
@@ -81,12 +80,11 @@ MAX_ITERATIONS = 1 << 16  # the length of the bias-correction tables (longer run
 KINDS = ("plain", "mosse")
 BETA1, BETA2, ADAM_EPS = 0.9, 0.999, 1e-8
 
-# ``auto``: compile a solve whose estimated eager time would pay for the compile within it. A
-# first compile of the step takes ~24 s on one core (empty disk cache), ~10 s with the C++ of an
-# earlier process cached, and the compiled step is 2.4x (batch 200) to 45x (batch 1) faster; the
-# eager engine costs ~1.2 ms per iteration plus ~0.3 us per agent-step-iteration
-# (``benchmarks/compile_step.py``). A solve of ``E`` eager seconds gains from compiling once
-# ``E > C s / (s - 1)``: 40 s covers the cold compile at the large-batch speed-up.
+# ``auto``: compile a solve whose estimated eager time would pay for the compile within it. With
+# a compile of ``C`` seconds and a compiled step ``s`` times faster, a solve of ``E`` eager seconds
+# gains once ``E > C s / (s - 1)``; the constants below are measured (``benchmarks/README.md``,
+# ``benchmarks/compile_step.py``: cold compile ~25 s, large-batch speed-up ~2.4x, eager cost per
+# iteration = fixed + per agent-step), and 40 s covers the cold compile at the large-batch speed.
 AUTO_COMPILE_SECONDS = 40.0
 EAGER_FIXED_SECONDS = 1.2e-3
 EAGER_POINT_SECONDS = 0.3e-6

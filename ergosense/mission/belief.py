@@ -7,10 +7,10 @@ prior map (looked up at the cell containing ``x``), ``g_b ~ GP(0, s_f^2 k_SE(. /
 noise std ``max(noise_i, noise_floor) * scale_b``. The ``exact`` route (default) is
 :func:`ergosense.belief.exact_posterior` in float64 at every cell centre; ``reduced_rank`` is the
 Hilbert-space GP (:func:`ergosense.belief.reduced_rank_posterior`, ``n_basis`` per axis, a
-``margin`` of the domain against the mirror-wall artefact of a Neumann basis). Measured on 75
-elements with 10..100 observations on a 64 x 64 grid, the exact route is exact and about 1 s per
-update; the reduced-rank route needs a margin and ``n_basis >= 24`` to match it (about the same
-cost), so exact is the default while the counts stay in the low hundreds.
+``margin`` of the domain against the mirror-wall artefact of a Neumann basis). The exact route
+is the default: at the observation counts of a mission (tens to low hundreds per element) it is
+no slower than a reduced-rank basis large enough to match it, which needs a margin
+(``benchmarks/belief.py``; numbers in ``benchmarks/README.md``).
 
 Hyperparameters: ``length_scale`` and ``kernel_sd`` are config values, or (``closed_loop.fit``,
 the default) chosen every round by empirical Bayes: for every (element, sensor) pair, the pair of
