@@ -411,17 +411,20 @@ def derived_layers(derived, *, elevation: bool = True) -> tuple[str, ...]:
                 f"unknown derived layer {name!r} in derived={list(names)}; expected names among "
                 f"{list(TERRAIN_OBJECTIVES)}"
             )
-    repeated = sorted({n for n in names if names.count(n) > 1})
-    if repeated:
-        raise ValueError(
-            f"derived={list(names)} repeats {repeated}; expected each layer at most once"
-        )
+    _check_distinct(names, f"derived={list(names)}", "each layer at most once")
     if names and not elevation:
         raise ValueError(
             f"derived layers {list(names)} need an elevation model to derive them from; "
             "expected an elevation model or derived=[]"
         )
     return names
+
+
+def _check_distinct(names: tuple, what: str, expected: str) -> None:
+    """Raise ``ValueError`` naming the repeated entries of ``names``."""
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise ValueError(f"{what} repeats {repeated}; expected {expected}")
 
 
 def _unique(names) -> tuple[str, ...]:
@@ -448,11 +451,7 @@ def _objective_names(names, user: tuple, derived: tuple) -> tuple[str, ...]:
             f"{len(user)} (one per user map) or {len(user) + len(derived)} (one per objective: "
             f"{len(user)} user maps then {list(derived)})"
         )
-    repeated = sorted({n for n in names if names.count(n) > 1})
-    if repeated:
-        raise ValueError(
-            f"objective names {list(names)} repeat {repeated}; expected distinct names"
-        )
+    _check_distinct(names, f"objective names {list(names)}", "distinct names")
     return names
 
 

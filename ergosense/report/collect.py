@@ -27,7 +27,10 @@ FACTORS = ("prior_noise", "one_sensor_at_a_time", "normalisation", "beta", "comb
 
 
 def job_dirs(sweep_dirs) -> list[Path]:
-    """Folders holding a finished job (``results.parquet`` and ``job.json``), sorted."""
+    """Folders holding a finished job (``results.parquet`` and ``job.json``), sorted, below
+    ``sweep_dirs`` (one folder or several)."""
+    if isinstance(sweep_dirs, (str, Path)):
+        sweep_dirs = [sweep_dirs]
     found = set()
     for d in sweep_dirs:
         d = Path(d)

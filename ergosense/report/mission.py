@@ -13,9 +13,14 @@ from .figures import SENSOR_COLOURS, _save
 
 
 def _element(plan: dict, element: int):
+    """``(setup index, real agents' positions (M, T, 2), their samples (M, T, N) as bool,
+    round bounds, objective names, domain lengths)`` of ``element`` in a closed-loop plan."""
     s = int(plan["element_setup"][element])
     agents = plan["agent_mask"][s].astype(bool)
-    return s, agents
+    return (s, plan["positions"][element][agents],
+            plan["samples"][element][agents].astype(bool),
+            [int(b) for b in plan["round_bounds"]], [str(n) for n in plan["objective_names"]],
+            tuple(float(v) for v in plan["domain"]))
 
 
 def _panel(ax, background, extent, positions, samples, i, upto, title):
@@ -34,12 +39,7 @@ def _panel(ax, background, extent, positions, samples, i, upto, title):
 def plot_mission_rounds(plan: dict, element: int = 0, path=None):
     """Rows: the true maps, then the belief after each round; columns: the objectives. Each
     panel shows the trajectory executed so far and that sensor's samples."""
-    s, agents = _element(plan, element)
-    pos = plan["positions"][element][agents]
-    smp = plan["samples"][element][agents].astype(bool)
-    bounds = [int(b) for b in plan["round_bounds"]]
-    names = [str(n) for n in plan["objective_names"]]
-    L1, L2 = (float(v) for v in plan["domain"])
+    s, pos, smp, bounds, names, (L1, L2) = _element(plan, element)
     extent = (0, L1, 0, L2)
     N, R = len(names), len(bounds) - 1
     fig = Figure(figsize=(2.4 * N, 2.3 * (R + 1)))
@@ -63,12 +63,7 @@ def plot_mission_rounds(plan: dict, element: int = 0, path=None):
 def animate_mission(plan: dict, element: int = 0, path=None, *, step: int = 2, fps: int = 8):
     """The mission step by step: per objective the belief of the current round, the
     trajectory so far and that sensor's samples; written as a GIF to ``path``."""
-    s, agents = _element(plan, element)
-    pos = plan["positions"][element][agents]
-    smp = plan["samples"][element][agents].astype(bool)
-    bounds = [int(b) for b in plan["round_bounds"]]
-    names = [str(n) for n in plan["objective_names"]]
-    L1, L2 = (float(v) for v in plan["domain"])
+    s, pos, smp, bounds, names, (L1, L2) = _element(plan, element)
     N, T = len(names), pos.shape[1]
     fig = Figure(figsize=(2.6 * N, 2.8))
     axes = fig.subplots(1, N, squeeze=False)[0]

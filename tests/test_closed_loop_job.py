@@ -1,0 +1,83 @@
+"""A closed-loop job end to end: its rows per round, every final metric recomputed from
+plan.npz against the true maps, collecting it, and the mission figures drawn from plan.npz."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from _jobs import N_OBJ, PNG, ROWS, job_cfg
+
+from ergosense import score_trajectory
+from ergosense.experiment import io
+from ergosense.experiment.job import run_job
+from ergosense.report.collect import collect
+from ergosense.report.mission import animate_mission, plot_mission_rounds
+
+ROUNDS = 2
+
+
+@pytest.fixture(scope="module")
+def mission_job(tmp_path_factory):
+    root = tmp_path_factory.mktemp("closed_loop")
+    cfg = job_cfg("scenario=heterogeneous", "method=mosse_systematic_polish", "prior.noise=0.5",
+                  "closed_loop.enabled=true", f"closed_loop.rounds={ROUNDS}")
+    d = root / "sweep" / "job"
+    assert run_job(cfg, d, cache_dir=root / "cache") == "done"
+    return {"dir": d, "rows": pd.read_parquet(d / "results.parquet"),
+            "plan": io.read_npz(d / "plan.npz"), "root": root}
+
+
+def test_rows_per_round(mission_job):
+    rows = mission_job["rows"]
+    assert len(rows) == ROUNDS * ROWS
+    assert set(rows["mode"]) == {"closed_loop"}
+    assert sorted(rows["round"].unique()) == list(range(ROUNDS))
+    assert (rows["final"] == (rows["round"] == ROUNDS - 1)).all()
+    for col in ("belief_rmse", "posterior_sd", "metric"):
+        assert np.isfinite(rows[col]).all() and (rows[col] > 0).all(), col
+    # learning from samples: the posterior sd does not grow from one round to the next
+    sd = rows.groupby("round")["posterior_sd"].mean()
+    assert sd.iloc[-1] <= sd.iloc[0] + 1e-12
+    # the whole mission's samples are the budget: n = round(b M T) per element, in the last round
+    last = rows[rows["final"]]
+    for (_, b), g in last.groupby(["setup", "budget"]):
+        assert int(g["n_samples"].sum()) == round(b * int(g["team_size"].iloc[0]) * 10)
+
+
+def test_final_metrics_recompute_from_plan_npz_against_the_true_maps(mission_job):
+    plan = mission_job["plan"]
+    assert {"maps", "prior_maps", "round_bounds", "belief_mean", "belief_sd"} <= set(plan)
+    assert not np.allclose(plan["prior_maps"], plan["maps"])
+    rows = mission_job["rows"]
+    rows = rows[rows["final"]].set_index(["setup", "budget", "objective_index"]).sort_index()
+    domain, K = tuple(float(x) for x in plan["domain"]), int(plan["K"])
+    checked = 0
+    for e in range(len(plan["element_setup"])):
+        s = int(plan["element_setup"][e])
+        agents = plan["agent_mask"][s].astype(bool)
+        pts = plan["positions"][e][agents].astype(np.float64).reshape(-1, 2)
+        smp = plan["samples"][e][agents].astype(np.float64).reshape(-1, N_OBJ)
+        key = (int(plan["setup_ids"][s]), round(float(plan["element_budget"][e]), 6))
+        for i in range(N_OBJ):
+            value = score_trajectory(pts, plan["maps"][s, i].astype(np.float64), domain=domain,
+                                     K=K, weights=smp[:, i])
+            np.testing.assert_allclose(rows.loc[(*key, i), "metric"], value, rtol=1e-6)
+            checked += 1
+    assert checked == ROWS
+    # the belief after each round is saved per element and objective on the grid
+    E, G = len(plan["element_setup"]), plan["maps"].shape[-1]
+    assert plan["belief_mean"].shape == (ROUNDS, E, N_OBJ, G, G)
+    assert plan["belief_sd"].shape == plan["belief_mean"].shape
+
+
+def test_collect_and_mission_figures(mission_job, tmp_path):
+    out = tmp_path / "collected"
+    collect(mission_job["dir"].parent, out)
+    table = pd.read_csv(out / "results.csv")
+    assert set(table["mode"]) == {"closed_loop"} and len(table) == ROUNDS * ROWS
+    fig = plot_mission_rounds(mission_job["plan"], 1, tmp_path / "rounds.png")
+    assert (tmp_path / "rounds.png").read_bytes().startswith(PNG)
+    assert len(fig.axes) == (ROUNDS + 1) * N_OBJ
+    animate_mission(mission_job["plan"], 1, tmp_path / "mission.gif", step=3)
+    assert (tmp_path / "mission.gif").read_bytes()[:6] in (b"GIF87a", b"GIF89a")
