@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy import stats
+from _compare import paired, significance, wilcoxon
 
 from ergosense.experiment.io import read_npz
 from ergosense.report.mission import animate_mission, plot_mission_rounds
@@ -32,13 +32,6 @@ def setup_means(df: pd.DataFrame) -> pd.DataFrame:
     return df.groupby(keys, as_index=False)[["metric", "belief_rmse", "posterior_sd"]].mean()
 
 
-def wilcoxon(a, b) -> float:
-    d = np.asarray(a) - np.asarray(b)
-    if len(d) < 2 or np.all(d == 0):
-        return 1.0
-    return float(stats.wilcoxon(a, b).pvalue)
-
-
 def overview(sm: pd.DataFrame) -> str:
     t = sm.groupby(["method", "prior_noise", "rounds"])["metric"].mean().unstack("rounds")
     lines = ["| method | prior noise | offline (R = 1) | closed loop (R = 4) | change |",
@@ -51,25 +44,14 @@ def overview(sm: pd.DataFrame) -> str:
 
 def closed_vs_offline(sm: pd.DataFrame) -> tuple[str, pd.DataFrame]:
     """Paired Wilcoxon (over setups) of R = 4 vs R = 1, per method, cell, noise and budget."""
-    rows = []
-    for key, g in sm.groupby(["method", "dataset", "scenario", "prior_noise", "budget"]):
-        w = g.pivot_table(index="setup", columns="rounds", values="metric")
-        if 1 not in w or 4 not in w:
-            continue
-        w = w.dropna()
-        rows.append({**dict(zip(["method", "dataset", "scenario", "prior_noise", "budget"], key,
-                                 strict=True)),
-                     "offline": w[1].mean(), "closed_loop": w[4].mean(),
-                     "rel_change": (w[4].mean() - w[1].mean()) / w[1].mean(),
-                     "win_rate": float((w[4] < w[1]).mean()),
-                     "p_value": wilcoxon(w[4], w[1])})
-    comp = pd.DataFrame(rows)
+    comp = paired(sm, "rounds", 4, 1, ["method", "dataset", "scenario", "prior_noise", "budget"])
+    comp = comp.drop(columns="max_abs_rel").rename(columns={"old": "offline",
+                                                            "new": "closed_loop"})
     lines = ["| method | comparisons | closed loop significantly better (p < 0.05) | "
              "significantly worse | median relative change | mean win rate |",
              "|---|---|---|---|---|---|"]
     for m, g in comp.groupby("method"):
-        better = int(((g.p_value < 0.05) & (g.rel_change < 0)).sum())
-        worse = int(((g.p_value < 0.05) & (g.rel_change > 0)).sum())
+        better, worse = significance(g)
         lines.append(f"| {m} | {len(g)} | {better} | {worse} | {g.rel_change.median():+.0%} | "
                      f"{g.win_rate.mean():.2f} |")
     return "\n".join(lines), comp
@@ -165,9 +147,8 @@ def figures(sweep: Path, out: Path) -> list[str]:
 def answer(comp: pd.DataFrame, counts: dict, df: pd.DataFrame, sm: pd.DataFrame) -> str:
     """The README's answer, in numbers taken from the tables above."""
     med = comp.groupby("method")["rel_change"].median()
-    sig = comp.assign(better=(comp.p_value < 0.05) & (comp.rel_change < 0),
-                      worse=(comp.p_value < 0.05) & (comp.rel_change > 0)).groupby("method")[
-        ["better", "worse"]].sum()
+    sig = pd.DataFrame({m: significance(g) for m, g in comp.groupby("method")},
+                       index=["better", "worse"]).T
     by_scen = comp.groupby(["method", "scenario"])["rel_change"].median().unstack()
     by_budget = comp.groupby(["method", "budget"])["rel_change"].median().unstack()
     lines = ["**Does replanning recover MO-SS-E's lead under a wrong prior? Not where it had lost "

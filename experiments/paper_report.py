@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from _compare import wilcoxon
 from scipy import stats
 
 from ergosense.experiment.setups import make_setups
@@ -32,13 +33,6 @@ def setup_means(df: pd.DataFrame) -> pd.DataFrame:
     """Mean over objectives per (cell, method, budget, setup)."""
     keys = ["dataset", "scenario", "method", "budget", "setup"]
     return df.groupby(keys, as_index=False)["metric"].mean()
-
-
-def wilcoxon(a: np.ndarray, b: np.ndarray) -> float:
-    d = a - b
-    if len(d) < 2 or np.all(d == 0):
-        return 1.0
-    return float(stats.wilcoxon(a, b).pvalue)
 
 
 def best_mosse(df: pd.DataFrame) -> str:

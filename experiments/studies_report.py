@@ -16,10 +16,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import _compare
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
-from scipy import stats
 
 from ergosense.combine import hypervolume, reference_point
 from ergosense.experiment.io import read_npz
@@ -31,25 +31,17 @@ def setup_means(df: pd.DataFrame, factor: str) -> pd.DataFrame:
     return df.groupby([*KEY, factor], as_index=False)["metric"].mean()
 
 
-def wilcoxon(a, b) -> float:
-    d = np.asarray(a) - np.asarray(b)
-    if len(d) < 2 or np.all(d == 0):
-        return 1.0
-    return float(stats.wilcoxon(a, b).pvalue)
-
-
 def paired(sm: pd.DataFrame, factor: str, new, old) -> pd.DataFrame:
-    rows = []
-    for key, g in sm.groupby(["method", "dataset", "scenario", "budget"]):
-        w = g.pivot_table(index="setup", columns=factor, values="metric").dropna()
-        if new not in w or old not in w:
-            continue
-        rows.append({**dict(zip(["method", "dataset", "scenario", "budget"], key, strict=True)),
-                     "old": w[old].mean(), "new": w[new].mean(),
-                     "rel_change": (w[new].mean() - w[old].mean()) / w[old].mean(),
-                     "max_abs_rel": float((np.abs(w[new] - w[old]) / w[old]).max()),
-                     "p_value": wilcoxon(w[new], w[old])})
-    return pd.DataFrame(rows)
+    """:func:`_compare.paired` per (method, cell, budget)."""
+    comp = _compare.paired(sm, factor, new, old, ["method", "dataset", "scenario", "budget"])
+    return comp.drop(columns="win_rate", errors="ignore")
+
+
+def largest_share(df: pd.DataFrame) -> pd.Series:
+    """Per element (method, normalisation, cell, budget, setup): the largest sensor's share of
+    its samples."""
+    g = df.groupby(["method", "normalisation", "dataset", "scenario", "budget", "setup"])
+    return g["n_samples"].max() / g["n_samples"].sum()
 
 
 def summary(comp: pd.DataFrame, new_label: str) -> str:
@@ -57,8 +49,7 @@ def summary(comp: pd.DataFrame, new_label: str) -> str:
              "significantly worse | median relative change | largest per-setup relative "
              "difference |", "|---|---|---|---|---|---|"]
     for m, g in comp.groupby("method"):
-        better = int(((g.p_value < 0.05) & (g.rel_change < 0)).sum())
-        worse = int(((g.p_value < 0.05) & (g.rel_change > 0)).sum())
+        better, worse = _compare.significance(g)
         lines.append(f"| {m} | {len(g)} | {better} | {worse} | {g.rel_change.median():+.1%} | "
                      f"{g.max_abs_rel.max():.2g} |")
     return "\n".join(lines)
@@ -75,9 +66,7 @@ def means(sm: pd.DataFrame, factor: str) -> str:
 
 def split(df: pd.DataFrame) -> str:
     """How concentrated each element's samples are on one sensor (the largest share)."""
-    g = df.groupby(["method", "normalisation", "dataset", "scenario", "budget", "setup"])
-    share = g["n_samples"].max() / g["n_samples"].sum()
-    t = share.groupby(["method", "normalisation"]).agg(
+    t = largest_share(df).groupby(["method", "normalisation"]).agg(
         mean_largest_share="mean", elements_over_80pct=lambda s: float((s > 0.8).mean()))
     lines = ["| method | normalisation | mean largest sensor share | elements with > 80 % on one "
              "sensor |", "|---|---|---|---|"]
@@ -110,13 +99,10 @@ def normalisation(paper: Path) -> None:
 
 
 def answer_normalisation(comp: pd.DataFrame, df: pd.DataFrame) -> str:
-    g = df.groupby(["method", "normalisation", "dataset", "scenario", "budget", "setup"])
-    share = (g["n_samples"].max() / g["n_samples"].sum()).groupby(["method",
-                                                                  "normalisation"]).mean()
+    share = largest_share(df).groupby(["method", "normalisation"]).mean()
     lines = []
     for m, c in comp.groupby("method"):
-        better = int(((c.p_value < 0.05) & (c.rel_change < 0)).sum())
-        worse = int(((c.p_value < 0.05) & (c.rel_change > 0)).sum())
+        better, worse = _compare.significance(c)
         lines.append(
             f"- {m}: pooled is significantly better in {better} and worse in {worse} of "
             f"{len(c)} (cell, budget) comparisons, median change {c.rel_change.median():+.1%}; "
