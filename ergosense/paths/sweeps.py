@@ -53,6 +53,8 @@ import numbers
 import numpy as np
 import torch
 
+from ..core.validation import check_positive
+
 WAYPOINT_STREAM = 0
 """The stream index of :func:`random_waypoint_paths` in an agent's seed ``[seed, stream, k]``."""
 
@@ -60,7 +62,7 @@ _WAYPOINT_CHUNK = 64  # waypoints drawn per call of the generator (the stream is
 
 
 # --------------------------------------------------------------------------------------------
-# argument checks (shared with :mod:`ergosense.baselines.samples`)
+# argument checks (shared with :mod:`ergosense.sampling.random`)
 
 
 def _check_int(value, *, name: str, minimum: int) -> int:
@@ -69,15 +71,6 @@ def _check_int(value, *, name: str, minimum: int) -> int:
     if int(value) < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {int(value)}")
     return int(value)
-
-
-def _check_positive(value, *, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{name} must be a positive number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    return v
 
 
 def _check_lengths(lengths) -> tuple[float, float]:
@@ -89,8 +82,8 @@ def _check_lengths(lengths) -> tuple[float, float]:
         ) from None
     if len(pair) != 2:
         raise ValueError(f"lengths must be a pair (L1, L2) of positive numbers, got {lengths!r}")
-    return (_check_positive(pair[0], name="lengths[0] (L1)"),
-            _check_positive(pair[1], name="lengths[1] (L2)"))
+    return (check_positive(pair[0], name="lengths[0] (L1)"),
+            check_positive(pair[1], name="lengths[1] (L2)"))
 
 
 def _check_agent_mask(agent_mask, S: int, M: int) -> np.ndarray:
@@ -142,7 +135,7 @@ def _check_starts(starts, agent_mask, lengths) -> tuple[np.ndarray, np.ndarray]:
 
 def _check_common(T, dt, u_max, lengths) -> tuple[int, float, tuple[float, float]]:
     T = _check_int(T, name="T (time steps)", minimum=1)
-    step = _check_positive(u_max, name="u_max") * _check_positive(dt, name="dt")
+    step = check_positive(u_max, name="u_max") * check_positive(dt, name="dt")
     return T, step, _check_lengths(lengths)
 
 
