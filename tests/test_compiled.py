@@ -240,6 +240,42 @@ def test_a_failing_compile_falls_back_once_and_is_not_retried(monkeypatch):
     assert len(calls) == 2  # not tried again
 
 
+def test_a_compile_failing_at_its_first_call_starts_the_callbacks_once(monkeypatch):
+    """torch.compile compiles lazily: a failure surfaces in the first call of the step, and the
+    eager fallback then runs; a progress callback must hear of one run, not of each try."""
+    def compiles_lazily(*args, **kwargs):
+        def first_call(*a, **k):
+            raise RuntimeError("inductor failed")
+        return first_call
+
+    monkeypatch.setattr(cc, "_loop_fn", compiles_lazily)
+    monkeypatch.setattr(cc, "_chunk_fn", compiles_lazily)
+    monkeypatch.setattr(cc, "_COMPILED", {})  # the broken steps stay out of the real cache
+    monkeypatch.setattr(cc, "_FAILED", {})
+    monkeypatch.setattr(cc, "_WARNED", set())
+
+    class Events:
+        def __init__(self):
+            self.seen = []
+
+        def on_start(self, state, total):
+            self.seen.append("start")
+
+        def on_step(self, state):
+            self.seen.append("step")
+
+        def on_end(self, state):
+            self.seen.append("end")
+
+    events = Events()
+    problem = _problem()
+    settings = _settings(iterations=3)
+    init = cc.initial_parameters(problem, settings)
+    with pytest.warns(UserWarning, match="compiling failed"):
+        cc.optimise_plain_compiled(problem, settings, init["v"], callbacks=[events])
+    assert events.seen == ["start", "step", "step", "step", "end"]
+
+
 def test_modes():
     problem = _problem()
     assert not cc.wanted(problem, _settings(), "false")

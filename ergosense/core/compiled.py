@@ -953,13 +953,14 @@ def _solve_compiled(solver: Solver, problem: Problem, params: dict, lr: dict, ki
     record = SolverState(params={}, optimizer=None, held={}, diverged=state.diverged[:S],
                          stopped=state.stopped[:S], diverged_at=state.diverged_at[:S],
                          stopped_at=state.stopped_at[:S], name=solver.name)
-    for cb in solver.callbacks:
-        if hasattr(cb, "on_start"):
-            cb.on_start(record, total)
     every, callbacks = settings.log_every, solver.callbacks
     it = 0
     for upto in _segments(total, every, CALLBACK_SEGMENT if callbacks else 0):
-        state = step.advance(state, upto)
+        state = step.advance(state, upto)  # the first call compiles (and may fail: eager next)
+        if it == 0:  # callbacks hear of the run once the compiled step has run
+            for cb in callbacks:
+                if hasattr(cb, "on_start"):
+                    cb.on_start(record, total)
         done = int(state.it)
         if every and (done - 1) % every == 0 and done > it:
             record.history.append((done - 1, state.loss[:S].cpu().numpy()))
