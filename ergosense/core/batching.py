@@ -85,11 +85,8 @@ def by_team_size(problem: Problem, run, chunk_points: int = 0, pack_points: int 
         agents, records = run(sub, idx)
         where = torch.as_tensor(idx, device=problem.device)
         for k, v in agents.items():
-            if k not in agent_out:
-                full = torch.zeros((S, M, *v.shape[2:]), dtype=v.dtype, device=v.device)
-                if k == "positions":
-                    full = problem.starts[:, :, None, :].expand(S, M, v.shape[2], 2).clone()
-                agent_out[k] = full
+            if k not in agent_out:  # padded agents are filled in below
+                agent_out[k] = torch.zeros((S, M, *v.shape[2:]), dtype=v.dtype, device=v.device)
             agent_out[k][where, : v.shape[1]] = v
         for k, rec in records.items():
             parts.setdefault(k, []).append((idx, rec))

@@ -60,9 +60,11 @@ def write_npz(path: str | Path, arrays: dict) -> Path:
     return atomic_write(path, write)
 
 
-def read_npz(path: str | Path) -> dict:
+def read_npz(path: str | Path, keys=None) -> dict:
+    """The arrays of an ``.npz`` file by name; only ``keys`` (decompressing only those) if
+    given."""
     with np.load(path, allow_pickle=False) as data:
-        return {k: data[k] for k in data.files}
+        return {k: data[k] for k in (data.files if keys is None else keys)}
 
 
 def write_json(path: str | Path, obj) -> Path:

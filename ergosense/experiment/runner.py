@@ -80,10 +80,7 @@ def shared_trajectory(problem: Problem, cfg: dict, settings, cache_dir, callback
     """The plain ergodic trajectory on ``xi'`` every plain-trajectory method uses (cached)."""
 
     def compute():
-        t = plain_trajectory(problem, settings, callbacks=callbacks)
-        return {"positions": t.positions.cpu().numpy(), "parameters": t.parameters.cpu().numpy(),
-                **{f"record_{k}": v for k, v in t.record.per_setup().items()},
-                "record_iterations": np.array(t.record.iterations)}
+        return _trajectory_arrays(plain_trajectory(problem, settings, callbacks=callbacks))
 
     arr = cached(cache_dir, "trajectory", cell_key(cfg, "closed_loop"), compute)
     return _trajectory_from(arr, problem)
@@ -97,17 +94,24 @@ def shared_joint_solve(problem: Problem, spec: MethodSpec, cfg: dict, settings, 
     joint = joint_settings(spec, settings, polish_iterations)
 
     def compute():
-        t = optimise_mosse(problem, joint, targets=sensor_targets(problem, spec.targets),
-                           callbacks=callbacks)
-        return {"positions": t.positions.cpu().numpy(), "parameters": t.parameters.cpu().numpy(),
-                "decisions": t.decisions.cpu().numpy(), "logits": t.logits.cpu().numpy(),
-                **{f"record_{k}": v for k, v in t.record.per_setup().items()},
-                "record_iterations": np.array(t.record.iterations)}
+        return _trajectory_arrays(optimise_mosse(
+            problem, joint, targets=sensor_targets(problem, spec.targets), callbacks=callbacks))
 
     key = {**without(cfg, (*NEUTRAL_KEYS, "method", "save_plans")),
            "joint": {"targets": spec.targets, "iterations": joint.iterations}}
     arr = cached(cache_dir, "joint", key, compute)
     return _trajectory_from(arr, problem)
+
+
+def _trajectory_arrays(t: Trajectory) -> dict:
+    """The arrays of a :class:`Trajectory` as cached (the inverse of :func:`_trajectory_from`):
+    positions, parameters, decisions and logits where present, ``record_*`` the per-setup
+    record."""
+    arrays = {name: getattr(t, name).cpu().numpy()
+              for name in ("positions", "parameters", "decisions", "logits")
+              if getattr(t, name) is not None}
+    return {**arrays, **{f"record_{k}": v for k, v in t.record.per_setup().items()},
+            "record_iterations": np.array(t.record.iterations)}
 
 
 def _trajectory_from(arr: dict, problem: Problem) -> Trajectory:
@@ -165,7 +169,6 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, callbacks=(),
                              setup_ids=setups.ids, element_setup=element_setup,
                              polish_iterations=polish_iterations, callbacks=callbacks)
         rows = mission_rows(cell, result)
-        plan = result.plans[-1]
         arrays = plan_arrays(cfg, setups, base, prior_maps, weights, element_setup,
                              element_budget, result)
         arrays.update({"round_bounds": np.array(result.boundaries),
@@ -294,7 +297,7 @@ def mission_rows(cell: Cell, mission) -> pd.DataFrame:
     """One set of rows per round of a mission (metrics after that round, against the true
     maps); ``mode`` is ``offline`` for one round, else ``closed_loop``."""
     R = len(mission.rounds)
-    record = mission.plans[-1].per_setup()
+    record = mission.plan.per_setup()
     frames = []
     for rec in mission.rounds:
         ev = Evaluation(metric=rec.metric, n_samples=rec.n_samples, combined=rec.combined,

@@ -63,7 +63,7 @@ class Mission:
         rounds: one :class:`RoundRecord` per round.
         boundaries: ``t_0 .. t_R``.
         belief_mean, belief_sd: ``(R, E, N, G1, G2)`` float32, the belief after each round.
-        plans: the last round's :class:`~ergosense.methods.Plan` (its record).
+        plan: the last round's :class:`~ergosense.methods.Plan` (its record).
     """
 
     positions: torch.Tensor
@@ -72,7 +72,7 @@ class Mission:
     boundaries: list[int]
     belief_mean: np.ndarray
     belief_sd: np.ndarray
-    plans: list[Plan]
+    plan: Plan
 
 
 def past_statistics(problem: Problem, positions: torch.Tensor,
@@ -183,7 +183,7 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
     samples = torch.zeros(E, M, T, N, dtype=torch.bool, device=problem.device)
     states = problem.start_states
     total = problem.n_samples.clone()
-    records, plans, means, sds = [], [], [], []
+    records, means, sds = [], [], []
     plan = None
     for r in range(mission.rounds):
         t_start = time.perf_counter()
@@ -228,8 +228,7 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
             wall_s=time.perf_counter() - t_start))
         means.append(mean.to(torch.float32).numpy())
         sds.append(sd.to(torch.float32).numpy())
-        plans.append(plan)
-    return Mission(positions, samples, records, bounds, np.stack(means), np.stack(sds), plans)
+    return Mission(positions, samples, records, bounds, np.stack(means), np.stack(sds), plan)
 
 
 def _round_seeds(seeds: torch.Tensor, r: int) -> torch.Tensor:

@@ -147,7 +147,7 @@ def _figures(df: pd.DataFrame, out: Path, methods) -> dict[str, Path]:
             path = out / f"pareto_{dataset}.png"
             names = None
             if (moes_files[0].parent / "plan.npz").exists():
-                plan = read_npz(moes_files[0].parent / "plan.npz")
+                plan = read_npz(moes_files[0].parent / "plan.npz", keys=["objective_names"])
                 names = [str(n) for n in plan["objective_names"]]
             plot_pareto(moes, 0, names, path)
             written[f"pareto_{dataset}"] = path
