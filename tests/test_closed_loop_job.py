@@ -81,3 +81,20 @@ def test_collect_and_mission_figures(mission_job, tmp_path):
     assert len(fig.axes) == (ROUNDS + 1) * N_OBJ
     animate_mission(mission_job["plan"], 1, tmp_path / "mission.gif", step=3)
     assert (tmp_path / "mission.gif").read_bytes()[:6] in (b"GIF87a", b"GIF89a")
+
+
+def test_collected_figures_show_the_whole_mission_not_every_round(mission_job, tmp_path,
+                                                                  monkeypatch):
+    import ergosense.report.collect as collect_module
+
+    seen = {}
+    real = collect_module.plot_metric_vs_budget
+
+    def spy(df, path=None):
+        seen["rows"] = df
+        return real(df, path)
+
+    monkeypatch.setattr(collect_module, "plot_metric_vs_budget", spy)
+    collect(mission_job["dir"].parent, tmp_path / "collected")
+    rows = seen["rows"]
+    assert len(rows) == ROWS and rows["final"].all() and set(rows["round"]) == {ROUNDS - 1}

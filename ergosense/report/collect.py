@@ -106,8 +106,8 @@ def collect(sweep_dirs, out_dir, *, figures: bool = True) -> dict[str, Path]:
     comp = paired_comparisons(labelled, method_pairs(methods))
     written["comparisons"] = atomic_write(out / "comparisons.csv",
                                           lambda p: comp.to_csv(p, index=False))
-    if figures:
-        written.update(_figures(df, out, methods))
+    if figures:  # of the whole mission too, each study factor a line of its own
+        written.update(_figures(final, labelled, out, methods))
     return written
 
 
@@ -117,10 +117,12 @@ def _method_order(label: str):
     return (tag, rank, name)
 
 
-def _figures(df: pd.DataFrame, out: Path, methods) -> dict[str, Path]:
+def _figures(df: pd.DataFrame, labelled: pd.DataFrame, out: Path, methods) -> dict[str, Path]:
+    """The figures of the final rows ``df``; ``labelled``: the same rows with factor-labelled
+    method names (:func:`label_factors`) for the metric-vs-budget lines."""
     written = {}
     path = out / "metric_vs_budget.png"
-    plot_metric_vs_budget(df, path)
+    plot_metric_vs_budget(labelled, path)
     written["metric_vs_budget"] = path
     ranked = df[~df["method"].isin(BASELINES)].groupby("method")["metric"].mean()
     featured = ranked.idxmin() if len(ranked) else methods[-1]  # the best non-baseline method
