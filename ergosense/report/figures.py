@@ -91,25 +91,29 @@ def plot_metric_vs_budget(df: pd.DataFrame, path=None):
     scenarios = _ordered(mean["scenario"], SCENARIO_ORDER)
     datasets = _ordered(mean["dataset"], ())
     methods = _ordered(df["method"], ())
-    colours = {m: f"C{k % 10}" for k, m in enumerate(methods)}
-    fig = Figure(figsize=(3.8 * len(datasets) + 1.8, 2.9 * len(scenarios)))
+    # ten colours, then the same colours dashed, dotted, ... (study factors give many lines)
+    styles = {m: (f"C{k % 10}", ("-", "--", ":", "-.")[k // 10 % 4]) for k, m in enumerate(methods)}
+    legend_inches = max(1.7, 0.065 * max(len(str(m)) for m in methods))
+    fig = Figure(figsize=(3.8 * len(datasets) + legend_inches + 0.1, 2.9 * len(scenarios)))
     axes = fig.subplots(len(scenarios), len(datasets), squeeze=False, sharex=True)
     for r, scenario in enumerate(scenarios):
         for c, dataset in enumerate(datasets):
             ax = axes[r][c]
             sub = mean[(mean["dataset"] == dataset) & (mean["scenario"] == scenario)]
             for method, g in sub.groupby("method"):
+                colour, line = styles[method]
                 ax.plot(g["budget"] * 100, g["metric"], marker="o", ms=3, label=method,
-                        color=colours[method])
+                        color=colour, linestyle=line)
             ax.set_title(f"{scenario} / {dataset}", fontsize=9)
             ax.set_yscale("log")
             if r == len(scenarios) - 1:
                 ax.set_xlabel("sensing budget (%)")
             if c == 0:
                 ax.set_ylabel("mean ergodic metric")
-    handles = [Line2D([], [], color=colours[m], marker="o", ms=3, label=m) for m in methods]
+    handles = [Line2D([], [], color=styles[m][0], linestyle=styles[m][1], marker="o", ms=3,
+                      label=m) for m in methods]
     fig.legend(handles=handles, loc="center right", fontsize=7, frameon=False)
-    fig.tight_layout(rect=(0, 0, 1 - 1.7 / fig.get_figwidth(), 1))
+    fig.tight_layout(rect=(0, 0, 1 - legend_inches / fig.get_figwidth(), 1))
     return _save(fig, path)
 
 
