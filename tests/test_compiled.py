@@ -25,6 +25,7 @@ from ergosense import (
     optimise_mosse,
     optimise_plain,
 )
+from ergosense.core.optimise import mosse_loss
 from ergosense.core.solver import Solver
 from ergosense.maps import synthetic_maps
 
@@ -158,7 +159,7 @@ def test_divergence_guard_restores_the_last_finite_iterate_and_freezes():
     problem = _problem()
     settings = _settings(iterations=12)
     init = cc.initial_parameters(problem, settings)
-    loss_fn = cc._engine_loss(problem, settings, "mosse", None)
+    loss_fn = mosse_loss(problem, settings, None)
     solver = Solver(loss_fn, settings)
     es = solver.init({"v": init["v"], "z": init["z"]}, {"v": settings.lr, "z": settings.lr_sensing})
 
@@ -186,7 +187,7 @@ def test_plateau_rule_stops_setups_like_the_engine():
                                    stop_tolerance=0.05)
     _, traj = _engine(problem, settings, "mosse")
     init = cc.initial_parameters(problem, settings)
-    solver = Solver(cc._engine_loss(problem, settings, "mosse", None), settings,
+    solver = Solver(mosse_loss(problem, settings, None), settings,
                     stopping=settings.stopping_rules())
     record = cc._solve_compiled(solver, problem, dict(init), {"v": settings.lr,
                                                               "z": settings.lr_sensing},

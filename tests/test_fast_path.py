@@ -150,6 +150,7 @@ def test_optimised_plans_equal_reference_path(monkeypatch, dtype, atol):
     monkeypatch.setattr(objective, "pooled_ergodic_metric", _reference_metric(calls))
     monkeypatch.setattr(objective, "boundary_penalty", _reference_boundary)
     monkeypatch.setattr(optimise, "channels_first_parameter", _standard_layout)
+    monkeypatch.setattr(optimise, "logits_view", lambda z: z)  # the standard layout throughout
     monkeypatch.setattr(optimise, "relaxed_decisions", _reference_decisions)
     monkeypatch.setattr(dynamics, "bounded_controls", _reference_bounded_controls)
     ref = methods.solve(problem, "mosse_equal", settings)

@@ -63,9 +63,8 @@ import torch
 
 from .basis import axis_tables, inverse_totals, metric_weights_tensor
 from .dynamics import SingleIntegrator
-from .objective import mosse_objective, plain_objective
 from .problem import Problem
-from .sensing import option_mask, relaxed_decisions
+from .sensing import option_mask
 from .solver import (
     COMPILE_MODES,
     Plateau,
@@ -907,10 +906,9 @@ def solve(solver: Solver, problem: Problem, params: dict, lr: dict, *, kind: str
     ``optimise_mosse``: ``kind="mosse"``, ``params = {"v": v0, "z": z_leaf}``). ``solver`` is the
     one the optimiser built: its ``loss_fn`` gives the final record (so the record's terms are
     the engine's own), its callbacks and stopping rules are honoured. A parameter that is a leaf
-    requiring grad is updated in place, as :meth:`Solver.init` does (the optimisers read the
-    logits through a view of their leaf). If compiling fails, the step is tried once more with
-    one call per iteration (``loop=False``), then the eager solver runs (a warning says why,
-    once per reason; a failed shape is not compiled again).
+    requiring grad is updated in place, as :meth:`Solver.init` does. If compiling fails, the
+    step is tried once more with one call per iteration (``loop=False``), then the eager solver
+    runs (a warning says why, once per reason; a failed shape is not compiled again).
 
     Args:
         mode: ``"true"``, ``"false"``, ``"auto"`` (:func:`wanted`); default
@@ -1005,34 +1003,14 @@ def _sync_record(record: SolverState, state: _State, S: int) -> None:
 
 
 # ------------------------------------------------------------------------ standalone optimisers
-def _engine_loss(problem: Problem, settings: SolverSettings, kind: str, targets):
-    """The eager engine's ``loss_fn`` (``optimise.py``), for the record and the fallback."""
-    ramp_steps = max(1, settings.iterations - 1)
-    o = settings.objective
-
-    def loss_fn(params, iteration):
-        v = params["v"]
-        x = problem.dynamics.rollout(problem.start_states, v, problem.dt)[..., :2]
-        controls = problem.dynamics.controls(v) if o.control_weight else None
-        if kind == "plain":
-            return plain_objective(problem, x, controls, o)
-        lam = relaxed_decisions(params["z"].permute(0, 2, 3, 1), problem.sensor_mask,
-                                problem.agent_mask, settings.temperature,
-                                exclusive=problem.one_sensor_at_a_time)
-        ramp = o.binarise * min(1.0, iteration / ramp_steps)
-        return mosse_objective(problem, x, controls, lam, o, binarise=ramp, targets=targets)
-
-    return loss_fn
-
-
 def optimise_plain_compiled(problem: Problem, settings: SolverSettings, v0: torch.Tensor, *,
                             mode: str = "true", options: CompileOptions | None = None,
                             callbacks=(), stopping=()) -> SolverResult:
     """Plain ergodic trajectories from parameters ``v0`` ``(S, M, T-1, C)`` (one team size):
     the record of ``optimise_plain``'s solve."""
-    solver = Solver(_engine_loss(problem, settings, "plain", None), settings,
-                    callbacks=callbacks, stopping=list(settings.stopping_rules()) + list(stopping),
-                    name="ergodic")
+    from .optimise import _solver, plain_loss
+
+    solver = _solver(plain_loss(problem, settings), settings, callbacks, stopping, "ergodic")
     return solve(solver, problem, {"v": v0}, {"v": settings.lr}, kind="plain", mode=mode,
                  options=options)
 
@@ -1044,9 +1022,10 @@ def optimise_mosse_compiled(problem: Problem, settings: SolverSettings, v0: torc
     """MO-SS-E from parameters ``v0`` ``(S, M, T-1, C)`` and channels-first logits ``z0``
     ``(S, N + 1, M, T)`` (one team size): the record of ``optimise_mosse``'s solve
     (``record.params["z"]`` channels-first)."""
-    solver = Solver(_engine_loss(problem, settings, "mosse", targets), settings,
-                    callbacks=callbacks, stopping=list(settings.stopping_rules()) + list(stopping),
-                    name="mo-ss-e")
+    from .optimise import _solver, mosse_loss
+
+    solver = _solver(mosse_loss(problem, settings, targets), settings, callbacks, stopping,
+                     "mo-ss-e")
     return solve(solver, problem, {"v": v0, "z": z0}, {"v": settings.lr, "z": settings.lr_sensing},
                  kind="mosse", targets=targets, mode=mode, options=options)
 
@@ -1054,17 +1033,10 @@ def optimise_mosse_compiled(problem: Problem, settings: SolverSettings, v0: torc
 def initial_parameters(problem: Problem, settings: SolverSettings) -> dict:
     """The engine's seeded initial parameters: ``{"v": (S, M, T-1, C), "z": (S, N + 1, M, T)}``
     (the logits channels-first, as ``optimise_mosse`` stores them)."""
-    from .optimise import initial_controls
-    from .seeding import setup_seed
-    from .sensing import initial_logits
+    from .optimise import initial_controls, seeded_logits
 
-    v = initial_controls(problem, settings)
-    z = initial_logits(problem.budget, problem.sensor_mask, problem.T,
-                       [setup_seed(settings.seed, int(s), "logits")
-                        for s in problem.seeds.tolist()],
-                       settings.logit_noise, dtype=problem.dtype, device=problem.device,
-                       exclusive=problem.one_sensor_at_a_time)
-    return {"v": v, "z": z.permute(0, 3, 1, 2).contiguous()}
+    return {"v": initial_controls(problem, settings),
+            "z": seeded_logits(problem, settings).permute(0, 3, 1, 2).contiguous()}
 
 
 __all__ = [

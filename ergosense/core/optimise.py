@@ -94,7 +94,13 @@ def channels_first_parameter(t: torch.Tensor) -> tuple[torch.Tensor, torch.Tenso
     value.
     """
     leaf = t.detach().permute(0, 3, 1, 2).contiguous().requires_grad_()
-    return leaf, leaf.permute(0, 2, 3, 1)
+    return leaf, logits_view(leaf)
+
+
+def logits_view(z: torch.Tensor) -> torch.Tensor:
+    """The ``(S, M, T, N + 1)`` view the objective reads of channels-first logits ``z``
+    ``(S, N + 1, M, T)`` (:func:`channels_first_parameter`)."""
+    return z.permute(0, 2, 3, 1)
 
 
 def _init_tensor(init, name: str, problem: Problem) -> torch.Tensor | None:
@@ -180,6 +186,52 @@ def _controls(problem: Problem, v: torch.Tensor, settings: SolverSettings):
     return problem.dynamics.controls(v) if settings.objective.control_weight else None
 
 
+def plain_loss(problem: Problem, settings: SolverSettings):
+    """The plain ergodic solve's ``loss_fn(params, iteration)``: ``params["v"]`` the control
+    parameters ``(S, M, T-1, C)``."""
+
+    def loss_fn(params, iteration):
+        x = _rollout(problem, params["v"])
+        return plain_objective(problem, x, _controls(problem, params["v"], settings),
+                               settings.objective)
+
+    return loss_fn
+
+
+def mosse_decisions(problem: Problem, settings: SolverSettings, z: torch.Tensor) -> torch.Tensor:
+    """Relaxed decisions ``(S, M, T, N)`` of the channels-first logits ``z`` ``(S, N + 1, M, T)``
+    (read through :func:`logits_view`)."""
+    return relaxed_decisions(logits_view(z), problem.sensor_mask, problem.agent_mask,
+                             settings.temperature, exclusive=problem.one_sensor_at_a_time)
+
+
+def mosse_loss(problem: Problem, settings: SolverSettings, targets: torch.Tensor | None):
+    """The MO-SS-E solve's ``loss_fn(params, iteration)`` (SPEC 5): ``params["v"]`` the control
+    parameters, ``params["z"]`` the channels-first logits; the decision-entropy weight ramps
+    from 0 to ``binarise`` over the iterations."""
+    ramp_steps = max(1, settings.iterations - 1)
+
+    def loss_fn(params, iteration):
+        v = params["v"]
+        x = _rollout(problem, v)
+        ramp = settings.objective.binarise * min(1.0, iteration / ramp_steps)
+        return mosse_objective(problem, x, _controls(problem, v, settings),
+                               mosse_decisions(problem, settings, params["z"]),
+                               settings.objective, binarise=ramp, targets=targets)
+
+    return loss_fn
+
+
+def seeded_logits(problem: Problem, settings: SolverSettings) -> torch.Tensor:
+    """The seeded initial sensing logits ``(S, M, T, N + 1)`` of every setup."""
+    return initial_logits(
+        problem.budget, problem.sensor_mask, problem.T,
+        [setup_seed(settings.seed, int(s), "logits") for s in problem.seeds.tolist()],
+        settings.logit_noise, dtype=problem.dtype, device=problem.device,
+        exclusive=problem.one_sensor_at_a_time,
+    )
+
+
 def optimise_plain(problem: Problem, settings: SolverSettings | None = None, *, init=None,
                    callbacks=(), stopping=()) -> Trajectory:
     """Plain ergodic trajectories on ``xi'`` for every setup (module docstring).
@@ -198,13 +250,7 @@ def optimise_plain(problem: Problem, settings: SolverSettings | None = None, *, 
             stopping=stopping))
     v0 = init["parameters"]
     v0 = initial_controls(problem, settings) if v0 is None else v0
-
-    def loss_fn(params, iteration):
-        x = _rollout(problem, params["v"])
-        return plain_objective(problem, x, _controls(problem, params["v"], settings),
-                               settings.objective)
-
-    solver = _solver(loss_fn, settings, callbacks, stopping, "ergodic")
+    solver = _solver(plain_loss(problem, settings), settings, callbacks, stopping, "ergodic")
     record = compiled.solve(solver, problem, {"v": v0}, {"v": settings.lr}, kind="plain")
     v = record.params["v"]
     with torch.no_grad():
@@ -238,37 +284,18 @@ def optimise_mosse(problem: Problem, settings: SolverSettings | None = None, *, 
         return _grouped(problem, settings, chunk)
     v0, z0 = init["parameters"], init["logits"]
     v0 = initial_controls(problem, settings) if v0 is None else v0
-    if z0 is None:
-        z0 = initial_logits(
-            problem.budget, problem.sensor_mask, problem.T,
-            [setup_seed(settings.seed, int(s), "logits") for s in problem.seeds.tolist()],
-            settings.logit_noise, dtype=problem.dtype, device=problem.device,
-            exclusive=problem.one_sensor_at_a_time,
-        )
-    # Adam updates the leaf in place, so the view the objective reads stays current
-    z_leaf, z_view = channels_first_parameter(z0)
-    ramp_steps = max(1, settings.iterations - 1)
-
-    def decisions():
-        return relaxed_decisions(z_view, problem.sensor_mask, problem.agent_mask,
-                                 settings.temperature, exclusive=problem.one_sensor_at_a_time)
-
-    def loss_fn(params, iteration):
-        v = params["v"]
-        x = _rollout(problem, v)
-        ramp = settings.objective.binarise * min(1.0, iteration / ramp_steps)
-        return mosse_objective(problem, x, _controls(problem, v, settings), decisions(),
-                               settings.objective, binarise=ramp, targets=targets)
-
-    solver = _solver(loss_fn, settings, callbacks, stopping, "mo-ss-e")
+    z_leaf, _ = channels_first_parameter(seeded_logits(problem, settings) if z0 is None else z0)
+    solver = _solver(mosse_loss(problem, settings, targets), settings, callbacks, stopping,
+                     "mo-ss-e")
     record = compiled.solve(solver, problem, {"v": v0, "z": z_leaf},
                             {"v": settings.lr, "z": settings.lr_sensing}, kind="mosse",
                             targets=targets)
-    v = record.params["v"]
+    v, z = record.params["v"], record.params["z"]
     with torch.no_grad():
         x = _rollout(problem, v)
-        lam = decisions().contiguous()
-    return Trajectory(x, v, record, decisions=lam, logits=z_view.detach().contiguous())
+        lam = mosse_decisions(problem, settings, z).contiguous()
+    return Trajectory(x, v, record, decisions=lam,
+                      logits=logits_view(z.detach()).contiguous())
 
 
 def polish(problem: Problem, init, samples: torch.Tensor,
