@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..core.batching import by_setup_chunks
 from ..core.metric import ergodic_metric
 from ..core.optimise import optimise_plain
 from ..core.problem import Problem
@@ -112,13 +113,9 @@ def objective_vectors(problem: Problem, positions: torch.Tensor,
                       chunk_points: int = 50000) -> np.ndarray:
     """``Phi(c(1), xi_i)`` for every objective, float64 ``(S, N)``; positions ``(S, M, T, 2)``
     (scored in chunks of at most ``chunk_points`` agent-steps: bounded memory)."""
-    S, M, T, _ = positions.shape
-    per = max(1, chunk_points // max(1, M * T))
-    if S > per:
-        parts = []
-        for a in range(0, S, per):
-            sub = problem.select(slice(a, a + per))  # padded agent columns trimmed
-            parts.append(objective_vectors(sub, positions[a:a + per, :sub.max_agents]))
+    parts = by_setup_chunks(problem, chunk_points,
+                            lambda sub, x: objective_vectors(sub, x, chunk_points), positions)
+    if parts is not None:
         return np.concatenate(parts)
     x = positions.detach().to(torch.float64)
     w = problem.agent_mask.to(torch.float64)[:, :, None, None].expand(-1, -1, x.shape[2], 1)

@@ -68,6 +68,22 @@ def team_size_chunks(problem: Problem, chunk_points: int = 0,
     return chunks
 
 
+def by_setup_chunks(problem: Problem, chunk_points: int, score, *tensors: torch.Tensor):
+    """``score(sub_problem, *sub_tensors)`` on consecutive chunks of setups of at most
+    ``chunk_points`` agent-steps (at least one setup each; padded agent columns trimmed), for
+    per-setup work whose memory grows with the batch; ``tensors`` ``(S, M, T, ...)``. Returns
+    the list of the chunks' results, or ``None`` when the whole batch fits in one chunk."""
+    S, M, T = tensors[0].shape[:3]
+    per = max(1, chunk_points // max(1, M * T))
+    if S <= per:
+        return None
+    parts = []
+    for a in range(0, S, per):
+        sub = problem.select(slice(a, a + per))
+        parts.append(score(sub, *(t[a:a + per, :sub.max_agents] for t in tensors)))
+    return parts
+
+
 def by_team_size(problem: Problem, run, chunk_points: int = 0, pack_points: int = 0):
     """Run ``run(sub_problem, index)`` on each chunk of :func:`team_size_chunks` (with
     ``chunk_points`` and ``pack_points``) and reassemble.

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from .batching import by_setup_chunks
 from .boundary import excursion
 from .objective import coverage_terms
 from .problem import Problem
@@ -40,14 +41,10 @@ def evaluate(problem: Problem, positions: torch.Tensor, samples: torch.Tensor, *
     S, M, T, N = samples.shape
     if positions.shape != (S, M, T, 2):
         raise ValueError(f"positions must have shape {(S, M, T, 2)}, got {tuple(positions.shape)}")
-    per = max(1, chunk_points // max(1, M * T))
-    if S > per:
-        parts = []
-        for a in range(0, S, per):
-            sub = problem.select(slice(a, a + per))  # padded agent columns trimmed
-            m = sub.max_agents
-            parts.append(evaluate(sub, positions[a:a + per, :m], samples[a:a + per, :m],
-                                  chunk_points=chunk_points))
+    parts = by_setup_chunks(problem, chunk_points,
+                            lambda sub, x, s: evaluate(sub, x, s, chunk_points=chunk_points),
+                            positions, samples)
+    if parts is not None:
         return Evaluation(*(np.concatenate([getattr(e, f) for e in parts])
                             for f in ("metric", "n_samples", "combined", "max_excursion",
                                       "total_samples")))
