@@ -78,7 +78,7 @@ def _length_scale(value, B: int, F: int) -> torch.Tensor:
     return t.clone()
 
 
-def _scaled_sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+def scaled_sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """``|a_p - b_q|^2`` ``(B, P, Q)`` feature by feature (no cancellation of a Gram product)."""
     d2 = (a[:, :, None, 0] - b[:, None, :, 0]).square()
     for f in range(1, a.shape[2]):
@@ -87,7 +87,7 @@ def _scaled_sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 
 
 def _kernel(a, b, ell, sf2, kernel: str) -> torch.Tensor:
-    d2 = _scaled_sq_dist(a / ell[:, None, :], b / ell[:, None, :])
+    d2 = scaled_sq_dist(a / ell[:, None, :], b / ell[:, None, :])
     if kernel == "se":
         return sf2[:, None, None] * torch.exp(-0.5 * d2)
     r5 = torch.sqrt(5.0 * d2)
@@ -351,7 +351,7 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
                         - _as_f64(mean_train, "mean_train", "(B, n)"), zero)
     w = mask.to(torch.float64)
     ell2 = (2.0 * ell.square())[:, None, None]
-    K = sf2[:, None, None] * torch.exp(-_scaled_sq_dist(tx, tx) / ell2) * (w[:, :, None]
+    K = sf2[:, None, None] * torch.exp(-scaled_sq_dist(tx, tx) / ell2) * (w[:, :, None]
                                                                             * w[:, None, :])
     diag = torch.where(mask, (sn2 + jitter * sf2)[:, None], torch.ones((), dtype=torch.float64))
     K.diagonal(dim1=1, dim2=2).add_(diag)
@@ -360,8 +360,9 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
     e1 = torch.exp(-(tx[..., 0, None] - c1).square() / ell2) * w[..., None]  # (B, n, G1)
     e2 = torch.exp(-(tx[..., 1, None] - c2).square() / ell2) * w[..., None]  # (B, n, G2)
     mean = prior + sf2[:, None, None] * torch.bmm(e1.transpose(1, 2), alpha[..., None] * e2)
+    se1 = sf2[:, None, None] * e1
     for i in range(G1):  # one grid row at a time: (B, n, G2) cross-covariances
-        kq = sf2[:, None, None] * e1[:, :, i, None] * e2
+        kq = se1[:, :, i, None] * e2
         v = torch.linalg.solve_triangular(L, kq, upper=False)
         var[:, i] -= v.square().sum(dim=1)
     return mean, var.clamp_min_(0.0)

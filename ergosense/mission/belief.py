@@ -27,6 +27,7 @@ from __future__ import annotations
 import torch
 
 from ..belief import exact_grid_posterior, log_marginal_likelihood, reduced_rank_posterior
+from ..belief.exact import scaled_sq_dist
 from .measurement import Observations, map_values
 from .settings import MissionSettings
 
@@ -49,16 +50,18 @@ class MapBelief:
         self.length_scale = torch.full((E, N), settings.length_scale, dtype=torch.float64)
         self.kernel_sd = torch.full((E, N), settings.kernel_sd, dtype=torch.float64)
 
-    def fit(self, obs: Observations) -> None:
-        """Empirical Bayes over the candidate grids, per (element, sensor) (module docstring)."""
+    def fit(self, obs: Observations, mean_train: torch.Tensor | None = None) -> None:
+        """Empirical Bayes over the candidate grids, per (element, sensor) (module docstring);
+        ``mean_train`` ``(B, n)``: the prior at the observations, if already looked up."""
         E, N = self.scale.shape
         B = E * N
-        prior = self.prior.reshape(B, *self.prior.shape[-2:])
-        mean_train = map_values(prior, obs.x, self.lengths)
+        if mean_train is None:
+            prior = self.prior.reshape(B, *self.prior.shape[-2:])
+            mean_train = map_values(prior, obs.x, self.lengths)
         sn2 = self.noise_sd.reshape(B) ** 2
         best = torch.full((E, N), -torch.inf, dtype=torch.float64)
         x = torch.where(obs.mask[..., None], obs.x, 0.0)
-        sq = (x[:, :, None, :] - x[:, None, :, :]).square().sum(-1)  # shared by every candidate
+        sq = scaled_sq_dist(x, x)  # shared by every candidate
         for ell in self.settings.fit_length_scales:
             correlation = torch.exp(-sq / (2.0 * ell * ell))
             for ksd in self.settings.fit_kernel_sds:
@@ -77,13 +80,14 @@ class MapBelief:
         E, N, G1, G2 = self.prior.shape
         B = E * N
         prior = self.prior.reshape(B, G1, G2)
-        if self.settings.fit and self.settings.belief == "exact" and bool(obs.mask.any()):
-            self.fit(obs)
+        exact = self.settings.belief == "exact"
+        mean_train = map_values(prior, obs.x, self.lengths) if exact else None
+        if self.settings.fit and exact and bool(obs.mask.any()):
+            self.fit(obs, mean_train)
         ell = self.length_scale.reshape(B, 1)
         sf2 = (self.kernel_sd * self.scale).reshape(B) ** 2
         sn2 = self.noise_sd.reshape(B) ** 2
-        if self.settings.belief == "exact":
-            mean_train = map_values(prior, obs.x, self.lengths)
+        if exact:
             mean, var = exact_grid_posterior(
                 obs.x, obs.y, obs.mask, self.centres, length_scale=ell.reshape(B),
                 signal_var=sf2, noise_var=sn2, mean_train=mean_train, prior_map=prior)
