@@ -30,8 +30,9 @@ from ..core.validation import check_budget, check_choice
 NEUTRAL_KEYS = ("name", "progress", "threads", "cache_dir", "memory_limit_gb",
                 "solver.log_every", "solver.chunk_points", "solver.grouped",
                 "solver.pack_points", "solver.compile")
-# keys a cell-wide cache entry (combined map, shared trajectory) does not depend on
-CELL_KEYS = ("method", "budget", "save_plans")
+# keys a cell-wide cache entry (combined map, shared trajectory) does not depend on (both come
+# from the prior alone: a mission's settings do not change them)
+CELL_KEYS = ("method", "budget", "save_plans", "closed_loop")
 # keys that moved: old dotted key -> new one (the app's error names the new key)
 MOVED_KEYS = {
     "solver.dynamics": "problem.dynamics",
@@ -70,7 +71,7 @@ def job_hash(cfg: dict) -> str:
 
 def cell_key(cfg: dict, *also) -> dict:
     """The config fragment a cell-wide cache entry depends on: every key but the neutral ones,
-    :data:`CELL_KEYS` and ``also`` (dotted), plus ``extra`` fields given by the caller."""
+    :data:`CELL_KEYS` and ``also`` (dotted)."""
     return without(cfg, (*NEUTRAL_KEYS, *CELL_KEYS, *also))
 
 

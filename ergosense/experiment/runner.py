@@ -71,8 +71,7 @@ def combination(problem: Problem, cfg: dict, settings: SolverSettings, cache_dir
         _, res = combine(problem, c, solver=settings, callbacks=callbacks)
         return {k: getattr(res, k) for k in MOES_FIELDS}
 
-    # the combined map comes from the prior alone: a mission's settings do not change it
-    record = cached(cache_dir, "moes", cell_key(cfg, "closed_loop"), compute)
+    record = cached(cache_dir, "moes", cell_key(cfg), compute)
     return record["chosen"], record
 
 
@@ -82,7 +81,7 @@ def shared_trajectory(problem: Problem, cfg: dict, settings, cache_dir, callback
     def compute():
         return _trajectory_arrays(plain_trajectory(problem, settings, callbacks=callbacks))
 
-    arr = cached(cache_dir, "trajectory", cell_key(cfg, "closed_loop"), compute)
+    arr = cached(cache_dir, "trajectory", cell_key(cfg), compute)
     return _trajectory_from(arr, problem)
 
 
