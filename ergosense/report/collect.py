@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from ..experiment.io import atomic_write, read_npz, write_table
+from ..experiment.setups import SCENARIOS
 from ..maps import plot_maps
 from .figures import plot_metric_vs_budget, plot_pareto, plot_plans
 from .tables import paired_comparisons, render_all
@@ -128,7 +129,7 @@ def _figures(df: pd.DataFrame, labelled: pd.DataFrame, out: Path, methods) -> di
     featured = ranked.idxmin() if len(ranked) else methods[-1]  # the best non-baseline method
     for dataset, sub in df.groupby("dataset"):
         plans = {}
-        for scenario in ("single", "homogeneous", "heterogeneous"):
+        for scenario in SCENARIOS:
             jobs = sub[(sub["scenario"] == scenario) & (sub["method"] == featured)]["job_dir"]
             if len(jobs) and (Path(jobs.iloc[0]) / "plan.npz").exists():
                 plans[scenario] = read_npz(Path(jobs.iloc[0]) / "plan.npz")

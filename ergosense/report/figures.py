@@ -13,6 +13,8 @@ import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from ..experiment.setups import SCENARIOS
+
 SENSOR_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 
 
@@ -74,9 +76,6 @@ def plot_plans(plans: dict[str, dict], budget: float, setup_index: int = 0, path
     return _save(fig, path)
 
 
-SCENARIO_ORDER = ("single", "homogeneous", "heterogeneous")
-
-
 def _ordered(values, order) -> list:
     """``values`` in ``order`` first, then the rest sorted."""
     values = list(dict.fromkeys(values))
@@ -88,7 +87,7 @@ def plot_metric_vs_budget(df: pd.DataFrame, path=None):
     scenarios as rows and datasets as columns (one legend for all)."""
     per_setup = df.groupby(["dataset", "scenario", "method", "budget", "setup"])["metric"].mean()
     mean = per_setup.groupby(["dataset", "scenario", "method", "budget"]).mean().reset_index()
-    scenarios = _ordered(mean["scenario"], SCENARIO_ORDER)
+    scenarios = _ordered(mean["scenario"], SCENARIOS)
     datasets = _ordered(mean["dataset"], ())
     methods = _ordered(df["method"], ())
     # ten colours, then the same colours dashed, dotted, ... (study factors give many lines)
