@@ -35,7 +35,8 @@ from pymoo.operators.crossover.sbx import SBX
 from pymoo.operators.mutation.pm import PM
 from pymoo.problems.static import StaticProblem
 from pymoo.termination.max_gen import MaximumGenerationTermination
-from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
+
+from .pareto import pareto_mask
 
 __all__ = [
     "NSGA2Result",
@@ -411,8 +412,7 @@ def nsga2_candidates(
             out_costs[s, :k] = np.stack(kept_c[s])
             valid[s, :k] = True
             generation[s, :k] = kept_g[s]
-            front = NonDominatedSorting().do(out_costs[s, :k], only_non_dominated_front=True)
-            pareto[s, np.asarray(front, dtype=np.int64)] = True
+            pareto[s, :k] = pareto_mask(out_costs[s, :k])  # the front TOPSIS ranks
         final = algorithms[s].pop
         if final is not None and len(final):
             final_x = np.asarray(final.get("X"), dtype=np.float64).reshape(-1, n)
