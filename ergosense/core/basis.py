@@ -56,6 +56,15 @@ class Domain:
     def cell_area(self, grid: tuple[int, int]) -> float:
         return self.L1 * self.L2 / (grid[0] * grid[1])
 
+    def cell_index(self, x: torch.Tensor, grid: tuple[int, int]) -> torch.Tensor:
+        """Flat index ``i G2 + j`` of the ``G1 x G2`` grid cell holding each point ``x``
+        ``(..., 2)``, ``i = floor(x1 / L1 * G1)`` (a point outside takes the nearest border
+        cell)."""
+        g1, g2 = grid
+        i = (x[..., 0] / self.L1 * g1).floor().long().clamp(0, g1 - 1)
+        j = (x[..., 1] / self.L2 * g2).floor().long().clamp(0, g2 - 1)
+        return i * g2 + j
+
 
 def to_density(maps: np.ndarray, cell_area: float) -> np.ndarray:
     """Normalise maps ``(..., G1, G2)`` so that ``sum(phi) * cell_area = 1`` (SPEC 1).

@@ -28,6 +28,7 @@ import torch
 
 from ..belief import exact_grid_posterior, log_marginal_likelihood, reduced_rank_posterior
 from ..belief.exact import scaled_sq_dist
+from ..belief.reduced_rank import grid_centres
 from .measurement import Observations, map_values
 from .settings import MissionSettings
 
@@ -44,9 +45,7 @@ class MapBelief:
         rel = torch.as_tensor(noise, dtype=torch.float64).clamp_min(settings.noise_floor)
         self.noise_sd = rel[None, :] * self.scale  # (E, N)
         E, N, G1, G2 = prior.shape
-        c1 = (torch.arange(G1, dtype=torch.float64) + 0.5) * (self.lengths[0] / G1)
-        c2 = (torch.arange(G2, dtype=torch.float64) + 0.5) * (self.lengths[1] / G2)
-        self.centres = (c1, c2)
+        self.centres = grid_centres((G1, G2), self.lengths)
         self.length_scale = torch.full((E, N), settings.length_scale, dtype=torch.float64)
         self.kernel_sd = torch.full((E, N), settings.kernel_sd, dtype=torch.float64)
 

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..core.basis import Domain
+
 
 @dataclass
 class Observations:
@@ -37,9 +39,7 @@ def map_values(maps: torch.Tensor, x: torch.Tensor, lengths) -> torch.Tensor:
     """Values ``(B, P)`` of grid maps ``(B, G1, G2)`` at the cells containing points
     ``(B, P, 2)`` (points outside the domain take the nearest border cell)."""
     B, G1, G2 = maps.shape
-    i = (x[..., 0] / lengths[0] * G1).floor().long().clamp(0, G1 - 1)
-    j = (x[..., 1] / lengths[1] * G2).floor().long().clamp(0, G2 - 1)
-    return torch.gather(maps.reshape(B, G1 * G2), 1, i * G2 + j)
+    return torch.gather(maps.reshape(B, G1 * G2), 1, Domain(*lengths).cell_index(x, (G1, G2)))
 
 
 def noise_field(seed: int, setup_ids, M: int, T: int, N: int) -> np.ndarray:

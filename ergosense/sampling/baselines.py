@@ -43,11 +43,8 @@ def uniform_samples(problem: Problem, positions: torch.Tensor) -> torch.Tensor:
 def density_at(problem: Problem, positions: torch.Tensor) -> torch.Tensor:
     """``phi_i(x)`` of the cell under each position: ``(S, M, T, N)`` (nearest cell, clamped)."""
     S, N, G1, G2 = problem.densities.shape
-    L1, L2 = problem.domain.lengths
-    i = (positions[..., 0] / L1 * G1).floor().long().clamp(0, G1 - 1)
-    j = (positions[..., 1] / L2 * G2).floor().long().clamp(0, G2 - 1)
     flat = problem.densities.reshape(S, N, G1 * G2).transpose(1, 2)  # (S, G, N)
-    idx = (i * G2 + j).reshape(S, -1, 1).expand(-1, -1, N)
+    idx = problem.domain.cell_index(positions, (G1, G2)).reshape(S, -1, 1).expand(-1, -1, N)
     return torch.gather(flat, 1, idx).reshape(*positions.shape[:3], N)
 
 
