@@ -98,3 +98,29 @@ def test_collected_figures_show_the_whole_mission_not_every_round(mission_job, t
     collect(mission_job["dir"].parent, tmp_path / "collected")
     rows = seen["rows"]
     assert len(rows) == ROWS and rows["final"].all() and set(rows["round"]) == {ROUNDS - 1}
+
+
+def test_round_zero_is_planned_once_for_every_number_of_rounds(mission_job, tmp_path):
+    """The R = 1 job reads the R = 2 job's round-0 plan from the cache (one ``round0`` entry),
+    and a job that reads it gives the same numbers as one that plans it itself."""
+    cache = mission_job["root"] / "cache"
+    assert len(list(cache.glob("round0-*.npz"))) == 1
+    overrides = ("scenario=heterogeneous", "method=mosse_systematic_polish", "prior.noise=0.5",
+                 "closed_loop.enabled=true")
+    assert run_job(job_cfg(*overrides, "closed_loop.rounds=1"), tmp_path / "one",
+                   cache_dir=cache) == "done"
+    assert len(list(cache.glob("round0-*.npz"))) == 1
+    assert run_job(job_cfg(*overrides, "closed_loop.rounds=1"), tmp_path / "alone",
+                   cache_dir=tmp_path / "fresh") == "done"
+    assert run_job(job_cfg(*overrides, f"closed_loop.rounds={ROUNDS}"), tmp_path / "again",
+                   cache_dir=tmp_path / "fresh") == "done"
+    for mine, theirs in (("one", "alone"), ("again", None)):
+        a = io.read_npz(tmp_path / mine / "plan.npz")
+        b = io.read_npz(tmp_path / theirs / "plan.npz") if theirs else mission_job["plan"]
+        for key in ("positions", "samples", "belief_mean"):
+            np.testing.assert_array_equal(a[key], b[key])
+    rows = pd.read_parquet(tmp_path / "one" / "results.parquet")
+    first = mission_job["rows"]
+    np.testing.assert_array_equal(rows["final_loss"], pd.read_parquet(
+        tmp_path / "alone" / "results.parquet")["final_loss"])
+    assert set(rows["mode"]) == {"offline"} and len(first) == ROUNDS * len(rows)

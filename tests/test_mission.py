@@ -97,6 +97,91 @@ def test_belief_equals_a_closed_form_gp_with_the_prior_as_mean():
                                    rtol=1e-7, atol=1e-12)
 
 
+def _scattered_observations(E, N, counts, seed=2):
+    """Observations of ``E N`` pairs with the given counts, real points scattered among padding
+    (as rounds append them)."""
+    from ergosense.mission.measurement import Observations
+
+    g = np.random.default_rng(seed)
+    n = 2 * max(counts) + 3
+    mask = np.zeros((E * N, n), bool)
+    for b, c in enumerate(counts):
+        mask[b, np.sort(g.choice(n, c, replace=False))] = True
+    x = torch.as_tensor(g.uniform(0, 1, (E * N, n, 2)))
+    y = torch.as_tensor(g.uniform(0, 1, (E * N, n)))
+    return Observations(x, y, torch.as_tensor(mask))
+
+
+def test_count_groups_pad_little_and_compact_keeps_the_points():
+    from ergosense.belief.groups import compact, count_groups, padded_count
+
+    sizes = [padded_count(c) for c in range(1, 2000)]
+    assert all(s >= c for c, s in zip(range(1, 2000), sizes, strict=True))
+    assert all(s <= max(8, 1.5 * c) for c, s in zip(range(1, 2000), sizes, strict=True))
+    assert padded_count(0) == 0 and sorted(set(sizes))[:6] == [8, 12, 16, 24, 32, 48]
+    obs = _scattered_observations(2, 3, [0, 5, 30, 9, 13, 1])
+    mask, x, y = compact(obs.mask, obs.x, obs.y)
+    assert mask.shape[1] == padded_count(30)
+    for b in range(6):
+        c = int(obs.mask[b].sum())
+        assert mask[b, :c].all() and not mask[b, c:].any()
+        assert torch.equal(x[b, :c], obs.x[b][obs.mask[b]])
+        assert torch.equal(y[b, :c], obs.y[b][obs.mask[b]])
+        assert not x[b, c:].any() and not y[b, c:].any()
+    groups = count_groups(mask)
+    assert [n for _, n in groups] == [8, 12, 16, 32]  # counts 1 and 5 | 9 | 13 | 30
+    assert sorted(sum((i.tolist() for i, _ in groups), [])) == [1, 2, 3, 4, 5]
+
+
+def test_grouped_belief_equals_one_padded_batch_and_fits_by_brute_force():
+    """The belief by count groups == one exact batch padded to the largest count (fit off), the
+    fitted hyperparameters are each pair's argmax of the evidence over the grid (pairs without
+    observations keep the configured ones), and an element's posterior does not depend on the
+    other elements of its batch."""
+    from ergosense.belief import exact_grid_posterior, log_marginal_likelihood
+    from ergosense.mission.measurement import Observations, map_values
+
+    prior = torch.as_tensor(PRIOR[:2], dtype=torch.float64)  # (2, 3, 16, 16)
+    scale = prior.amax(dim=(-2, -1))
+    counts = [0, 5, 30, 9, 13, 1]
+    obs = _scattered_observations(2, 3, counts)
+    lengths = (1.0, 1.0)
+    flat = prior.reshape(6, 16, 16)
+    fixed = MissionSettings(enabled=True, fit=False)
+    belief = MapBelief(prior, scale, [0.05], fixed, lengths)
+    mean, sd = belief.posterior(obs)
+    ref_mean, ref_var = exact_grid_posterior(
+        obs.x, obs.y, obs.mask, belief.centres, length_scale=fixed.length_scale,
+        signal_var=((fixed.kernel_sd * scale) ** 2).reshape(6),
+        noise_var=((0.05 * scale) ** 2).reshape(6),
+        mean_train=map_values(flat, obs.x, lengths), prior_map=flat)
+    torch.testing.assert_close(mean.reshape(6, 16, 16), ref_mean, rtol=1e-11, atol=1e-12)
+    torch.testing.assert_close(sd.reshape(6, 16, 16) ** 2, ref_var, rtol=1e-9, atol=1e-12)
+
+    fitted = MissionSettings(enabled=True)
+    belief = MapBelief(prior, scale, [0.05], fitted, lengths)
+    mean, sd = belief.posterior(obs)
+    for b, c in enumerate(counts):
+        e, i = divmod(b, 3)
+        if c == 0:
+            assert belief.length_scale[e, i] == fitted.length_scale
+            assert belief.kernel_sd[e, i] == fitted.kernel_sd
+            continue
+        x = obs.x[b][obs.mask[b]][None]
+        y = obs.y[b][obs.mask[b]][None]
+        m = map_values(flat[b:b + 1], x, lengths)
+        lml = {(ell, ksd): float(log_marginal_likelihood(
+            x, y, None, length_scale=ell, signal_var=(ksd * float(scale[e, i])) ** 2,
+            noise_var=(0.05 * float(scale[e, i])) ** 2, mean_train=m)[0])
+            for ell in fitted.fit_length_scales for ksd in fitted.fit_kernel_sds}
+        assert (float(belief.length_scale[e, i]), float(belief.kernel_sd[e, i])) == max(
+            lml, key=lml.get)
+    alone = MapBelief(prior[1:], scale[1:], [0.05], fitted, lengths)
+    sub = Observations(obs.x[3:], obs.y[3:], obs.mask[3:])
+    mean1, sd1 = alone.posterior(sub)
+    assert torch.equal(mean1[0], mean[1]) and torch.equal(sd1[0], sd[1])
+
+
 def test_measurements_are_the_true_map_plus_seeded_noise():
     p = problem(T=8)
     x = p.starts[:, :, None].expand(3, 3, 8, 2)

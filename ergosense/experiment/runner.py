@@ -31,7 +31,7 @@ from ..core.problem import Problem, make_problem
 from ..core.solver import SolverResult, SolverSettings
 from ..core.validation import check_choice
 from ..maps import perturb_maps
-from ..methods import MethodSpec, get_method, method_names, plain_trajectory, solve
+from ..methods import MethodSpec, Plan, get_method, method_names, plain_trajectory, solve
 from ..methods.solve import joint_settings, sensor_targets
 from ..mission import MissionSettings, run_mission
 from .cache import cached
@@ -102,6 +102,53 @@ def shared_joint_solve(problem: Problem, spec: MethodSpec, cfg: dict, settings, 
     return _trajectory_from(arr, problem)
 
 
+def first_round(cfg: dict, method: str, polish_iterations, cache_dir, callbacks):
+    """A mission's round-0 plan through the cache (for :func:`ergosense.mission.run_mission`):
+    keyed by the whole config but the keys round 0 does not depend on (``closed_loop.rounds``,
+    ``closed_loop.replan_iterations``), so a sweep's ``R = 1`` and ``R = 4`` jobs plan it once."""
+    key = without(cfg, (*NEUTRAL_KEYS, "save_plans", "closed_loop.rounds",
+                        "closed_loop.replan_iterations"))
+
+    def plan(problem: Problem, settings: SolverSettings) -> Plan:
+        def compute():
+            return _plan_arrays(solve(problem, method, settings,
+                                      polish_iterations=polish_iterations, callbacks=callbacks))
+
+        return _plan_from(cached(cache_dir, "round0", key, compute), method, problem)
+
+    return plan
+
+
+def _plan_arrays(plan: Plan) -> dict:
+    """The arrays of a :class:`~ergosense.methods.Plan` as cached (inverse: :func:`_plan_from`)."""
+    arrays = {name: np.ascontiguousarray(getattr(plan, name).cpu().numpy())
+              for name in ("positions", "samples", "relaxed", "parameters", "logits")
+              if getattr(plan, name) is not None}
+    for prefix, record in (("record", plan.record), ("polish", plan.polish_record)):
+        if record is not None:
+            arrays.update({f"{prefix}_{k}": v for k, v in record.per_setup().items()})
+            arrays[f"{prefix}__iterations"] = np.array(record.iterations)
+    return arrays
+
+
+def _plan_from(arr: dict, method: str, problem: Problem) -> Plan:
+    def tensor(name, dtype=problem.dtype):
+        return (None if name not in arr else
+                torch.as_tensor(arr[name], dtype=dtype, device=problem.device))
+
+    def record(prefix):
+        if f"{prefix}__iterations" not in arr:
+            return None
+        fields = {k[len(prefix) + 1:]: v for k, v in arr.items()
+                  if k.startswith(f"{prefix}_") and k != f"{prefix}__iterations"}
+        return SolverResult.from_setup_arrays(fields, int(arr[f"{prefix}__iterations"]))
+
+    return Plan(method=method, positions=tensor("positions"),
+                samples=tensor("samples", torch.bool), relaxed=tensor("relaxed"),
+                parameters=tensor("parameters"), logits=tensor("logits"),
+                record=record("record"), polish_record=record("polish"))
+
+
 def _trajectory_arrays(t: Trajectory) -> dict:
     """The arrays of a :class:`Trajectory` as cached (the inverse of :func:`_trajectory_from`):
     positions, parameters, decisions and logits where present, ``record_*`` the per-setup
@@ -166,7 +213,9 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, callbacks=(),
         result = run_mission(expanded, setups.maps[element_setup], prior_maps[element_setup],
                              method, settings, mission, seed=int(cfg["seed"]),
                              setup_ids=setups.ids, element_setup=element_setup,
-                             polish_iterations=polish_iterations, callbacks=callbacks)
+                             polish_iterations=polish_iterations, callbacks=callbacks,
+                             first_round=first_round(cfg, method, polish_iterations, cache_dir,
+                                                     callbacks))
         rows = mission_rows(cell, result)
         arrays = plan_arrays(cfg, setups, base, prior_maps, weights, element_setup,
                              element_budget, result)

@@ -28,6 +28,7 @@ import torch
 
 from ..belief import exact_grid_posterior, log_marginal_likelihood, reduced_rank_posterior
 from ..belief.exact import scaled_sq_dist
+from ..belief.groups import compact, count_groups
 from ..belief.reduced_rank import grid_centres
 from .measurement import Observations, map_values
 from .settings import MissionSettings
@@ -49,54 +50,73 @@ class MapBelief:
         self.length_scale = torch.full((E, N), settings.length_scale, dtype=torch.float64)
         self.kernel_sd = torch.full((E, N), settings.kernel_sd, dtype=torch.float64)
 
-    def fit(self, obs: Observations, mean_train: torch.Tensor | None = None) -> None:
-        """Empirical Bayes over the candidate grids, per (element, sensor) (module docstring);
-        ``mean_train`` ``(B, n)``: the prior at the observations, if already looked up."""
+    def fit(self, obs: Observations, mean_train: torch.Tensor | None = None,
+            elements: torch.Tensor | None = None) -> None:
+        """Empirical Bayes over the candidate grids, per (element, sensor) (module docstring).
+
+        Args:
+            obs: observations of the batch elements ``elements`` ``(b,)`` (of ``B = E N``;
+                ``None``: all of them); ``mean_train`` ``(b, n)``: the prior at them, if already
+                looked up. Elements without observations keep their values.
+        """
         E, N = self.scale.shape
-        B = E * N
+        index = torch.arange(E * N) if elements is None else elements
         if mean_train is None:
-            prior = self.prior.reshape(B, *self.prior.shape[-2:])
+            prior = self.prior.reshape(E * N, *self.prior.shape[-2:])[index]
             mean_train = map_values(prior, obs.x, self.lengths)
-        sn2 = self.noise_sd.reshape(B) ** 2
-        best = torch.full((E, N), -torch.inf, dtype=torch.float64)
+        sn2 = self.noise_sd.reshape(-1)[index] ** 2
+        scale = self.scale.reshape(-1)[index]
+        best = torch.full(index.shape, -torch.inf, dtype=torch.float64)
+        ell_best = self.length_scale.reshape(-1)[index]
+        ksd_best = self.kernel_sd.reshape(-1)[index]
         x = torch.where(obs.mask[..., None], obs.x, 0.0)
         sq = scaled_sq_dist(x, x)  # shared by every candidate
         for ell in self.settings.fit_length_scales:
             correlation = torch.exp(-sq / (2.0 * ell * ell))
             for ksd in self.settings.fit_kernel_sds:
                 lml = log_marginal_likelihood(
-                    obs.x, obs.y, obs.mask, length_scale=ell,
-                    signal_var=(ksd * self.scale.reshape(B)) ** 2, noise_var=sn2,
-                    mean_train=mean_train, correlation=correlation).reshape(E, N)
+                    obs.x, obs.y, obs.mask, length_scale=ell, signal_var=(ksd * scale) ** 2,
+                    noise_var=sn2, mean_train=mean_train, correlation=correlation)
                 better = lml > best
                 best = torch.where(better, lml, best)
-                self.length_scale = torch.where(better, ell, self.length_scale)
-                self.kernel_sd = torch.where(better, ksd, self.kernel_sd)
+                ell_best = torch.where(better, ell, ell_best)
+                ksd_best = torch.where(better, ksd, ksd_best)
+        seen = obs.mask.any(dim=1)
+        self.length_scale.view(-1)[index[seen]] = ell_best[seen]
+        self.kernel_sd.view(-1)[index[seen]] = ksd_best[seen]
 
     def posterior(self, obs: Observations) -> tuple[torch.Tensor, torch.Tensor]:
         """``(mean, sd)``, each ``(E, N, G1, G2)`` float64, given ``obs`` (``B = E N``); fits the
-        hyperparameters first when ``closed_loop.fit``."""
+        hyperparameters first when ``closed_loop.fit``. The exact route runs by groups of
+        similar observation counts (:mod:`ergosense.belief.groups`)."""
         E, N, G1, G2 = self.prior.shape
         B = E * N
         prior = self.prior.reshape(B, G1, G2)
-        exact = self.settings.belief == "exact"
-        mean_train = map_values(prior, obs.x, self.lengths) if exact else None
-        if self.settings.fit and exact and bool(obs.mask.any()):
-            self.fit(obs, mean_train)
-        ell = self.length_scale.reshape(B, 1)
-        sf2 = (self.kernel_sd * self.scale).reshape(B) ** 2
-        sn2 = self.noise_sd.reshape(B) ** 2
-        if exact:
-            mean, var = exact_grid_posterior(
-                obs.x, obs.y, obs.mask, self.centres, length_scale=ell.reshape(B),
-                signal_var=sf2, noise_var=sn2, mean_train=mean_train, prior_map=prior)
-            return mean.reshape(E, N, G1, G2), var.sqrt().reshape(E, N, G1, G2)
-        post = reduced_rank_posterior(
-            prior, obs.x, obs.y, obs.mask, n_basis=self.settings.n_basis,
-            length_scale=self.settings.length_scale, signal_var=sf2, noise_var=sn2,
-            lengths=self.lengths, margin=self.settings.margin)
-        mean, sd = post.predict_grid(sd=True)
-        return mean.reshape(E, N, G1, G2), sd.reshape(E, N, G1, G2)
+        if self.settings.belief != "exact":
+            sf2 = (self.kernel_sd * self.scale).reshape(B) ** 2
+            post = reduced_rank_posterior(
+                prior, obs.x, obs.y, obs.mask, n_basis=self.settings.n_basis,
+                length_scale=self.settings.length_scale, signal_var=sf2,
+                noise_var=self.noise_sd.reshape(B) ** 2, lengths=self.lengths,
+                margin=self.settings.margin)
+            mean, sd = post.predict_grid(sd=True)
+            return mean.reshape(E, N, G1, G2), sd.reshape(E, N, G1, G2)
+        mask, x, y = compact(obs.mask, obs.x, obs.y)
+        mean = prior.clone()
+        var = ((self.kernel_sd * self.scale).reshape(B) ** 2)[:, None, None].expand(
+            B, G1, G2).clone()
+        for index, n in count_groups(mask):
+            group = Observations(x[index, :n], y[index, :n], mask[index, :n])
+            mean_train = map_values(prior[index], group.x, self.lengths)
+            if self.settings.fit:
+                self.fit(group, mean_train, index)
+            mean[index], var[index] = exact_grid_posterior(
+                group.x, group.y, group.mask, self.centres,
+                length_scale=self.length_scale.reshape(B)[index],
+                signal_var=(self.kernel_sd * self.scale).reshape(B)[index] ** 2,
+                noise_var=self.noise_sd.reshape(B)[index] ** 2, mean_train=mean_train,
+                prior_map=prior[index])
+        return mean.reshape(E, N, G1, G2), var.sqrt().reshape(E, N, G1, G2)
 
     def planning_maps(self, mean: torch.Tensor, sd: torch.Tensor) -> torch.Tensor:
         """The maps a round plans on, ``(E, N, G1, G2)`` (module docstring)."""

@@ -148,7 +148,8 @@ def _states_at(plan: Plan, sub: Problem, step: int) -> torch.Tensor:
 
 def run_mission(problem: Problem, true_maps, prior_maps, method: str,
                 settings: SolverSettings, mission: MissionSettings, *, seed: int,
-                setup_ids, element_setup, polish_iterations=None, callbacks=()) -> Mission:
+                setup_ids, element_setup, polish_iterations=None, callbacks=(),
+                first_round=None) -> Mission:
     """Run a mission for every element of ``problem`` (module docstring).
 
     Args:
@@ -158,6 +159,9 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
         method: a registered method; settings: its solver settings (first round).
         seed, setup_ids, element_setup: the config seed, the cell's setup ids ``(S,)`` and each
             element's setup index ``(E,)``, for the seeded measurement noise.
+        first_round: ``(problem, settings) -> Plan``, round 0's plan in place of ``solve`` (e.g.
+            from a cache: round 0 depends neither on ``R`` nor on the replanning settings, so
+            missions that differ only in those share it); ``None``: solve it.
     """
     E, M, T, N = problem.n_setups, problem.max_agents, problem.T, problem.n_objectives
     lengths = problem.domain.lengths
@@ -202,8 +206,9 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
         rs = settings if r == 0 or mission.replan_iterations is None else replace(
             settings, iterations=mission.replan_iterations)
         init = _tail(plan, t0 - bounds[r - 1]) if r > 0 else None
-        plan = solve(sub, method, rs, polish_iterations=polish_iterations, callbacks=callbacks,
-                     init=init)
+        plan = (first_round(sub, rs) if r == 0 and first_round is not None else
+                solve(sub, method, rs, polish_iterations=polish_iterations, callbacks=callbacks,
+                      init=init))
         steps = t1 - t0
         taken = plan.samples[:, :, :steps] & problem.agent_mask[:, :, None, None]
         need = (sub.n_samples - _capacity(sub, T - t1)) - taken.sum(dim=(1, 2, 3))
