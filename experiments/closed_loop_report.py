@@ -117,15 +117,43 @@ def belief_table(df: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
+JOB = ["dataset", "scenario", "method", "prior_noise"]
+
+
+def round_costs(df: pd.DataFrame) -> pd.DataFrame:
+    """Per method: the offline solve (round 0's plan, from the job that computed it rather than
+    read it from the cache), a replanning round of R = 4 (rounds 2-4: plan, execute, measure,
+    belief update, evaluate) and, of it, everything but the plan; the missions' costs as if
+    each job had planned its own round 0."""
+    rounds = df.drop_duplicates([*JOB, "rounds", "round"])
+    first = rounds[rounds["round"] == 0]
+    solve = first[~first["round0_cached"].astype(bool)].set_index(JOB)["round_plan_s"]
+    solve = solve.groupby(level=list(range(len(JOB)))).first()
+    rest0 = (first["round_wall_s"] - first["round_plan_s"]).set_axis(
+        pd.MultiIndex.from_frame(first[[*JOB, "rounds"]]))
+    later = rounds[(rounds["rounds"] == 4) & (rounds["round"] > 0)]
+    replan = later.groupby(JOB)["round_wall_s"].sum()
+    missions = pd.DataFrame({
+        "offline_solve": solve,
+        "offline_mission": solve + rest0.xs(1, level="rounds"),
+        "closed_loop_mission": solve + rest0.xs(4, level="rounds") + replan}).dropna()
+    per_method = missions.groupby("method").mean()
+    per_method["round"] = later.groupby("method")["round_wall_s"].mean()
+    per_method["round_belief"] = (later["round_wall_s"] - later["round_plan_s"]).groupby(
+        later["method"]).mean()
+    return per_method
+
+
 def cost(df: pd.DataFrame) -> str:
-    jobs = df.drop_duplicates("job_dir") if "job_dir" in df else df.drop_duplicates(
-        ["dataset", "scenario", "method", "prior_noise", "rounds"])
-    t = jobs.groupby(["method", "rounds"])["wall_time_s"].mean().unstack("rounds")
-    lines = ["| method | offline job (s) | closed-loop job, 4 rounds (s) | ratio | "
-             "cost of a round / offline solve |", "|---|---|---|---|---|"]
-    for m, row in t.iterrows():
-        lines.append(f"| {m} | {row[1]:.1f} | {row[4]:.1f} | {row[4] / row[1]:.2f} | "
-                     f"{row[4] / row[1] / 4:.2f} |")
+    c = round_costs(df)
+    lines = ["| method | offline solve (s) | replanning round (s) | of it, measure + belief + "
+             "evaluate (s) | round / offline solve | offline mission (s) | 4-round mission (s) | "
+             "ratio |", "|---|---|---|---|---|---|---|---|"]
+    for m, row in c.iterrows():
+        lines.append(f"| {m} | {row.offline_solve:.2f} | {row['round']:.2f} | "
+                     f"{row.round_belief:.2f} | {row['round'] / row.offline_solve:.2f} | "
+                     f"{row.offline_mission:.2f} | {row.closed_loop_mission:.2f} | "
+                     f"{row.closed_loop_mission / row.offline_mission:.2f} |")
     return "\n".join(lines)
 
 
@@ -176,16 +204,17 @@ def answer(comp: pd.DataFrame, counts: dict, df: pd.DataFrame, sm: pd.DataFrame)
                 f"{counts[(pn, 4, 'heuristic')][0]} of {off[2]}. Uniform sampling stays "
                 f"better offline in {', '.join(uniform_wins(sm, pn, 1)) or 'no cell'} and with "
                 f"replanning in {', '.join(uniform_wins(sm, pn, 4)) or 'no cell'}.")
-    jobs = df.drop_duplicates(["dataset", "scenario", "method", "prior_noise", "rounds"])
-    t = jobs.groupby(["method", "rounds"])["wall_time_s"].mean().unstack("rounds")
-    if BEST in t.index:
+    c = round_costs(df)
+    if BEST in c.index:
+        b = c.loc[BEST]
         lines.append(
-            f"- **Cost.** A 4-round {BEST} job took {t.loc[BEST, 4]:.1f} s against "
-            f"{t.loc[BEST, 1]:.1f} s offline ({t.loc[BEST, 4] / t.loc[BEST, 1]:.1f}x, i.e. "
-            f"{t.loc[BEST, 4] / t.loc[BEST, 1] / 4:.2f} of an offline solve per round: the "
-            "rounds replan shorter horizons with 100 warm-started steps, and every round adds "
-            "a batched GP update with an evidence fit). The uniform jobs' offline time includes "
-            "the cell's MO-ES, which every other job of the cell reuses from the cache.")
+            f"- **Cost.** For {BEST} a replanning round took {b['round']:.2f} s, "
+            f"{b['round'] / b.offline_solve:.2f} of the offline solve ({b.offline_solve:.2f} s; "
+            f"shorter horizons with 100 warm-started steps, plus {b.round_belief:.2f} s to "
+            f"measure, update the belief with its evidence fit and evaluate), so a 4-round "
+            f"mission costs {b.closed_loop_mission / b.offline_mission:.1f}x the offline one "
+            f"({b.closed_loop_mission:.1f} s vs {b.offline_mission:.1f} s per cell of 75 "
+            "elements). The cell's MO-ES, shared by every job of the cell, is not included.")
     return "\n".join(lines)
 
 

@@ -124,3 +124,7 @@ def test_round_zero_is_planned_once_for_every_number_of_rounds(mission_job, tmp_
     np.testing.assert_array_equal(rows["final_loss"], pd.read_parquet(
         tmp_path / "alone" / "results.parquet")["final_loss"])
     assert set(rows["mode"]) == {"offline"} and len(first) == ROUNDS * len(rows)
+    # the rows say who planned round 0 and what each round cost
+    assert not first["round0_cached"].any() and rows["round0_cached"].all()
+    for r in (first, rows):
+        assert (r["round_plan_s"] > 0).all() and (r["round_plan_s"] <= r["round_wall_s"]).all()

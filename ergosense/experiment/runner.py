@@ -111,11 +111,13 @@ def first_round(cfg: dict, method: str, polish_iterations, cache_dir, callbacks)
 
     def plan(problem: Problem, settings: SolverSettings) -> Plan:
         def compute():
+            plan.computed = True
             return _plan_arrays(solve(problem, method, settings,
                                       polish_iterations=polish_iterations, callbacks=callbacks))
 
         return _plan_from(cached(cache_dir, "round0", key, compute), method, problem)
 
+    plan.computed = False  # True once this job planned round 0 itself (not read it)
     return plan
 
 
@@ -210,13 +212,14 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, callbacks=(),
     cell = Cell(cfg, method, setups, base, expanded, element_setup, element_budget, weights)
     polish_iterations = cfg["method"].get("polish_iterations")
     if mission.enabled:
+        round0 = first_round(cfg, method, polish_iterations, cache_dir, callbacks)
         result = run_mission(expanded, setups.maps[element_setup], prior_maps[element_setup],
                              method, settings, mission, seed=int(cfg["seed"]),
                              setup_ids=setups.ids, element_setup=element_setup,
                              polish_iterations=polish_iterations, callbacks=callbacks,
-                             first_round=first_round(cfg, method, polish_iterations, cache_dir,
-                                                     callbacks))
+                             first_round=round0)
         rows = mission_rows(cell, result)
+        rows["round0_cached"] = not round0.computed
         arrays = plan_arrays(cfg, setups, base, prior_maps, weights, element_setup,
                              element_budget, result)
         arrays.update({"round_bounds": np.array(result.boundaries),
@@ -350,9 +353,11 @@ def mission_rows(cell: Cell, mission) -> pd.DataFrame:
     for rec in mission.rounds:
         ev = Evaluation(metric=rec.metric, n_samples=rec.n_samples, combined=rec.combined,
                         max_excursion=rec.max_excursion, total_samples=rec.n_samples.sum(-1))
-        frames.append(result_rows(cell, ev, record, mode="offline" if R == 1 else "closed_loop",
-                                  round_=rec.round, rounds=R, final=rec.round == R - 1,
-                                  belief=(rec.belief_rmse, rec.posterior_sd)))
+        rows = result_rows(cell, ev, record, mode="offline" if R == 1 else "closed_loop",
+                           round_=rec.round, rounds=R, final=rec.round == R - 1,
+                           belief=(rec.belief_rmse, rec.posterior_sd))
+        rows["round_wall_s"], rows["round_plan_s"] = rec.wall_s, rec.plan_s
+        frames.append(rows)
     return pd.concat(frames, ignore_index=True)
 
 

@@ -51,7 +51,8 @@ class RoundRecord:
     max_excursion: np.ndarray   # (E,)
     belief_rmse: np.ndarray     # (E, N) relative to the scale
     posterior_sd: np.ndarray    # (E, N) relative to the scale
-    wall_s: float
+    wall_s: float               # the whole round: plan, execute, measure, belief, evaluate
+    plan_s: float               # of it, obtaining the round's plan
 
 
 @dataclass
@@ -206,9 +207,11 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
         rs = settings if r == 0 or mission.replan_iterations is None else replace(
             settings, iterations=mission.replan_iterations)
         init = _tail(plan, t0 - bounds[r - 1]) if r > 0 else None
+        t_plan = time.perf_counter()
         plan = (first_round(sub, rs) if r == 0 and first_round is not None else
                 solve(sub, method, rs, polish_iterations=polish_iterations, callbacks=callbacks,
                       init=init))
+        plan_s = time.perf_counter() - t_plan
         steps = t1 - t0
         taken = plan.samples[:, :, :steps] & problem.agent_mask[:, :, None, None]
         need = (sub.n_samples - _capacity(sub, T - t1)) - taken.sum(dim=(1, 2, 3))
@@ -230,7 +233,7 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
             round=r, start=t0, end=t1, metric=ev.metric, n_samples=ev.n_samples,
             combined=ev.combined, max_excursion=ev.max_excursion,
             belief_rmse=rmse.numpy(), posterior_sd=mean_sd.numpy(),
-            wall_s=time.perf_counter() - t_start))
+            wall_s=time.perf_counter() - t_start, plan_s=plan_s))
         means.append(mean.to(torch.float32).numpy())
         sds.append(sd.to(torch.float32).numpy())
     return Mission(positions, samples, records, bounds, np.stack(means), np.stack(sds), plan)
