@@ -197,6 +197,9 @@ def test_measurements_are_the_true_map_plus_seeded_noise():
     expected = TRUTH[1, 1, cell[0], cell[1]] + 0.5 * float(eps[1, 1, 3, 1])
     assert float(obs.y[b, 0]) == pytest.approx(expected, rel=1e-12)
     np.testing.assert_array_equal(noise_field(0, [1], 3, 8, 3)[0], eps[1].numpy())
+    # the documented stream: default_rng([seed, setup, 6, agent])
+    np.testing.assert_array_equal(noise_field(4, [5], 2, 8, 3)[0, 1],
+                                  np.random.default_rng([4, 5, 6, 1]).standard_normal((8, 3)))
 
 
 @pytest.mark.parametrize("method", ["mosse_systematic_polish", "mosse_free", "uniform",
