@@ -5,7 +5,7 @@ per-call or per-iteration fixed cost, no padded agents, no evaluation or I/O), a
 to hold a speed target against. Run from the repository root::
 
     python benchmarks/floor.py [--quick] [--out benchmarks/RESULTS-floor.md]
-        [--setups-per-size 25] [--budgets 4] [--weightings 15] [--target 162.7/3]
+        [--setups-per-size 25] [--budgets 4] [--weightings 15] [--target 54.2]
 
 1. **Rates.** Per agent-step-iteration on one large batch of teams (50 setups x 10 agents, each
    carrying all 3 sensors; synthetic 64 x 64 maps, T = 100, K = 10, float32, the default
@@ -81,7 +81,7 @@ def main():
     r = {}
     for kind in ("plain", "mosse"):
         for mode in ("false", "true"):
-            r[kind, mode] = rate(problem, kind, mode, repeats, iterations) / (S * M * 100)
+            r[kind, mode] = rate(problem, kind, mode, repeats, iterations) / (S * M * problem.T)
         rates.add(kind, f"{r[kind, 'false'] * 1e6:.4f}", f"{r[kind, 'true'] * 1e6:.4f}",
                   f"{r[kind, 'false'] / r[kind, 'true']:.2f}")
     report.add(rates)
@@ -89,7 +89,7 @@ def main():
     settings = SolverSettings()
     joint, polish = polish_split(settings, None)
     agents = args.setups_per_size * sum(TEAM_SIZES)
-    T, B, W = 100, args.budgets, args.weightings
+    T, B, W = problem.T, args.budgets, args.weightings
     work = [("MO-ES", agents * W * T * settings.iterations, "plain"),
             ("joint MO-SS-E", agents * B * T * joint, "mosse"),
             ("polish", agents * B * T * polish, "plain")]

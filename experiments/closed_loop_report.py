@@ -122,36 +122,43 @@ JOB = ["dataset", "scenario", "method", "prior_noise"]
 
 def round_costs(df: pd.DataFrame) -> pd.DataFrame:
     """Per method: the offline solve (round 0's plan, from the job that computed it rather than
-    read it from the cache), a replanning round of R = 4 (rounds 2-4: plan, execute, measure,
-    belief update, evaluate) and, of it, everything but the plan; the missions' costs as if
-    each job had planned its own round 0."""
+    read it from the cache), a replanning round of R = 4 (its rounds after the first: plan,
+    execute, measure, belief update, evaluate) and, of it, everything but obtaining the plan;
+    the missions' costs as if each job had planned its own round 0. Every (cell, noise,
+    method) needs one job that computed round 0 (a sweep run from an empty cache)."""
     rounds = df.drop_duplicates([*JOB, "rounds", "round"])
     first = rounds[rounds["round"] == 0]
-    solve = first[~first["round0_cached"].astype(bool)].set_index(JOB)["round_plan_s"]
-    solve = solve.groupby(level=list(range(len(JOB)))).first()
+    computed = first[~first["round0_cached"].astype(bool)]
+    missing = first.set_index(JOB).index.unique().difference(computed.set_index(JOB).index)
+    if len(missing):
+        raise ValueError(f"no job computed round 0 for {list(missing)[:3]} (of {len(missing)}); "
+                         "rerun the sweep with an empty cache to measure the costs")
+    solve = computed.groupby(JOB)["round_plan_s"].first()
     rest0 = (first["round_wall_s"] - first["round_plan_s"]).set_axis(
         pd.MultiIndex.from_frame(first[[*JOB, "rounds"]]))
     later = rounds[(rounds["rounds"] == 4) & (rounds["round"] > 0)]
-    replan = later.groupby(JOB)["round_wall_s"].sum()
     missions = pd.DataFrame({
         "offline_solve": solve,
         "offline_mission": solve + rest0.xs(1, level="rounds"),
-        "closed_loop_mission": solve + rest0.xs(4, level="rounds") + replan}).dropna()
+        "closed_loop_mission": solve + rest0.xs(4, level="rounds")
+        + later.groupby(JOB)["round_wall_s"].sum()})
     per_method = missions.groupby("method").mean()
     per_method["round"] = later.groupby("method")["round_wall_s"].mean()
-    per_method["round_belief"] = (later["round_wall_s"] - later["round_plan_s"]).groupby(
+    per_method["round_rest"] = (later["round_wall_s"] - later["round_plan_s"]).groupby(
         later["method"]).mean()
+    per_method["elements"] = int(df.drop_duplicates([*JOB, "setup", "budget"]).groupby(JOB)
+                                 .size().median())
     return per_method
 
 
 def cost(df: pd.DataFrame) -> str:
     c = round_costs(df)
-    lines = ["| method | offline solve (s) | replanning round (s) | of it, measure + belief + "
-             "evaluate (s) | round / offline solve | offline mission (s) | 4-round mission (s) | "
+    lines = ["| method | offline solve (s) | replanning round (s) | of it, all but the plan "
+             "(s) | round / offline solve | offline mission (s) | 4-round mission (s) | "
              "ratio |", "|---|---|---|---|---|---|---|---|"]
     for m, row in c.iterrows():
         lines.append(f"| {m} | {row.offline_solve:.2f} | {row['round']:.2f} | "
-                     f"{row.round_belief:.2f} | {row['round'] / row.offline_solve:.2f} | "
+                     f"{row.round_rest:.2f} | {row['round'] / row.offline_solve:.2f} | "
                      f"{row.offline_mission:.2f} | {row.closed_loop_mission:.2f} | "
                      f"{row.closed_loop_mission / row.offline_mission:.2f} |")
     return "\n".join(lines)
@@ -210,11 +217,12 @@ def answer(comp: pd.DataFrame, counts: dict, df: pd.DataFrame, sm: pd.DataFrame)
         lines.append(
             f"- **Cost.** For {BEST} a replanning round took {b['round']:.2f} s, "
             f"{b['round'] / b.offline_solve:.2f} of the offline solve ({b.offline_solve:.2f} s; "
-            f"shorter horizons with 100 warm-started steps, plus {b.round_belief:.2f} s to "
-            f"measure, update the belief with its evidence fit and evaluate), so a 4-round "
-            f"mission costs {b.closed_loop_mission / b.offline_mission:.1f}x the offline one "
-            f"({b.closed_loop_mission:.1f} s vs {b.offline_mission:.1f} s per cell of 75 "
-            "elements). The cell's MO-ES, shared by every job of the cell, is not included.")
+            f"shorter horizons with 100 warm-started steps, plus {b.round_rest:.2f} s to "
+            f"execute, measure, update the belief with its evidence fit and evaluate), so a "
+            f"4-round mission costs {b.closed_loop_mission / b.offline_mission:.1f}x the offline "
+            f"one ({b.closed_loop_mission:.1f} s vs {b.offline_mission:.1f} s per cell of "
+            f"{b.elements} elements). The cell's MO-ES, shared by every job of the cell, is not "
+            "included.")
     return "\n".join(lines)
 
 

@@ -124,6 +124,13 @@ def test_round_zero_is_planned_once_for_every_number_of_rounds(mission_job, tmp_
     np.testing.assert_array_equal(rows["final_loss"], pd.read_parquet(
         tmp_path / "alone" / "results.parquet")["final_loss"])
     assert set(rows["mode"]) == {"offline"} and len(first) == ROUNDS * len(rows)
+    # round 0 on another planning map is another entry, with another plan
+    assert run_job(job_cfg(*overrides, "closed_loop.rounds=1", "closed_loop.map=ucb"),
+                   tmp_path / "ucb", cache_dir=cache) == "done"
+    assert len(list(cache.glob("round0-*.npz"))) == 2
+    ucb = io.read_npz(tmp_path / "ucb" / "plan.npz")
+    assert not np.array_equal(ucb["positions"], io.read_npz(tmp_path / "one" / "plan.npz")[
+        "positions"])
     # the rows say who planned round 0 and what each round cost
     assert not first["round0_cached"].any() and rows["round0_cached"].all()
     for r in (first, rows):

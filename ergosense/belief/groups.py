@@ -6,7 +6,7 @@ the largest count spends most of its time on padding (at a 10-50 % budget sweep'
 about 95 % of the factorisation). Grouping the elements by their own count, each group padded to
 a size of the fixed ladder
 
-    8, 12, 16, 24, 32, 48, 64, 96, ...     (2^k and 3 * 2^(k-1), at most 1.5x the count),
+    8, 12, 16, 24, 32, 48, 64, 96, ...     (2^k and 3 * 2^(k-1); from 8 on at most 1.5x the count),
 
 keeps the padding small, and since an element's padded size depends on its own count only, its
 numbers do not depend on the other elements of the batch. Elements without observations form no
@@ -36,8 +36,9 @@ def padded_count(count: int) -> int:
 
 def compact(mask: torch.Tensor, *values: torch.Tensor) -> tuple[torch.Tensor, ...]:
     """``(mask, *values)`` with each row's real points (``mask`` ``(B, n)`` True) first, in their
-    order, and ``n`` widened to the ladder size of the largest count (padding: mask False,
-    values 0), so every group of :func:`count_groups` fits. ``values``: ``(B, n, ...)`` each."""
+    order, and ``n`` set to the ladder size of the largest count (cutting padding or adding it:
+    mask False, values 0), so every group of :func:`count_groups` fits.
+    ``values``: ``(B, n, ...)`` each."""
     B, n = mask.shape
     width = padded_count(int(mask.sum(dim=1).max())) if B and n else 0
     key = (~mask).to(torch.int64) * n + torch.arange(n, device=mask.device)

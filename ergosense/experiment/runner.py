@@ -102,28 +102,34 @@ def shared_joint_solve(problem: Problem, spec: MethodSpec, cfg: dict, settings, 
     return _trajectory_from(arr, problem)
 
 
-def first_round(cfg: dict, method: str, polish_iterations, cache_dir, callbacks):
-    """A mission's round-0 plan through the cache (for :func:`ergosense.mission.run_mission`):
-    keyed by the whole config but the keys round 0 does not depend on (``closed_loop.rounds``,
-    ``closed_loop.replan_iterations``), so a sweep's ``R = 1`` and ``R = 4`` jobs plan it once."""
-    key = without(cfg, (*NEUTRAL_KEYS, "save_plans", "closed_loop.rounds",
-                        "closed_loop.replan_iterations"))
+class FirstRound:
+    """A mission's round-0 plan through the cache (``first_round`` of
+    :func:`ergosense.mission.run_mission`): keyed by the whole config but the keys round 0 does
+    not depend on (``closed_loop.rounds``, ``closed_loop.replan_iterations``), so a sweep's
+    ``R = 1`` and ``R = 4`` jobs plan it once. ``computed``: this job planned round 0 itself
+    rather than read it."""
 
-    def plan(problem: Problem, settings: SolverSettings) -> Plan:
+    def __init__(self, cfg: dict, method: str, polish_iterations, cache_dir, callbacks):
+        self.key = without(cfg, (*NEUTRAL_KEYS, "save_plans", "closed_loop.rounds",
+                                 "closed_loop.replan_iterations"))
+        self.method, self.polish_iterations = method, polish_iterations
+        self.cache_dir, self.callbacks = cache_dir, callbacks
+        self.computed = False
+
+    def __call__(self, problem: Problem, settings: SolverSettings) -> Plan:
         def compute():
-            plan.computed = True
-            return _plan_arrays(solve(problem, method, settings,
-                                      polish_iterations=polish_iterations, callbacks=callbacks))
+            self.computed = True
+            return _plan_arrays(solve(problem, self.method, settings,
+                                      polish_iterations=self.polish_iterations,
+                                      callbacks=self.callbacks))
 
-        return _plan_from(cached(cache_dir, "round0", key, compute), method, problem)
-
-    plan.computed = False  # True once this job planned round 0 itself (not read it)
-    return plan
+        return _plan_from(cached(self.cache_dir, "round0", self.key, compute), self.method,
+                          problem)
 
 
 def _plan_arrays(plan: Plan) -> dict:
     """The arrays of a :class:`~ergosense.methods.Plan` as cached (inverse: :func:`_plan_from`)."""
-    arrays = {name: np.ascontiguousarray(getattr(plan, name).cpu().numpy())
+    arrays = {name: np.ascontiguousarray(getattr(plan, name).detach().cpu().numpy())
               for name in ("positions", "samples", "relaxed", "parameters", "logits")
               if getattr(plan, name) is not None}
     for prefix, record in (("record", plan.record), ("polish", plan.polish_record)):
@@ -212,7 +218,7 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, callbacks=(),
     cell = Cell(cfg, method, setups, base, expanded, element_setup, element_budget, weights)
     polish_iterations = cfg["method"].get("polish_iterations")
     if mission.enabled:
-        round0 = first_round(cfg, method, polish_iterations, cache_dir, callbacks)
+        round0 = FirstRound(cfg, method, polish_iterations, cache_dir, callbacks)
         result = run_mission(expanded, setups.maps[element_setup], prior_maps[element_setup],
                              method, settings, mission, seed=int(cfg["seed"]),
                              setup_ids=setups.ids, element_setup=element_setup,

@@ -6,7 +6,7 @@ with ``phi_i(x)`` the TRUE map at the cell containing ``x`` (the planner never s
 ``s_i = closed_loop.noise[i]`` and ``scale_i`` the maximum of the setup's PRIOR map ``i`` (a scale
 the planner knows). Only the sensor that sampled observes. The noise is drawn once per setup from
 ``numpy.random.default_rng([seed, setup, 6, m])`` (stream 6 of
-:data:`ergosense.core.seeding.STREAMS`) for agent ``m`` as an ``(T, N)`` field, so a
+:data:`ergosense.core.seeding.DIRECT_STREAMS`) for agent ``m`` as an ``(T, N)`` field, so a
 sample at (agent, time, sensor) has the same noise whatever the method or budget (common random
 numbers: paired comparisons), and padding a team changes nothing. Prior sample sites
 (``closed_loop.prior_samples``) are uniform in the domain from ``default_rng([seed, setup, 7])``,
@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from ..core.basis import Domain
-from ..core.seeding import STREAMS
+from ..core.seeding import DIRECT_STREAMS
 
 
 @dataclass
@@ -46,7 +46,7 @@ def map_values(maps: torch.Tensor, x: torch.Tensor, lengths) -> torch.Tensor:
 
 def noise_field(seed: int, setup_ids, M: int, T: int, N: int) -> np.ndarray:
     """Standard normal noise ``(S, M, T, N)`` per setup and agent (module docstring)."""
-    stream = STREAMS["measurement_noise"]
+    stream = DIRECT_STREAMS["measurement_noise"]
     return np.stack([
         np.stack([np.random.default_rng([int(seed), int(s), stream, m]).standard_normal((T, N))
                   for m in range(M)])
@@ -95,9 +95,9 @@ def prior_observations(seed: int, setup_ids, element_setup, count: int, true_map
     L = np.asarray(lengths, dtype=np.float64)
     sites, eps = {}, {}
     for s in np.unique(setup_ids):
-        rng = np.random.default_rng([int(seed), int(s), STREAMS["prior_sites"]])
+        rng = np.random.default_rng([int(seed), int(s), DIRECT_STREAMS["prior_sites"]])
         sites[s] = rng.uniform(0, 1, (N, count, 2)) * L
-        rng = np.random.default_rng([int(seed), int(s), STREAMS["prior_site_noise"]])
+        rng = np.random.default_rng([int(seed), int(s), DIRECT_STREAMS["prior_site_noise"]])
         eps[s] = rng.standard_normal((N, count))
     ids = np.asarray(setup_ids)[np.asarray(element_setup)]
     x = torch.as_tensor(np.stack([sites[s] for s in ids]))  # (E, N, count, 2)
