@@ -221,8 +221,8 @@ def answer(comp: pd.DataFrame, counts: dict, df: pd.DataFrame, sm: pd.DataFrame)
             f"execute, measure, update the belief with its evidence fit and evaluate), so a "
             f"4-round mission costs {b.closed_loop_mission / b.offline_mission:.1f}x the offline "
             f"one ({b.closed_loop_mission:.1f} s vs {b.offline_mission:.1f} s per cell of "
-            f"{int(b.elements)} elements). The cell's MO-ES, shared by every job of the cell, is not "
-            "included.")
+            f"{int(b.elements)} elements). The cell's MO-ES, shared by every job of the cell, "
+            "is not included.")
     return "\n".join(lines)
 
 
