@@ -281,6 +281,14 @@ def test_lookup_map():
     maps = torch.arange(12, dtype=F64).reshape(1, 3, 4)
     pts = torch.tensor([[[0.0, 0.0], [0.99, 0.99], [1 / 3 + 1e-9, 0.5], [0.5, 0.125]]], dtype=F64)
     np.testing.assert_array_equal(lookup_map(maps, pts), [[0.0, 11.0, 6.0, 4.0]])
+    # the engine's one cell rule, also on cell edges and outside the box
+    from ergosense.mission.measurement import map_values
+
+    g = torch.Generator().manual_seed(0)
+    edges = torch.cat([torch.rand(1, 200, 2, generator=g, dtype=F64) * 1.2 - 0.1,
+                       torch.tensor([[[k / 3, j / 4] for k in range(4) for j in range(5)]],
+                                    dtype=F64)], dim=1)
+    np.testing.assert_array_equal(lookup_map(maps, edges), map_values(maps, edges, (1.0, 1.0)))
     # bilinear: exact for a linear map between the cell centres, clamped beyond them
     x1, x2 = grid_centres((3, 4))
     lin = (2 * x1[:, None] - x2[None, :])[None]

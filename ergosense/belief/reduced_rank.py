@@ -109,6 +109,7 @@ from dataclasses import dataclass
 
 import torch
 
+from ..core.basis import Domain
 from .exact import _hyper
 
 __all__ = [
@@ -346,8 +347,9 @@ def lookup_map(maps: torch.Tensor, x: torch.Tensor, lengths=(1.0, 1.0),
                interpolation: str = "nearest") -> torch.Tensor:
     """Values of grid maps at points: ``m_b(x_{b,p})``.
 
-    ``"nearest"``: the map at the cell containing the point, ``i = min(floor(x1 G1 / L1), G1 -
-    1)`` (a point on an inner cell edge belongs to the upper cell). ``"bilinear"``: bilinear
+    ``"nearest"``: the map at the cell containing the point,
+    :meth:`ergosense.core.basis.Domain.cell_index` (a point on an inner cell edge belongs to the
+    upper cell). ``"bilinear"``: bilinear
     interpolation between the four surrounding cell centres, the coordinate clamped to the
     outermost centres.
 
@@ -367,12 +369,10 @@ def lookup_map(maps: torch.Tensor, x: torch.Tensor, lengths=(1.0, 1.0),
     B, G1, G2 = maps.shape
     x = _check_points(x, B, "x")
     flat = maps.reshape(B, G1 * G2)
+    if interpolation == "nearest":  # the cell rule of the whole engine
+        return torch.gather(flat, 1, Domain(*lengths).cell_index(x.to(maps.dtype), (G1, G2)))
     u = x[..., 0].to(maps.dtype) * (G1 / lengths[0])
     v = x[..., 1].to(maps.dtype) * (G2 / lengths[1])
-    if interpolation == "nearest":
-        i = u.floor().long().clamp_(0, G1 - 1)
-        j = v.floor().long().clamp_(0, G2 - 1)
-        return torch.gather(flat, 1, i * G2 + j)
     u = (u - 0.5).clamp(0.0, G1 - 1.0)
     v = (v - 0.5).clamp(0.0, G2 - 1.0)
     i0 = u.floor().long().clamp_(max=G1 - 2)
