@@ -172,6 +172,37 @@ def dem_window(elevation, offset, shape) -> np.ndarray:
     return z[i0 : i0 + w1, j0 : j0 + w2]
 
 
+def window_fraction(window) -> np.ndarray:
+    """``window`` as a ``(2,)`` array of side fractions in ``(0, 1]`` (one value: both sides)."""
+    try:
+        frac = np.broadcast_to(np.asarray(window, dtype=np.float64), (2,))
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"window must be a fraction in (0, 1] (or a pair), got {window!r}"
+        ) from None
+    if np.any(~np.isfinite(frac)) or np.any(frac <= 0) or np.any(frac > 1):
+        raise ValueError(f"window must be a fraction in (0, 1] (or a pair), got {window!r}")
+    return frac
+
+
+def window_cells(shape, window) -> tuple[int, int]:
+    """``(W1, W2)``, ``W_d = max(2, round(window_d H_d))`` cells of a ``(H1, H2)`` grid."""
+    w1, w2 = (max(2, round(f * int(n))) for f, n in zip(window_fraction(window), shape,
+                                                         strict=True))
+    if w1 > int(shape[0]) or w2 > int(shape[1]):
+        raise ValueError(f"a window needs a grid of at least 2 x 2 cells, got shape "
+                         f"{tuple(int(n) for n in shape)}")
+    return w1, w2
+
+
+def draw_window_offset(rng: np.random.Generator, shape, cells) -> tuple[int, int]:
+    """A uniform random offset ``(i0, j0)`` of a ``cells`` window in a ``(H1, H2)`` grid,
+    ``i0`` then ``j0`` drawn from ``rng`` (the rule of every random window)."""
+    i0 = int(rng.integers(0, int(shape[0]) - cells[0] + 1))
+    j0 = int(rng.integers(0, int(shape[1]) - cells[1] + 1))
+    return i0, j0
+
+
 def _resample_matrix(n_old: int, n_new: int) -> np.ndarray:
     """``(n_new, n_old)`` weights of 1-D resampling between cell-centred grids on ``[0, 1]``.
 

@@ -43,7 +43,10 @@ from ergosense.maps.dem import (
     _check_cell,
     _check_elevation,
     dem_window,
+    draw_window_offset,
     resample,
+    window_cells,
+    window_fraction,
 )
 from ergosense.maps.synthetic import _grid_shape, _setup_ids, setup_rng
 from ergosense.maps.terrain import TerrainInfo, terrain_maps
@@ -353,19 +356,6 @@ class FilesInfo:
     terrain: TerrainInfo | None = None
 
 
-def _window_fraction(window) -> np.ndarray:
-    """``window`` as a ``(2,)`` array of side fractions in ``(0, 1]``."""
-    try:
-        frac = np.broadcast_to(np.asarray(window, dtype=np.float64), (2,))
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"window must be a fraction in (0, 1] (or a pair), got {window!r}"
-        ) from None
-    if np.any(~np.isfinite(frac)) or np.any(frac <= 0) or np.any(frac > 1):
-        raise ValueError(f"window must be a fraction in (0, 1] (or a pair), got {window!r}")
-    return frac
-
-
 def random_window(shape, window, seed: int, setup: int):
     """The window of setup ``setup`` in a ``(H1, H2)`` grid: ``((i0, j0), (W1, W2))``.
 
@@ -379,15 +369,8 @@ def random_window(shape, window, seed: int, setup: int):
         window: side fraction in ``(0, 1]``, or a pair per axis.
         seed, setup: non-negative ints.
     """
-    h1, h2 = (int(n) for n in shape)
-    frac = _window_fraction(window)
-    w1, w2 = (max(2, round(f * n)) for f, n in zip(frac, (h1, h2), strict=True))
-    if w1 > h1 or w2 > h2:
-        raise ValueError(f"a window needs a grid of at least 2 x 2 cells, got shape {(h1, h2)}")
-    rng = setup_rng(seed, setup)
-    i0 = int(rng.integers(0, h1 - w1 + 1))
-    j0 = int(rng.integers(0, h2 - w2 + 1))
-    return (i0, j0), (w1, w2)
+    cells = window_cells(shape, window)
+    return draw_window_offset(setup_rng(seed, setup), shape, cells), cells
 
 
 def derived_layers(derived, *, elevation: bool = True) -> tuple[str, ...]:
@@ -517,7 +500,7 @@ def file_maps(
             differs from the DEM's, or a user map that is zero everywhere in a setup's window.
     """
     ids = _setup_ids(setups)
-    frac = _window_fraction(window)
+    frac = window_fraction(window)
     if elevation is not None and not isinstance(elevation, DEM):
         raise TypeError(
             f"elevation must be a DEM (see load_elevation) or None, got {type(elevation).__name__}"

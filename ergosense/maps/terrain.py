@@ -17,8 +17,10 @@ from ergosense.maps.dem import (
     _check_floor,
     _check_sun,
     dem_window,
+    draw_window_offset,
     load_dem,
     resample,
+    window_cells,
 )
 from ergosense.maps.entropy import entropy_map
 from ergosense.maps.shade import cast_shadow
@@ -127,10 +129,7 @@ def terrain_maps(
             _check_elevation(elevation), _check_cell(dx, "dx"), _check_cell(dy, "dy"), "user array"
         )
     z, cdx, cdy = _check_elevation(dem.elevation), float(dem.dx_m), float(dem.dy_m)
-    frac = np.broadcast_to(np.asarray(window, dtype=np.float64), (2,))
-    if np.any(~np.isfinite(frac)) or np.any(frac <= 0) or np.any(frac > 1):
-        raise ValueError(f"window must be a fraction in (0, 1] (or a pair), got {window!r}")
-    w1, w2 = (max(2, round(f * n)) for f, n in zip(frac, z.shape, strict=True))
+    w1, w2 = window_cells(z.shape, window)
     az_lo, az_hi = _angle_range(sun_azimuth, "sun_azimuth")
     el_lo, el_hi = _angle_range(sun_elevation, "sun_elevation")
     _check_sun(az_lo, el_lo)
@@ -146,8 +145,7 @@ def terrain_maps(
     infos = []
     for k, s in enumerate(ids):
         rng = setup_rng(seed, s)
-        i0 = int(rng.integers(0, z.shape[0] - w1 + 1))
-        j0 = int(rng.integers(0, z.shape[1] - w2 + 1))
+        i0, j0 = draw_window_offset(rng, z.shape, (w1, w2))
         az = float(rng.uniform(az_lo, az_hi))
         el = float(rng.uniform(el_lo, el_hi))
         cells = rng.choice(G1 * G2, size=n_samp, replace=False)
