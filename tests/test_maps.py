@@ -359,6 +359,14 @@ def test_terrain_shape_order_reproducible_and_batch_independent():
         assert info.entropy_samples.shape == (15, 2)
         assert info.window_cells == (202, 172)
     assert not np.allclose(maps, terrain_maps(3, grid=24, seed=4))
+    # a subset of the layers, in any order, is the same maps (the unused ones not computed)
+    some, some_infos = terrain_maps([0, 1, 2], grid=24, seed=3, layers=("slope", "entropy"),
+                                    return_info=True)
+    np.testing.assert_array_equal(some, maps[:, [2, 0]])
+    assert [i.window_offset for i in some_infos] == [i.window_offset for i in infos]
+    for bad in (("shade", "shade"), ("elevation",), ()):
+        with pytest.raises(ValueError, match="bad terrain layers"):
+            terrain_maps(1, grid=8, layers=bad)
 
 
 def test_terrain_maps_consistent_with_building_blocks():

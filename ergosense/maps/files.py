@@ -537,9 +537,8 @@ def file_maps(
     if derived:
         tmaps, terrain_infos = terrain_maps(
             ids, grid=out_grid, window=window, seed=seed, elevation=elevation, return_info=True,
-            **terrain_kwargs,
+            layers=derived, **terrain_kwargs,
         )
-        tmaps = tmaps[:, [TERRAIN_OBJECTIVES.index(d) for d in derived]]
     out = np.empty((len(ids), n_user + len(derived), *out_grid))
     infos = []
     for k, s in enumerate(ids):

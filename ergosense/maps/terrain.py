@@ -82,6 +82,7 @@ def terrain_maps(
     dx: float | None = None,
     dy: float | None = None,
     return_info: bool = False,
+    layers=TERRAIN_OBJECTIVES,
 ):
     """Real-world map sets ``("entropy", "shade", "slope")`` from random DEM windows (SPEC 9).
 
@@ -111,11 +112,18 @@ def terrain_maps(
         elevation: a :class:`DEM`, or a ``(G1, G2)`` elevation array in metres in the ij
             convention (then ``dx`` and ``dy`` in metres are required); default :func:`load_dem`.
         return_info: also return one :class:`TerrainInfo` per setup.
+        layers: the maps to return, in this order (names of :data:`TERRAIN_OBJECTIVES`); the
+            others are not computed (the draws, and so the kept maps, are the same).
 
     Returns:
-        ``(S, 3, G1, G2)`` float64, maps in the order of :data:`TERRAIN_OBJECTIVES`; with
-        ``return_info`` the pair ``(maps, infos)``.
+        ``(S, len(layers), G1, G2)`` float64 (default: all three in the order of
+        :data:`TERRAIN_OBJECTIVES`); with ``return_info`` the pair ``(maps, infos)``.
     """
+    layers = tuple(layers)
+    unknown = [n for n in layers if n not in TERRAIN_OBJECTIVES]
+    if unknown or not layers or len(set(layers)) != len(layers):
+        raise ValueError(f"bad terrain layers {list(layers)}; expected distinct names among "
+                         f"{list(TERRAIN_OBJECTIVES)}")
     ids = _setup_ids(setups)
     G1, G2 = _grid_shape(grid)
     if elevation is None:
@@ -141,7 +149,8 @@ def terrain_maps(
         raise ValueError(
             f"n_entropy_samples must be an integer in [0, {G1 * G2}], got {n_entropy_samples!r}"
         )
-    out = np.empty((len(ids), len(TERRAIN_OBJECTIVES), G1, G2))
+    out = np.empty((len(ids), len(layers), G1, G2))
+    channel = {name: layers.index(name) for name in layers}
     infos = []
     for k, s in enumerate(ids):
         rng = setup_rng(seed, s)
@@ -157,16 +166,19 @@ def terrain_maps(
         slope = _slope_objective(theta, slope_floor, critical_slope)
         coarse = resample(np.stack([shade, slope, zw, theta]), (G1, G2))
         # averages of values in [floor, 1]; clip the last-bit rounding of the matrix products
-        out[k, 1] = np.clip(coarse[0], shade_floor, 1.0)
-        out[k, 2] = np.clip(coarse[1], slope_floor, 1.0)
-        out[k, 0] = entropy_map(
-            coarse[2:],
-            samples,
-            length_scale=entropy_length_scale,
-            noise_var=entropy_noise,
-            n_outputs=entropy_outputs,
-            threshold=entropy_threshold,
-        )
+        if "shade" in channel:
+            out[k, channel["shade"]] = np.clip(coarse[0], shade_floor, 1.0)
+        if "slope" in channel:
+            out[k, channel["slope"]] = np.clip(coarse[1], slope_floor, 1.0)
+        if "entropy" in channel:
+            out[k, channel["entropy"]] = entropy_map(
+                coarse[2:],
+                samples,
+                length_scale=entropy_length_scale,
+                noise_var=entropy_noise,
+                n_outputs=entropy_outputs,
+                threshold=entropy_threshold,
+            )
         infos.append(
             TerrainInfo(
                 setup=s,
