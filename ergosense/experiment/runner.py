@@ -31,6 +31,7 @@ from ..core.problem import Problem, make_problem
 from ..core.solver import SolverResult, SolverSettings
 from ..core.validation import check_choice
 from ..maps import perturb_maps
+from ..maps.files import derived_layers
 from ..methods import MethodSpec, Plan, get_method, method_names, plain_trajectory, solve
 from ..methods.solve import joint_settings, sensor_targets
 from ..mission import MissionSettings, run_mission
@@ -258,10 +259,9 @@ def memory_estimate(cfg: dict) -> float:
     data, p = cfg["dataset"], cfg["problem"]
     ids, sizes = setup_plan(cfg["setups"], cfg["scenario"]["team_sizes"],
                             bool(cfg["scenario"].get("per_size", False)))
-    if data["name"] == "files":
-        derived = data.get("derived")
-        N = len(data.get("paths") or []) + (
-            (3 if derived is None else len(derived)) if data.get("elevation_path") else 0)
+    if data["name"] == "files":  # the user maps and the derived layers (the datasets' rule)
+        N = len(data.get("paths") or []) + len(derived_layers(
+            data.get("derived"), elevation=bool(data.get("elevation_path"))))
     else:
         N = int(data.get("n_maps", 3)) if data["name"] == "synthetic" else 3
     c = cfg["combine"]
