@@ -129,58 +129,71 @@ class FirstRound:
 
 
 def _plan_arrays(plan: Plan) -> dict:
-    """The arrays of a :class:`~ergosense.methods.Plan` as cached (inverse: :func:`_plan_from`)."""
-    arrays = {name: np.ascontiguousarray(getattr(plan, name).detach().cpu().numpy())
-              for name in ("positions", "samples", "relaxed", "parameters", "logits")
-              if getattr(plan, name) is not None}
+    """The arrays of a :class:`~ergosense.methods.Plan` as cached (inverse: :func:`_plan_from`):
+    its tensors where present, ``record_*`` and ``polish_*`` its records."""
+    arrays = _tensor_arrays(plan, ("positions", "samples", "relaxed", "parameters", "logits"))
     for prefix, record in (("record", plan.record), ("polish", plan.polish_record)):
-        if record is not None:
-            arrays.update({f"{prefix}_{k}": v for k, v in record.per_setup().items()})
-            arrays[f"{prefix}__iterations"] = np.array(record.iterations)
+        arrays.update(_record_arrays(record, prefix))
     return arrays
 
 
 def _plan_from(arr: dict, method: str, problem: Problem) -> Plan:
-    def tensor(name, dtype=problem.dtype):
-        return (None if name not in arr else
-                torch.as_tensor(arr[name], dtype=dtype, device=problem.device))
-
-    def record(prefix):
-        if f"{prefix}__iterations" not in arr:
-            return None
-        fields = {k[len(prefix) + 1:]: v for k, v in arr.items()
-                  if k.startswith(f"{prefix}_") and k != f"{prefix}__iterations"}
-        return SolverResult.from_setup_arrays(fields, int(arr[f"{prefix}__iterations"]))
-
-    return Plan(method=method, positions=tensor("positions"),
-                samples=tensor("samples", torch.bool), relaxed=tensor("relaxed"),
-                parameters=tensor("parameters"), logits=tensor("logits"),
-                record=record("record"), polish_record=record("polish"))
+    return Plan(method=method, positions=_tensor_from(arr, "positions", problem),
+                samples=_tensor_from(arr, "samples", problem, torch.bool),
+                relaxed=_tensor_from(arr, "relaxed", problem),
+                parameters=_tensor_from(arr, "parameters", problem),
+                logits=_tensor_from(arr, "logits", problem),
+                record=_record_from(arr, "record"), polish_record=_record_from(arr, "polish"))
 
 
 def _trajectory_arrays(t: Trajectory) -> dict:
     """The arrays of a :class:`Trajectory` as cached (the inverse of :func:`_trajectory_from`):
     positions, parameters, decisions and logits where present, ``record_*`` the per-setup
     record."""
-    arrays = {name: getattr(t, name).cpu().numpy()
-              for name in ("positions", "parameters", "decisions", "logits")
-              if getattr(t, name) is not None}
-    return {**arrays, **{f"record_{k}": v for k, v in t.record.per_setup().items()},
-            "record_iterations": np.array(t.record.iterations)}
+    return {**_tensor_arrays(t, ("positions", "parameters", "decisions", "logits")),
+            **_record_arrays(t.record, "record")}
 
 
 def _trajectory_from(arr: dict, problem: Problem) -> Trajectory:
     """A :class:`Trajectory` from cached arrays (``record_*`` the per-setup record)."""
-    def tensor(name):
-        return (None if name not in arr else
-                torch.as_tensor(arr[name], dtype=problem.dtype, device=problem.device))
+    return Trajectory(positions=_tensor_from(arr, "positions", problem),
+                      parameters=_tensor_from(arr, "parameters", problem),
+                      record=_record_from(arr, "record"),
+                      decisions=_tensor_from(arr, "decisions", problem),
+                      logits=_tensor_from(arr, "logits", problem))
 
-    records = {k[7:]: v for k, v in arr.items()
-               if k.startswith("record_") and k != "record_iterations"}
-    return Trajectory(positions=tensor("positions"), parameters=tensor("parameters"),
-                      record=SolverResult.from_setup_arrays(records,
-                                                            int(arr["record_iterations"])),
-                      decisions=tensor("decisions"), logits=tensor("logits"))
+
+def _tensor_arrays(result, names) -> dict:
+    """``result``'s tensors ``names`` that are present, as contiguous numpy arrays (as a cache
+    file gives them back, so a computed and a read entry are the same arrays)."""
+    return {name: np.ascontiguousarray(getattr(result, name).detach().cpu().numpy())
+            for name in names if getattr(result, name) is not None}
+
+
+def _tensor_from(arr: dict, name: str, problem: Problem, dtype=None):
+    """Cached array ``name`` as a tensor of ``problem``'s dtype (or ``dtype``) and device, or
+    ``None`` where absent."""
+    return (None if name not in arr else torch.as_tensor(
+        arr[name], dtype=problem.dtype if dtype is None else dtype, device=problem.device))
+
+
+def _record_arrays(record: SolverResult | None, prefix: str) -> dict:
+    """A solver record's per-setup arrays as ``<prefix>_<key>``, its iteration count as
+    ``<prefix>_iterations`` (nothing for ``None``)."""
+    if record is None:
+        return {}
+    return {**{f"{prefix}_{k}": v for k, v in record.per_setup().items()},
+            f"{prefix}_iterations": np.array(record.iterations)}
+
+
+def _record_from(arr: dict, prefix: str) -> SolverResult | None:
+    """The inverse of :func:`_record_arrays` (``None`` where the record is absent)."""
+    count = f"{prefix}_iterations"
+    if count not in arr:
+        return None
+    fields = {k[len(prefix) + 1:]: v for k, v in arr.items()
+              if k.startswith(f"{prefix}_") and k != count}
+    return SolverResult.from_setup_arrays(fields, int(arr[count]))
 
 
 @dataclass
