@@ -3,6 +3,7 @@ mission's invariances."""
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import replace
 
 import numpy as np
@@ -63,7 +64,8 @@ def test_past_statistics_make_the_terms_cover_the_whole_mission():
 def test_belief_equals_a_closed_form_gp_with_the_prior_as_mean():
     prior = torch.as_tensor(PRIOR[:1], dtype=torch.float64)  # (1, 3, 16, 16)
     scale = prior.amax(dim=(-2, -1))
-    s = MissionSettings(enabled=True, length_scale=0.15, kernel_sd=0.4, fit=False)
+    s = MissionSettings(enabled=True, length_scale=0.15, kernel_sd=0.4, fit=False,
+                        residual="additive")
     belief = MapBelief(prior, scale, [0.05, 0.1, 0.2], s, (1.0, 1.0))
     g = np.random.default_rng(1)
     x = torch.as_tensor(g.uniform(0, 1, (3, 7, 2)))
@@ -95,6 +97,72 @@ def test_belief_equals_a_closed_form_gp_with_the_prior_as_mean():
                                    atol=1e-12)
         np.testing.assert_allclose(sd[0, i].reshape(-1).numpy() ** 2, np.clip(ref_var, 0, None),
                                    rtol=1e-7, atol=1e-12)
+
+
+def test_log_belief_equals_a_closed_form_gp_on_the_log_ratio():
+    """``residual=log``: a GP on ``log((max(y, 0) + c) / (prior + c))`` with per-observation
+    noise std ``s_n S / t`` (brute force, numpy), its median as the map, the log-normal sd."""
+    prior = torch.as_tensor(PRIOR[:1], dtype=torch.float64)
+    scale = prior.amax(dim=(-2, -1))
+    s = MissionSettings(enabled=True, length_scale=0.15, kernel_sd=0.4, fit=False)
+    belief = MapBelief(prior, scale, [0.05, 0.1, 0.2], s, (1.0, 1.0))
+    g = np.random.default_rng(4)
+    x = torch.as_tensor(g.uniform(0, 1, (3, 6, 2)))
+    y = torch.as_tensor(g.uniform(-0.05, 1, (3, 6)))  # a negative reading is clipped at 0
+    from ergosense.mission.measurement import Observations
+
+    mean, sd = belief.posterior(Observations(x, y, torch.ones(3, 6, dtype=torch.bool)))
+    cells = (np.stack(np.meshgrid(np.arange(16), np.arange(16), indexing="ij"), -1)
+             .reshape(-1, 2) + 0.5) / 16
+    for i in range(3):
+        S = float(scale[0, i])
+        c = 0.05 * S
+        xi, yi = x[i].numpy(), y[i].numpy()
+        m = PRIOR[0, i].astype(np.float64)
+        idx = np.minimum((xi * 16).astype(int), 15)
+        t = np.maximum(yi, 0) + c
+        r = np.log(t / (m[idx[:, 0], idx[:, 1]] + c))
+        sn2 = ([0.05, 0.1, 0.2][i] * S / t) ** 2
+
+        def k(a, b):
+            return 0.16 * np.exp(-((a[:, None] - b[None]) ** 2).sum(-1) / (2 * 0.15 ** 2))
+
+        K = k(xi, xi) + np.diag(sn2 + 1e-10 * 0.16)
+        ks = k(cells, xi)
+        mu = ks @ np.linalg.solve(K, r)
+        v = np.clip(0.16 - np.einsum("qn,nm,qm->q", ks, np.linalg.inv(K), ks), 0, None)
+        base = m.reshape(-1) + c
+        np.testing.assert_allclose(mean[0, i].reshape(-1).numpy(), base * np.exp(mu) - c,
+                                   rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(sd[0, i].reshape(-1).numpy(),
+                                   base * np.exp(mu + v / 2) * np.sqrt(np.expm1(v)),
+                                   rtol=1e-6, atol=1e-12)
+
+
+def test_evidence_grid_equals_the_log_density_of_each_candidate():
+    from ergosense.belief.exact import evidence_grid
+
+    g = torch.Generator().manual_seed(0)
+    x = torch.rand(3, 7, 2, generator=g, dtype=torch.float64)
+    r = torch.randn(3, 7, generator=g, dtype=torch.float64)
+    mask = torch.ones(3, 7, dtype=torch.bool)
+    mask[1, 5:] = False
+    mask[2, 1:] = False
+    D = torch.rand(3, 7, generator=g, dtype=torch.float64) + 0.5
+    ells, sds, noises = [0.1, 0.3], [0.5, 1.0], [0.1, 0.2]
+    grid = evidence_grid(x, r, mask, length_scales=ells, signal_sds=sds, noise_sds=noises,
+                         noise_weight=D)
+    assert grid.shape == (3, 2, 2, 2)
+    for (a, ell), (b, s), (c, v) in itertools.product(enumerate(ells), enumerate(sds),
+                                                      enumerate(noises)):
+        for e in range(3):
+            m = mask[e]
+            d2 = ((x[e][m][:, None] - x[e][m][None]) ** 2).sum(-1)
+            K = s * s * torch.exp(-d2 / (2 * ell * ell)) + torch.diag(v * v * D[e][m])
+            ref = torch.distributions.MultivariateNormal(torch.zeros(int(m.sum()),
+                                                                     dtype=torch.float64),
+                                                         K).log_prob(r[e][m])
+            assert float(grid[e, a, b, c]) == pytest.approx(float(ref), rel=1e-9, abs=1e-9)
 
 
 def _scattered_observations(E, N, counts, seed=2):
@@ -147,7 +215,7 @@ def test_grouped_belief_equals_one_padded_batch_and_fits_by_brute_force():
     obs = _scattered_observations(2, 3, counts)
     lengths = (1.0, 1.0)
     flat = prior.reshape(6, 16, 16)
-    fixed = MissionSettings(enabled=True, fit=False)
+    fixed = MissionSettings(enabled=True, fit=False, residual="additive")
     belief = MapBelief(prior, scale, [0.05], fixed, lengths)
     mean, sd = belief.posterior(obs)
     ref_mean, ref_var = exact_grid_posterior(
@@ -158,24 +226,31 @@ def test_grouped_belief_equals_one_padded_batch_and_fits_by_brute_force():
     torch.testing.assert_close(mean.reshape(6, 16, 16), ref_mean, rtol=1e-11, atol=1e-12)
     torch.testing.assert_close(sd.reshape(6, 16, 16) ** 2, ref_var, rtol=1e-9, atol=1e-12)
 
-    fitted = MissionSettings(enabled=True)
+    fitted = MissionSettings(enabled=True, residual="additive", fit_noise_factors=(1.0, 3.0))
     belief = MapBelief(prior, scale, [0.05], fitted, lengths)
     mean, sd = belief.posterior(obs)
+    h = fitted.hyperprior_sd
     for b, c in enumerate(counts):
         e, i = divmod(b, 3)
         if c == 0:
             assert belief.length_scale[e, i] == fitted.length_scale
             assert belief.kernel_sd[e, i] == fitted.kernel_sd
+            assert belief.noise_sd[e, i] == 0.05
             continue
         x = obs.x[b][obs.mask[b]][None]
         y = obs.y[b][obs.mask[b]][None]
         m = map_values(flat[b:b + 1], x, lengths)
-        lml = {(ell, ksd): float(log_marginal_likelihood(
-            x, y, None, length_scale=ell, signal_var=(ksd * float(scale[e, i])) ** 2,
-            noise_var=(0.05 * float(scale[e, i])) ** 2, mean_train=m)[0])
-            for ell in fitted.fit_length_scales for ksd in fitted.fit_kernel_sds}
-        assert (float(belief.length_scale[e, i]), float(belief.kernel_sd[e, i])) == max(
-            lml, key=lml.get)
+        S = float(scale[e, i])
+        score = {(ell, ksd, f * 0.05): float(log_marginal_likelihood(
+            x, y, None, length_scale=ell, signal_var=(ksd * S) ** 2,
+            noise_var=(f * 0.05 * S) ** 2, mean_train=m, jitter=0)[0])
+            - (np.log(ell / fitted.length_scale) ** 2 + np.log(ksd / fitted.kernel_sd) ** 2
+               + np.log(f) ** 2) / (2 * h * h)
+            for ell in fitted.fit_length_scales for ksd in fitted.fit_kernel_sds
+            for f in fitted.fit_noise_factors}
+        got = (float(belief.length_scale[e, i]), float(belief.kernel_sd[e, i]),
+               float(belief.noise_sd[e, i]))
+        assert got == pytest.approx(max(score, key=score.get), rel=1e-12)
     alone = MapBelief(prior[1:], scale[1:], [0.05], fitted, lengths)
     sub = Observations(obs.x[3:], obs.y[3:], obs.mask[3:])
     mean1, sd1 = alone.posterior(sub)
@@ -245,17 +320,26 @@ def test_one_round_is_the_offline_plan_on_the_prior():
     np.testing.assert_allclose(m.rounds[0].metric, ev.metric, rtol=1e-12)
 
 
-def test_exact_prior_and_no_noise_replanning_is_not_worse():
-    """With the true maps as prior and noise-free sensors, R = 4 replanning (the past in the
-    statistics) ends within 10 % of the offline plan's mean metric (observed: close to it)."""
+@pytest.mark.parametrize("method", ["mosse_systematic_polish", "uniform"])
+def test_replanning_on_the_true_maps_costs_nothing(method):
+    """The oracle control: R = 4 rounds planned on the true maps (later rounds warm-started, the
+    mission's Adam steps 2x the offline plan's) end no more than 1 % worse than the offline plan
+    on the true maps, median over setups."""
     maps = synthetic_maps(6, grid=16, seed=5)
+    prior = perturb_maps(maps, 1.0, 2.0, 0, np.arange(6))
     teams = [np.ones((2, 3), bool)] * 6
-    p = es.make_problem(maps, teams, 0.4, K=6, T=40, seeds=list(range(6)), dtype=torch.float64)
+    p = es.make_problem(prior, teams, 0.4, K=6, T=40, seeds=list(range(6)), dtype=torch.float64)
     settings = es.SolverSettings(iterations=150)
-    one = mission(p, rounds=1, truth=maps, prior=maps, noise=(0.0,), settings=settings)
-    four = mission(p, rounds=4, truth=maps, prior=maps, noise=(0.0,), settings=settings)
-    a, b = one.rounds[-1].metric.mean(), four.rounds[-1].metric.mean()
-    assert b <= 1.10 * a, (a, b)
+
+    def run(rounds):
+        m = MissionSettings(enabled=True, rounds=rounds, replan_iterations=50)
+        return run_mission(p, maps, prior, method, settings, m, seed=0, setup_ids=np.arange(6),
+                           element_setup=np.arange(6), plan_on="truth", learn=False)
+
+    one, four = run(1), run(4)
+    ratio = four.rounds[-1].metric.mean(-1) / one.rounds[-1].metric.mean(-1)
+    assert np.median(ratio) <= 1.01, ratio
+    assert np.isnan(four.rounds[-1].belief_rmse).all()
 
 
 def test_a_setups_rounds_do_not_depend_on_the_batch_and_rerun_is_identical():

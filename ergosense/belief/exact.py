@@ -32,8 +32,8 @@ import math
 import numpy as np
 import torch
 
-__all__ = ["exact_grid_posterior", "exact_posterior", "kernel_matrix", "log_marginal_likelihood",
-           "posterior_variance"]
+__all__ = ["evidence_grid", "exact_grid_posterior", "exact_posterior", "kernel_matrix",
+           "log_marginal_likelihood", "posterior_variance"]
 
 _KERNELS = ("se", "matern52")
 _JITTER = 1e-10
@@ -76,6 +76,20 @@ def _length_scale(value, B: int, F: int) -> torch.Tensor:
     if bool(bad.any()):
         raise ValueError(f"length_scale must be positive finite numbers, got {t[bad][0].item()!r}")
     return t.clone()
+
+
+def _point_noise(value, B: int, n: int) -> torch.Tensor:
+    """A noise variance as ``(B, n)`` float64: a scalar or ``(B,)`` (homoscedastic) or ``(B, n)``
+    (one per observation), checked finite and ``>= 0``."""
+    t = torch.as_tensor(value, dtype=torch.float64).detach().cpu()
+    if t.ndim == 2:
+        if tuple(t.shape) != (B, n):
+            raise ValueError(f"noise_var must be a scalar, ({B},) or ({B}, {n}), got shape "
+                             f"{tuple(t.shape)}")
+        if not bool((torch.isfinite(t) & (t >= 0)).all()):
+            raise ValueError("noise_var must be finite numbers >= 0")
+        return t.clone()
+    return _hyper(value, B, "noise_var", zero_ok=True)[:, None].expand(B, n).clone()
 
 
 def scaled_sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -328,7 +342,8 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
     Args:
         train_x: ``(B, n, 2)``; train_y, train_mask, mean_train: ``(B, n)``.
         centres: ``(c1 (G1,), c2 (G2,))`` cell centres.
-        length_scale, signal_var, noise_var: ``(B,)`` (or scalars).
+        length_scale, signal_var: ``(B,)`` (or scalars); noise_var: ``(B,)``, a scalar, or
+            ``(B, n)`` one variance per observation (heteroscedastic noise).
         prior_map: ``(B, G1, G2)`` the prior mean on the grid.
     Returns:
         ``(mean, var)``, each ``(B, G1, G2)`` float64 (latent variance).
@@ -340,7 +355,7 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
     G1, G2 = c1.shape[0], c2.shape[0]
     ell = torch.as_tensor(length_scale, dtype=torch.float64).reshape(-1).expand(B)
     sf2 = _hyper(signal_var, B, "signal_var")
-    sn2 = _hyper(noise_var, B, "noise_var", zero_ok=True)
+    sn2 = _point_noise(noise_var, B, n)
     mask = torch.as_tensor(train_mask).to(torch.bool)
     var = sf2[:, None, None].expand(B, G1, G2).clone()
     if n == 0 or not bool(mask.any()):
@@ -353,7 +368,7 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
     ell2 = (2.0 * ell.square())[:, None, None]
     K = sf2[:, None, None] * torch.exp(-scaled_sq_dist(tx, tx) / ell2) * (w[:, :, None]
                                                                             * w[:, None, :])
-    diag = torch.where(mask, (sn2 + jitter * sf2)[:, None], torch.ones((), dtype=torch.float64))
+    diag = torch.where(mask, sn2 + (jitter * sf2)[:, None], torch.ones((), dtype=torch.float64))
     K.diagonal(dim1=1, dim2=2).add_(diag)
     L = torch.linalg.cholesky(K)
     alpha = torch.cholesky_solve(resid[..., None], L)[..., 0]  # (B, n)
@@ -366,3 +381,52 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
         v = torch.linalg.solve_triangular(L, kq, upper=False)
         var[:, i] -= v.square().sum(dim=1)
     return mean, var.clamp_min_(0.0)
+
+
+def evidence_grid(train_x, resid, train_mask, *, length_scales, signal_sds, noise_sds,
+                  noise_weight=None) -> torch.Tensor:
+    """``log p(r | X)`` for every candidate of a grid of SE hyperparameters, ``(B, L, S, V)``:
+
+        K = s^2 C_l + sigma^2 D,      C_l[p, q] = exp(-|x_p - x_q|^2 / (2 l^2)),
+        log p(r) = -1/2 r^T K^-1 r - 1/2 log det K - n/2 log(2 pi),
+
+    over ``l`` in ``length_scales`` ``(L,)``, ``s`` in ``signal_sds`` ``(B, S)`` or ``(S,)`` and
+    ``sigma`` in ``noise_sds`` ``(B, V)`` or ``(V,)``; ``D = diag(noise_weight)`` ``(B, n)``
+    (default 1) per-observation noise weights. One symmetric eigendecomposition per length
+    scale, ``D^-1/2 C_l D^-1/2 = Q diag(lambda) Q^T``, gives every ``(s, sigma)`` in ``O(n)``:
+    ``r^T K^-1 r = sum_p (Q^T D^-1/2 r)_p^2 / (s^2 lambda_p + sigma^2)`` and
+    ``log det K = sum_p log(s^2 lambda_p + sigma^2) + sum_p log D_p``. Padded points (mask
+    False) have zero rows in ``C``, so they add eigenvalues 0 whose ``log sigma^2`` is taken out
+    again; they add nothing. Same numbers as :func:`log_marginal_likelihood` (test).
+
+    Args:
+        train_x: ``(B, n, 2)``; resid, train_mask: ``(B, n)`` residuals ``y - m(X)`` and the
+            mask of the real points.
+    """
+    tx = _as_f64(train_x, "train_x", "(B, n, F)")
+    B, n, _ = tx.shape
+    mask = torch.as_tensor(train_mask).to(torch.bool)
+    w = mask.to(torch.float64)
+    zero = torch.zeros((), dtype=torch.float64)
+    tx = torch.where(mask[..., None], tx, zero)
+    r = torch.where(mask, _as_f64(resid, "resid", "(B, n)"), zero)
+    dw = (torch.ones(B, n, dtype=torch.float64) if noise_weight is None
+          else torch.where(mask, _as_f64(noise_weight, "noise_weight", "(B, n)"), 1.0))
+    dh = dw.sqrt()
+    s2 = torch.as_tensor(signal_sds, dtype=torch.float64).square().expand(B, -1)  # (B, S)
+    v2 = torch.as_tensor(noise_sds, dtype=torch.float64).square().expand(B, -1)   # (B, V)
+    n_real = w.sum(-1)
+    sq = scaled_sq_dist(tx, tx)
+    outer = (w / dh)[:, :, None] * (w / dh)[:, None, :]
+    rs = r / dh
+    out = []
+    for ell in torch.as_tensor(length_scales, dtype=torch.float64).tolist():
+        lam, Q = torch.linalg.eigh(torch.exp(-sq / (2.0 * ell * ell)) * outer)
+        lam = lam.clamp_min(0.0)
+        rh2 = (Q.transpose(1, 2) @ rs[..., None])[..., 0].square()  # (B, n)
+        den = s2[:, :, None, None] * lam[:, None, None, :] + v2[:, None, :, None]  # (B,S,V,n)
+        quad = (rh2[:, None, None, :] / den).sum(-1)
+        logdet = (torch.log(den).sum(-1) - (n - n_real)[:, None, None] * torch.log(v2)[:, None]
+                  + (torch.log(dw) * w).sum(-1)[:, None, None])
+        out.append(-0.5 * quad - 0.5 * logdet - 0.5 * n_real[:, None, None] * math.log(2 * math.pi))
+    return torch.stack(out, dim=1)

@@ -17,7 +17,7 @@ A cell is one batched computation:
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -106,13 +106,20 @@ def shared_joint_solve(problem: Problem, spec: MethodSpec, cfg: dict, settings, 
 class FirstRound:
     """A mission's round-0 plan through the cache (``first_round`` of
     :func:`ergosense.mission.run_mission`): keyed by the whole config but the keys round 0 does
-    not depend on (``closed_loop.rounds``, ``closed_loop.replan_iterations``), so a sweep's
-    ``R = 1`` and ``R = 4`` jobs plan it once. ``computed``: this job planned round 0 itself
-    rather than read it."""
+    not depend on, so jobs that differ only in those plan it once. ``planning``: what round 0
+    plans on: ``prior`` or ``truth`` (then no ``closed_loop`` key matters: a sweep's missions,
+    whatever their rounds, belief or planning mode, and their offline plans share it) or
+    ``belief`` (a planning map derived from the belief before any sample, e.g. ``ucb``: only
+    ``closed_loop.rounds`` and ``closed_loop.replan_iterations`` do not matter).
+    ``computed``: this job planned round 0 itself rather than read it."""
 
-    def __init__(self, cfg: dict, method: str, polish_iterations, cache_dir, callbacks):
-        self.key = without(cfg, (*NEUTRAL_KEYS, "save_plans", "closed_loop.rounds",
-                                 "closed_loop.replan_iterations"))
+    def __init__(self, cfg: dict, method: str, polish_iterations, cache_dir, callbacks,
+                 planning: str = "prior"):
+        ignored = (("closed_loop",) if planning in ("prior", "truth") else
+                   ("closed_loop.rounds", "closed_loop.replan_iterations",
+                    "closed_loop.controls"))
+        self.key = {**without(cfg, (*NEUTRAL_KEYS, "save_plans", *ignored)),
+                    "round0": planning}
         self.method, self.polish_iterations = method, polish_iterations
         self.cache_dir, self.callbacks = cache_dir, callbacks
         self.computed = False
@@ -232,14 +239,8 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, callbacks=(),
     cell = Cell(cfg, method, setups, base, expanded, element_setup, element_budget, weights)
     polish_iterations = cfg["method"].get("polish_iterations")
     if mission.enabled:
-        round0 = FirstRound(cfg, method, polish_iterations, cache_dir, callbacks)
-        result = run_mission(expanded, setups.maps[element_setup], prior_maps[element_setup],
-                             method, settings, mission, seed=int(cfg["seed"]),
-                             setup_ids=setups.ids, element_setup=element_setup,
-                             polish_iterations=polish_iterations, callbacks=callbacks,
-                             first_round=round0)
-        rows = mission_rows(cell, result)
-        rows["round0_cached"] = not round0.computed
+        rows, result = mission_cell(cell, mission, settings, polish_iterations, prior_maps,
+                                    cache_dir, callbacks)
         arrays = plan_arrays(cfg, setups, base, prior_maps, weights, element_setup,
                              element_budget, result)
         arrays.update({"round_bounds": np.array(result.boundaries),
@@ -363,18 +364,84 @@ def result_rows(cell: Cell, ev, record_terms, *, mode: str = "offline", round_: 
     return rows
 
 
-def mission_rows(cell: Cell, mission) -> pd.DataFrame:
+HYPERPARAMETERS = ("length_scale", "kernel_sd", "noise_sd")
+
+
+class _Fixed:
+    """A ``first_round`` that returns a plan already made (the offline plans of a mission's
+    round 0)."""
+
+    def __init__(self, plan: Plan):
+        self.plan = plan
+
+    def __call__(self, problem, settings) -> Plan:
+        return self.plan
+
+
+def mission_cell(cell: Cell, mission: MissionSettings, settings: SolverSettings,
+                 polish_iterations, prior_maps, cache_dir, callbacks):
+    """A cell's missions and their rows (SPEC 10): the mission of ``closed_loop`` (``mode``
+    ``closed_loop``, or ``offline`` with ``R = 1``); with ``R > 1`` also the offline plan on the
+    prior (round 0 executed whole, ``offline``) and the controls of ``closed_loop.controls``:
+    ``replan_prior`` (R rounds on the prior), ``oracle`` (R rounds on the true maps) and the
+    latter's round 0 executed whole (``offline_truth``, the floor). All share the elements, the
+    measurement noise and, where they plan on the same maps, round 0. Returns the rows and the
+    closed-loop mission."""
+    cfg, method = cell.cfg, cell.method
+    truth, prior = cell.setups.maps[cell.element_setup], prior_maps[cell.element_setup]
+    on_prior = mission.map == "mean" and not mission.prior_samples
+
+    def run(m, plan_on="belief", learn=True, first_round=None):
+        return run_mission(cell.expanded, truth, prior, method, settings, m,
+                           seed=int(cfg["seed"]), setup_ids=cell.setups.ids,
+                           element_setup=cell.element_setup, polish_iterations=polish_iterations,
+                           callbacks=callbacks, first_round=first_round, plan_on=plan_on,
+                           learn=learn)
+
+    round0 = FirstRound(cfg, method, polish_iterations, cache_dir, callbacks,
+                        "prior" if on_prior else "belief")
+    result = run(mission, first_round=round0)
+    R = mission.rounds
+    frames = [mission_rows(cell, result, "offline" if R == 1 else "closed_loop", mission)]
+    frames[0]["round0_cached"] = not round0.computed
+    if R > 1:
+        one = replace(mission, rounds=1, map="mean")
+        offline = run(one, first_round=_Fixed(result.first_plan) if on_prior else FirstRound(
+            cfg, method, polish_iterations, cache_dir, callbacks, "prior"))
+        frames.append(mission_rows(cell, offline, "offline", one))
+        if "replan_prior" in mission.controls:
+            frames.append(mission_rows(cell, run(mission, "prior", False, _Fixed(
+                offline.first_plan)), "replan_prior", mission))
+        if "oracle" in mission.controls:
+            oracle = run(mission, "truth", False, FirstRound(
+                cfg, method, polish_iterations, cache_dir, callbacks, "truth"))
+            frames.append(mission_rows(cell, oracle, "oracle", mission))
+            frames.append(mission_rows(cell, run(one, "truth", False, _Fixed(
+                oracle.first_plan)), "offline_truth", one))
+    return pd.concat(frames, ignore_index=True), result
+
+
+def mission_rows(cell: Cell, mission, mode: str, settings: MissionSettings) -> pd.DataFrame:
     """One set of rows per round of a mission (metrics after that round, against the true
-    maps); ``mode`` is ``offline`` for one round, else ``closed_loop``."""
+    maps): the belief's RMSE beside the prior's (``prior_rmse``), its fitted hyperparameters
+    (NaN where the mission did not learn) and the mission's Adam steps (``adam_steps``: the
+    first round's ``iterations`` plus ``replan_iterations`` per later round)."""
     R = len(mission.rounds)
     record = mission.plan.per_setup()
+    replan = (cell.cfg["iterations"] if settings.replan_iterations is None
+              else settings.replan_iterations)
     frames = []
     for rec in mission.rounds:
         ev = Evaluation(metric=rec.metric, n_samples=rec.n_samples, combined=rec.combined,
                         max_excursion=rec.max_excursion, total_samples=rec.n_samples.sum(-1))
-        rows = result_rows(cell, ev, record, mode="offline" if R == 1 else "closed_loop",
-                           round_=rec.round, rounds=R, final=rec.round == R - 1,
-                           belief=(rec.belief_rmse, rec.posterior_sd))
+        rows = result_rows(cell, ev, record, mode=mode, round_=rec.round, rounds=R,
+                           final=rec.round == R - 1, belief=(rec.belief_rmse, rec.posterior_sd))
+        rows["prior_rmse"] = np.asarray(mission.prior_rmse, dtype=float).reshape(-1)
+        for name in HYPERPARAMETERS:
+            value = rec.hyperparameters.get(name)
+            rows[name] = (np.nan if value is None
+                          else np.asarray(value, dtype=float).reshape(-1))
+        rows["adam_steps"] = int(cell.cfg["iterations"]) + (R - 1) * int(replan)
         rows["round_wall_s"], rows["round_plan_s"] = rec.wall_s, rec.plan_s
         frames.append(rows)
     return pd.concat(frames, ignore_index=True)

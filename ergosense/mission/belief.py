@@ -1,33 +1,54 @@
 """The planner's belief about each map: Gaussian-process regression with the prior map as mean
 (SPEC 10), batched over (element, sensor) pairs, and the planning maps derived from it.
 
-Per batch element ``b`` (an element's sensor ``i``): ``phi_b(x) = m_b(x) + g_b(x)``, ``m_b`` the
-prior map (looked up at the cell containing ``x``), ``g_b ~ GP(0, s_f^2 k_SE(. / l))`` with
-``s_f = closed_loop.kernel_sd * scale_b`` and ``l = closed_loop.length_scale``, observations with
-noise std ``max(noise_i, noise_floor) * scale_b``. The ``exact`` route (default) is
-:func:`ergosense.belief.exact_posterior` in float64 at every cell centre; ``reduced_rank`` is the
-Hilbert-space GP (:func:`ergosense.belief.reduced_rank_posterior`, ``n_basis`` per axis, a
-``margin`` of the domain against the mirror-wall artefact of a Neumann basis). The exact route
-is the default: at the observation counts of a mission (tens to low hundreds per element) it is
-no slower than a reduced-rank basis large enough to match it, which needs a margin
-(``benchmarks/belief.py``; numbers in ``benchmarks/README.md``).
+Per batch element ``b`` (an element's sensor ``i``, scale ``S_b`` the prior map's maximum),
+``closed_loop.residual`` says which error of the prior the GP models:
 
-Hyperparameters: ``length_scale`` and ``kernel_sd`` are config values, or (``closed_loop.fit``,
-the default) chosen every round by empirical Bayes: for every (element, sensor) pair, the pair of
-the candidate grids that maximises the log marginal likelihood of its observations (each map
-its own smoothness; an element's belief depends on its own samples only). Before the first
-observation the configured values hold.
+* ``log`` (default): the prior is off by a smooth factor,
+  ``log((phi_b(x) + c) / (m_b(x) + c)) = g_b(x)``, ``c = closed_loop.log_offset * S_b`` (keeps
+  the logarithm finite where a map is 0). An observation ``y`` enters as
+  ``log(t / (m_b(x) + c))``, ``t = max(y, 0) + c``, with the delta-method noise std
+  ``s_n S_b / t``. The belief's map is the posterior median ``(m + c) exp(E[g]) - c`` (the
+  mean ``exp(E[g] + Var[g] / 2)`` would inflate every unexplored cell by ``exp(s_f^2 / 2)``),
+  its sd the log-normal's ``(m + c) exp(E[g] + Var[g] / 2) sqrt(exp(Var[g]) - 1)``.
+* ``additive``: ``phi_b(x) = m_b(x) + S_b g_b(x)``, the noise std ``s_n S_b``.
 
-The planning map of a round is the posterior ``mean``, or ``ucb`` = mean + ``kappa`` sd (more
-weight where the belief is uncertain), clipped below at ``floor`` times its maximum.
+``g_b ~ GP(0, s_f^2 k_SE(. / l))``, with ``m_b`` the prior map at the cell containing ``x``. The
+``exact`` route (default) is :func:`ergosense.belief.exact_grid_posterior` in float64 at every
+cell centre; ``reduced_rank`` is the Hilbert-space GP (:func:`ergosense.belief.reduced_rank_posterior`,
+additive residual with the configured hyperparameters only, ``n_basis`` per axis, a ``margin`` of
+the domain against the mirror-wall artefact of a Neumann basis). The exact route is the default:
+at the observation counts of a mission (tens to low hundreds per element) it is no slower than a
+reduced-rank basis large enough to match it, which needs a margin (``benchmarks/belief.py``).
+
+Hyperparameters (``closed_loop.fit``, the default): every round, ``(l, s_f, s_n)`` maximise the
+evidence plus a weak log-normal prior over the grid ``fit_length_scales x fit_kernel_sds x
+fit_noise_factors * noise`` (:func:`ergosense.belief.exact.evidence_grid`):
+
+    score = log p(r | X, l, s_f, s_n) - sum_h (log h - log h_0)^2 / (2 hyperprior_sd^2),
+
+``h_0`` the configured ``length_scale``, ``kernel_sd`` and the sensor's nominal noise. The prior
+keeps a handful of samples from driving them to the grid's ends (a pair with one sample would
+otherwise pick whatever ties first); ``hyperprior_sd = 0`` is plain maximum evidence. With
+``fit_pool`` the evidence is summed over all elements of the batch, sensor by sensor (one
+hyperparameter set per sensor and cell: more data per choice, but an element's belief then depends
+on the other elements). Before the first observation the configured values hold. The chosen
+values are reported (``length_scale``, ``kernel_sd``, ``noise_sd``, ``(E, N)`` each).
+
+The planning map of a round (``closed_loop.map``) is the belief's map (``mean``), ``ucb`` = map +
+``kappa`` sd, or ``explore``: the mixture ``(1 - w_r) mean / |mean| + w_r var / |var|`` of the
+map and its posterior variance, each normalised to unit mass and rescaled to the map's mass, with
+``w_r = explore_weight (1 - r / (R - 1))`` falling to 0 by the last round (ergodic exploration of
+the belief's uncertainty, weighted by where the map is; the metric's error from a cell grows with
+the map's variance there). Every planning map is clipped below at ``floor`` times its maximum.
 """
 
 from __future__ import annotations
 
 import torch
 
-from ..belief import exact_grid_posterior, log_marginal_likelihood, reduced_rank_posterior
-from ..belief.exact import scaled_sq_dist
+from ..belief import exact_grid_posterior, reduced_rank_posterior
+from ..belief.exact import evidence_grid
 from ..belief.groups import compact, count_groups
 from ..belief.reduced_rank import grid_centres
 from .measurement import Observations, map_values
@@ -35,97 +56,178 @@ from .settings import MissionSettings
 
 
 class MapBelief:
-    """Posterior maps of ``prior`` ``(E, N, G1, G2)`` given observations (module docstring)."""
+    """Posterior maps of ``prior`` ``(E, N, G1, G2)`` given observations (module docstring).
+
+    Args:
+        prior: ``(E, N, G1, G2)``; scale: ``(E, N)`` the maps' scales; noise: ``(N,)`` nominal
+            relative noise stds; lengths: the domain's side lengths.
+    """
 
     def __init__(self, prior: torch.Tensor, scale: torch.Tensor, noise, settings: MissionSettings,
-                 lengths):
+                 lengths, rounds: int = 1):
         self.prior = prior.to(torch.float64)
         self.scale = scale.to(torch.float64)  # (E, N)
         self.settings = settings
+        self.rounds = int(rounds)
         self.lengths = tuple(float(v) for v in lengths)
-        rel = torch.as_tensor(noise, dtype=torch.float64).clamp_min(settings.noise_floor)
-        self.noise_sd = rel[None, :] * self.scale  # (E, N)
         E, N, G1, G2 = prior.shape
+        rel = torch.as_tensor(noise, dtype=torch.float64).clamp_min(settings.noise_floor)
+        self.nominal_noise = rel[None, :].expand(E, N).clone()  # relative to the scale
         self.centres = grid_centres((G1, G2), self.lengths)
         self.length_scale = torch.full((E, N), settings.length_scale, dtype=torch.float64)
         self.kernel_sd = torch.full((E, N), settings.kernel_sd, dtype=torch.float64)
+        self.noise_sd = self.nominal_noise.clone()  # relative to the scale
 
-    def fit(self, obs: Observations, mean_train: torch.Tensor | None = None,
-            elements: torch.Tensor | None = None) -> None:
-        """Empirical Bayes over the candidate grids, per (element, sensor) (module docstring).
+    # residuals in the GP's units ------------------------------------------------------------
+    def _offset(self, index):
+        return self.settings.log_offset * self.scale.reshape(-1)[index]
 
-        Args:
-            obs: observations of the batch elements ``elements`` ``(b,)`` (of ``B = E N``;
-                ``None``: all of them); ``mean_train`` ``(b, n)``: the prior at them, if already
-                looked up. Elements without observations keep their values.
-        """
+    def _targets(self, obs: Observations, mean_train: torch.Tensor, index):
+        """``(r, D)`` ``(b, n)``: residuals in the GP's units and noise weights (the noise
+        variance of ``r_p`` is ``s_n^2 D_p``, ``s_n`` relative)."""
+        scale = self.scale.reshape(-1)[index][:, None]
+        if self.settings.residual == "additive":
+            return (obs.y - mean_train) / scale, torch.ones_like(obs.y)
+        c = self._offset(index)[:, None]
+        t = obs.y.clamp_min(0.0) + c
+        return torch.log(t / (mean_train + c)), (scale / t).square()
+
+    # hyperparameters ------------------------------------------------------------------------
+    def _candidates(self, index):
+        s = self.settings
+        ell = torch.as_tensor(s.fit_length_scales, dtype=torch.float64)
+        ksd = torch.as_tensor(s.fit_kernel_sds, dtype=torch.float64)
+        factors = torch.as_tensor(s.fit_noise_factors, dtype=torch.float64)
+        noise = self.nominal_noise.reshape(-1)[index][:, None] * factors  # (b, V)
+        return ell, ksd, noise.clamp_min(s.noise_floor)
+
+    def _log_hyperprior(self, index) -> torch.Tensor:
+        """``(b, L, S, V)`` log-normal prior of the candidates (module docstring); 0 without."""
+        s = self.settings
+        ell, ksd, noise = self._candidates(index)
+        if s.hyperprior_sd == 0:
+            return torch.zeros(len(index), len(ell), len(ksd), noise.shape[1],
+                               dtype=torch.float64)
+        h = s.hyperprior_sd
+        pl = -(torch.log(ell / s.length_scale)).square() / (2 * h * h)
+        ps = -(torch.log(ksd / s.kernel_sd)).square() / (2 * h * h)
+        pn = -(torch.log(noise / self.nominal_noise.reshape(-1)[index][:, None])).square() / (
+            2 * h * h)
+        return pl[None, :, None, None] + ps[None, None, :, None] + pn[:, None, None, :]
+
+    def fit(self, groups) -> None:
+        """Choose ``(l, s_f, s_n)`` per (element, sensor), or per sensor pooled over the batch
+        (module docstring). ``groups``: ``[(index (b,), Observations, mean_train (b, n))]``."""
         E, N = self.scale.shape
-        index = torch.arange(E * N) if elements is None else elements
-        if mean_train is None:
-            prior = self.prior.reshape(E * N, *self.prior.shape[-2:])[index]
-            mean_train = map_values(prior, obs.x, self.lengths)
-        sn2 = self.noise_sd.reshape(-1)[index] ** 2
-        scale = self.scale.reshape(-1)[index]
-        best = torch.full(index.shape, -torch.inf, dtype=torch.float64)
-        ell_best = self.length_scale.reshape(-1)[index]
-        ksd_best = self.kernel_sd.reshape(-1)[index]
-        x = torch.where(obs.mask[..., None], obs.x, 0.0)
-        sq = scaled_sq_dist(x, x)  # shared by every candidate
-        for ell in self.settings.fit_length_scales:
-            correlation = torch.exp(-sq / (2.0 * ell * ell))
-            for ksd in self.settings.fit_kernel_sds:
-                lml = log_marginal_likelihood(
-                    obs.x, obs.y, obs.mask, length_scale=ell, signal_var=(ksd * scale) ** 2,
-                    noise_var=sn2, mean_train=mean_train, correlation=correlation)
-                better = lml > best
-                best = torch.where(better, lml, best)
-                ell_best = torch.where(better, ell, ell_best)
-                ksd_best = torch.where(better, ksd, ksd_best)
-        seen = obs.mask.any(dim=1)
-        self.length_scale.view(-1)[index[seen]] = ell_best[seen]
-        self.kernel_sd.view(-1)[index[seen]] = ksd_best[seen]
+        ell, ksd, _ = self._candidates(torch.arange(E * N))
+        V = len(self.settings.fit_noise_factors)
+        score = torch.zeros(E * N, len(ell), len(ksd), V, dtype=torch.float64)
+        seen = torch.zeros(E * N, dtype=torch.bool)
+        for index, group, mean_train in groups:
+            r, D = self._targets(group, mean_train, index)
+            _, _, noise = self._candidates(index)
+            score[index] = evidence_grid(group.x, r, group.mask, length_scales=ell,
+                                         signal_sds=ksd, noise_sds=noise, noise_weight=D)
+            seen[index] = group.mask.any(1)
+        if self.settings.fit_pool:
+            per_sensor = score.reshape(E, N, *score.shape[1:]).sum(0)
+            score = per_sensor[None].expand(E, *per_sensor.shape).reshape(score.shape)
+            seen = seen.reshape(E, N).any(0)[None].expand(E, N).reshape(-1)
+        score = score + self._log_hyperprior(torch.arange(E * N))
+        best = score.reshape(E * N, -1).argmax(-1)
+        li, rest = best // (len(ksd) * V), best % (len(ksd) * V)
+        si, vi = rest // V, rest % V
+        _, _, noise = self._candidates(torch.arange(E * N))
+        pick = torch.arange(E * N)[seen]
+        self.length_scale.view(-1)[pick] = ell[li[seen]]
+        self.kernel_sd.view(-1)[pick] = ksd[si[seen]]
+        self.noise_sd.view(-1)[pick] = noise[pick, vi[seen]]
 
+    # posterior ------------------------------------------------------------------------------
     def posterior(self, obs: Observations) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(mean, sd)``, each ``(E, N, G1, G2)`` float64, given ``obs`` (``B = E N``); fits the
+        """``(map, sd)``, each ``(E, N, G1, G2)`` float64, given ``obs`` (``B = E N``); fits the
         hyperparameters first when ``closed_loop.fit``. The exact route runs by groups of
         similar observation counts (:mod:`ergosense.belief.groups`)."""
         E, N, G1, G2 = self.prior.shape
         B = E * N
         prior = self.prior.reshape(B, G1, G2)
+        scale = self.scale.reshape(B)
         if self.settings.belief != "exact":
             sf2 = (self.kernel_sd * self.scale).reshape(B) ** 2
             post = reduced_rank_posterior(
                 prior, obs.x, obs.y, obs.mask, n_basis=self.settings.n_basis,
                 length_scale=self.settings.length_scale, signal_var=sf2,
-                noise_var=self.noise_sd.reshape(B) ** 2, lengths=self.lengths,
+                noise_var=(self.noise_sd * self.scale).reshape(B) ** 2, lengths=self.lengths,
                 margin=self.settings.margin)
             mean, sd = post.predict_grid(sd=True)
             return mean.reshape(E, N, G1, G2), sd.reshape(E, N, G1, G2)
         mask, x, y = compact(obs.mask, obs.x, obs.y)
-        mean = prior.clone()
-        var = ((self.kernel_sd * self.scale).reshape(B) ** 2)[:, None, None].expand(
-            B, G1, G2).clone()
+        groups = []
         for index, n in count_groups(mask):
             group = Observations(x[index, :n], y[index, :n], mask[index, :n])
-            mean_train = map_values(prior[index], group.x, self.lengths)
-            if self.settings.fit:
-                self.fit(group, mean_train, index)
-            mean[index], var[index] = exact_grid_posterior(
-                group.x, group.y, group.mask, self.centres,
+            groups.append((index, group, map_values(prior[index], group.x, self.lengths)))
+        if self.settings.fit:
+            self.fit(groups)
+        g_mean = torch.zeros(B, G1, G2, dtype=torch.float64)
+        g_var = (self.kernel_sd.reshape(B) ** 2)[:, None, None].expand(B, G1, G2).clone()
+        for index, group, mean_train in groups:
+            r, D = self._targets(group, mean_train, index)
+            g_mean[index], g_var[index] = exact_grid_posterior(
+                group.x, r, group.mask, self.centres,
                 length_scale=self.length_scale.reshape(B)[index],
-                signal_var=(self.kernel_sd * self.scale).reshape(B)[index] ** 2,
-                noise_var=self.noise_sd.reshape(B)[index] ** 2, mean_train=mean_train,
-                prior_map=prior[index])
-        return mean.reshape(E, N, G1, G2), var.sqrt().reshape(E, N, G1, G2)
+                signal_var=self.kernel_sd.reshape(B)[index] ** 2,
+                noise_var=self.noise_sd.reshape(B)[index, None] ** 2 * D,
+                mean_train=torch.zeros_like(r), prior_map=torch.zeros_like(prior[index]))
+        if self.settings.residual == "additive":
+            mean = prior + scale[:, None, None] * g_mean
+            sd = scale[:, None, None] * g_var.sqrt()
+        else:
+            base = prior + self._offset(torch.arange(B))[:, None, None]
+            mean = base * torch.exp(g_mean) - (base - prior)
+            sd = base * torch.exp(g_mean + g_var / 2) * torch.expm1(g_var).clamp_min(0).sqrt()
+        return mean.reshape(E, N, G1, G2), sd.reshape(E, N, G1, G2)
 
-    def planning_maps(self, mean: torch.Tensor, sd: torch.Tensor) -> torch.Tensor:
-        """The maps a round plans on, ``(E, N, G1, G2)`` (module docstring)."""
-        m = mean + self.settings.kappa * sd if self.settings.map == "ucb" else mean
+    def prior_sd(self) -> torch.Tensor:
+        """The belief's sd before any observation, ``(E, N, G1, G2)``."""
+        s = self.kernel_sd[..., None, None]
+        if self.settings.residual == "additive":
+            return s * self.scale[..., None, None] * torch.ones_like(self.prior)
+        base = self.prior + self.settings.log_offset * self.scale[..., None, None]
+        return base * torch.exp(s * s / 2) * torch.expm1(s * s).sqrt()
+
+    def planning_maps(self, mean: torch.Tensor, sd: torch.Tensor, round_: int = 0
+                      ) -> torch.Tensor:
+        """The maps round ``round_`` plans on, ``(E, N, G1, G2)`` (module docstring)."""
+        s = self.settings
+        m = mean.clamp_min(0.0)
+        if s.map == "ucb":
+            m = m + s.kappa * sd
+        elif s.map == "explore":
+            w = s.explore_weight * (1.0 - round_ / max(self.rounds - 1, 1))
+            mass = m.sum(dim=(-2, -1), keepdim=True).clamp_min(1e-12)
+            var = sd.square()
+            info = var / var.sum(dim=(-2, -1), keepdim=True).clamp_min(1e-300)
+            m = (1.0 - w) * m + w * mass * info
         top = m.amax(dim=(-2, -1), keepdim=True).clamp_min(1e-12)
-        return torch.maximum(m, self.settings.floor * top)
+        return torch.maximum(m, s.floor * top)
+
+    def hyperparameters(self) -> dict:
+        """The current ``length_scale``, ``kernel_sd`` and ``noise_sd`` (relative), ``(E, N)``
+        numpy arrays."""
+        return {"length_scale": self.length_scale.numpy().copy(),
+                "kernel_sd": self.kernel_sd.numpy().copy(),
+                "noise_sd": self.noise_sd.numpy().copy()}
 
     def errors(self, mean: torch.Tensor, sd: torch.Tensor, truth: torch.Tensor):
         """Belief RMSE against the true maps and mean posterior sd on the grid, both relative to
         the scale: ``(E, N)`` each."""
         rmse = ((mean - truth.to(torch.float64)) ** 2).mean(dim=(-2, -1)).sqrt()
         return rmse / self.scale, sd.mean(dim=(-2, -1)) / self.scale
+
+
+def relative_rmse(estimate: torch.Tensor, truth: torch.Tensor, scale: torch.Tensor):
+    """RMSE of ``estimate`` against ``truth`` on the grid relative to ``scale``: ``(E, N)`` from
+    ``(E, N, G1, G2)`` maps and ``(E, N)`` scales."""
+    err = (estimate.to(torch.float64) - truth.to(torch.float64)).square()
+    return err.mean(dim=(-2, -1)).sqrt() / scale.to(torch.float64)
+

@@ -23,7 +23,7 @@ team sizes) go through every round together, and the belief update is one batche
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
@@ -32,8 +32,9 @@ from ..core.basis import pooled_outer_sum
 from ..core.evaluate import evaluate
 from ..core.problem import PastStatistics, Problem
 from ..core.solver import SolverSettings
+from ..core.validation import check_choice
 from ..methods import Plan, solve
-from .belief import MapBelief
+from .belief import MapBelief, relative_rmse
 from .measurement import Observations, concat, measure, noise_field, prior_observations
 from .settings import MissionSettings
 
@@ -53,6 +54,7 @@ class RoundRecord:
     posterior_sd: np.ndarray    # (E, N) relative to the scale
     wall_s: float               # the whole round: plan, execute, measure, belief, evaluate
     plan_s: float               # of it, obtaining the round's plan
+    hyperparameters: dict = field(default_factory=dict)  # (E, N) each, after the round's fit
 
 
 @dataclass
@@ -65,6 +67,8 @@ class Mission:
         boundaries: ``t_0 .. t_R``.
         belief_mean, belief_sd: ``(R, E, N, G1, G2)`` float32, the belief after each round.
         plan: the last round's :class:`~ergosense.methods.Plan` (its record).
+        first_plan: round 0's plan (over the whole horizon: the offline plan of the same
+            planning maps, see :func:`run_mission`'s ``first_round``).
     """
 
     positions: torch.Tensor
@@ -74,6 +78,11 @@ class Mission:
     belief_mean: np.ndarray
     belief_sd: np.ndarray
     plan: Plan
+    first_plan: Plan | None = None
+    prior_rmse: np.ndarray | None = None
+
+
+PLAN_ON = ("belief", "prior", "truth")
 
 
 def past_statistics(problem: Problem, positions: torch.Tensor,
@@ -136,6 +145,45 @@ def _top_up(samples: torch.Tensor, need: torch.Tensor, scores, problem: Problem)
     return out
 
 
+def _shifted(plan: Plan, steps: int) -> Plan:
+    """``plan`` from its step ``steps`` on (what is left of it after a round)."""
+    def cut(t):
+        return None if t is None else t[:, :, steps:]
+    return replace(plan, positions=cut(plan.positions), samples=cut(plan.samples),
+                   relaxed=cut(plan.relaxed), parameters=cut(plan.parameters),
+                   logits=cut(plan.logits))
+
+
+def _keep_better(full: Problem, past_positions, past_samples, new: Plan, incumbent: Plan
+                 ) -> Plan:
+    """Per element, the better of the round's new plan and the rest of the previous round's
+    (the incumbent), by the whole mission's mean per-sensor ergodic metric on the round's
+    planning maps (``full``: the whole horizon on those maps; the executed part
+    ``past_positions`` ``(E, M, t, 2)`` / ``past_samples`` ``(E, M, t, N)`` is common to both).
+    Replanning then never makes the mission worse by the planner's own measure: on maps that
+    did not change it keeps a plan unless the new one is better."""
+    def score(plan):
+        x = torch.cat([past_positions, plan.positions.to(past_positions.dtype)], dim=2)
+        z = torch.cat([past_samples, plan.samples], dim=2)
+        return torch.as_tensor(evaluate(full, x, z).metric.mean(-1))
+
+    keep = score(incumbent) < score(new)  # (E,)
+    if not bool(keep.any()):
+        return new
+
+    def pick(a, b):
+        if a is None or b is None or a.shape != b.shape:
+            return a
+        k = keep.to(a.device).reshape(-1, *([1] * (a.ndim - 1)))
+        return torch.where(k, b, a)
+
+    return replace(new, positions=pick(new.positions, incumbent.positions),
+                   samples=pick(new.samples, incumbent.samples),
+                   relaxed=pick(new.relaxed, incumbent.relaxed),
+                   parameters=pick(new.parameters, incumbent.parameters),
+                   logits=pick(new.logits, incumbent.logits))
+
+
 def _states_at(plan: Plan, sub: Problem, step: int) -> torch.Tensor:
     """The agents' states ``(E, M, D)`` at sub-problem step ``step`` of ``plan``."""
     if plan.parameters is not None:
@@ -150,7 +198,7 @@ def _states_at(plan: Plan, sub: Problem, step: int) -> torch.Tensor:
 def run_mission(problem: Problem, true_maps, prior_maps, method: str,
                 settings: SolverSettings, mission: MissionSettings, *, seed: int,
                 setup_ids, element_setup, polish_iterations=None, callbacks=(),
-                first_round=None) -> Mission:
+                first_round=None, plan_on: str = "belief", learn: bool = True) -> Mission:
     """Run a mission for every element of ``problem`` (module docstring).
 
     Args:
@@ -163,7 +211,14 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
         first_round: ``(problem, settings) -> Plan``, round 0's plan in place of ``solve`` (e.g.
             from a cache: round 0 depends neither on ``R`` nor on the replanning settings, so
             missions that differ only in those share it); ``None``: solve it.
+        plan_on: what every round plans on: ``belief`` (the closed loop: the belief's planning
+            maps, :meth:`MapBelief.planning_maps`), ``prior`` (the belief held at the prior:
+            re-optimisation without learning, the ``replan_prior`` control) or ``truth`` (the
+            true maps, the ``oracle`` control; with ``R = 1`` the offline plan on the truth).
+        learn: update the belief after every round (``False``: its rows are NaN; the controls
+            do not need it).
     """
+    check_choice(plan_on, PLAN_ON, name="plan_on")
     E, M, T, N = problem.n_setups, problem.max_agents, problem.T, problem.n_objectives
     lengths = problem.domain.lengths
     bounds = mission.boundaries(T)
@@ -173,7 +228,8 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
     noise = torch.as_tensor(mission.noise_of(N), dtype=torch.float64)
     eps_setup = noise_field(seed, setup_ids, M, T, N)  # (S, M, T, N)
     eps = torch.as_tensor(eps_setup[np.asarray(element_setup)])
-    belief = MapBelief(prior_t, scale, noise, mission, lengths)
+    belief = MapBelief(prior_t, scale, noise, mission, lengths, rounds=mission.rounds)
+    prior_rmse = relative_rmse(prior_t, true_t, scale).numpy()
     known = Observations(torch.zeros(E * N, 0, 2, dtype=torch.float64),
                          torch.zeros(E * N, 0, dtype=torch.float64),
                          torch.zeros(E * N, 0, dtype=torch.bool))
@@ -181,21 +237,22 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
         known = prior_observations(seed, setup_ids, element_setup, mission.prior_samples,
                                    true_t, scale, noise, lengths)
     mean, sd = (belief.posterior(known) if known.mask.any()
-                else (prior_t.clone(), torch.full_like(prior_t, mission.kernel_sd)
-                      * scale[..., None, None]))
+                else (prior_t.clone(), belief.prior_sd()))
     truth_problem = problem.with_maps(true_t.numpy())
     positions = problem.starts[:, :, None, :].expand(E, M, T, 2).clone()
     samples = torch.zeros(E, M, T, N, dtype=torch.bool, device=problem.device)
     states = problem.start_states
     total = problem.n_samples.clone()
     records, means, sds = [], [], []
-    plan = None
+    plan = incumbent = None
     for r in range(mission.rounds):
         t_start = time.perf_counter()
         t0, t1 = bounds[r], bounds[r + 1]
         used = samples[:, :, :t0].sum(dim=(1, 2, 3))
-        if known.mask.any() or mission.map != "mean":
-            planning = belief.planning_maps(mean, sd).numpy()
+        if plan_on == "truth":
+            planning = true_t.numpy()
+        elif plan_on == "belief" and (known.mask.any() or mission.map != "mean"):
+            planning = belief.planning_maps(mean, sd, r).numpy()
         else:  # nothing observed yet: the prior itself (R = 1 is exactly the offline plan)
             planning = prior_t.numpy()
         sub = replace(problem.with_maps(planning), T=T - t0, start_states=states)
@@ -211,13 +268,20 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
         plan = (first_round(sub, rs) if r == 0 and first_round is not None else
                 solve(sub, method, rs, polish_iterations=polish_iterations, callbacks=callbacks,
                       init=init))
+        if r > 0 and mission.keep_incumbent and incumbent is not None:
+            plan = _keep_better(problem.with_maps(planning), positions[:, :, :t0],
+                                samples[:, :, :t0], plan, incumbent)
         plan_s = time.perf_counter() - t_plan
+        if r == 0:
+            first_plan = plan
         steps = t1 - t0
         taken = plan.samples[:, :, :steps] & problem.agent_mask[:, :, None, None]
         need = (sub.n_samples - _capacity(sub, T - t1)) - taken.sum(dim=(1, 2, 3))
+        incumbent = _shifted(plan, steps)
         if bool((need > 0).any()):
             scores = None if plan.relaxed is None else plan.relaxed[:, :, :steps]
             taken = _top_up(taken, need.clamp_min(0), scores, sub)
+            incumbent = None  # its remaining samples no longer match the remaining budget
         last = T if r == mission.rounds - 1 else t1 + 1
         positions[:, :, t0:last] = plan.positions[:, :, :last - t0]
         samples[:, :, t0:t1] = taken
@@ -226,17 +290,22 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
         new = measure(positions[:, :, t0:t1], taken, true_t, scale, noise, eps[:, :, t0:t1],
                       lengths)
         known = concat(known, new)
-        mean, sd = belief.posterior(known)
         ev = evaluate(truth_problem, positions[:, :, :t1], samples[:, :, :t1])
-        rmse, mean_sd = belief.errors(mean, sd, true_t)
+        if learn:
+            mean, sd = belief.posterior(known)
+            rmse, mean_sd = belief.errors(mean, sd, true_t)
+        else:
+            rmse = mean_sd = torch.full((E, N), torch.nan, dtype=torch.float64)
         records.append(RoundRecord(
             round=r, start=t0, end=t1, metric=ev.metric, n_samples=ev.n_samples,
             combined=ev.combined, max_excursion=ev.max_excursion,
             belief_rmse=rmse.numpy(), posterior_sd=mean_sd.numpy(),
-            wall_s=time.perf_counter() - t_start, plan_s=plan_s))
+            wall_s=time.perf_counter() - t_start, plan_s=plan_s,
+            hyperparameters=belief.hyperparameters() if learn else {}))
         means.append(mean.to(torch.float32).numpy())
         sds.append(sd.to(torch.float32).numpy())
-    return Mission(positions, samples, records, bounds, np.stack(means), np.stack(sds), plan)
+    return Mission(positions, samples, records, bounds, np.stack(means), np.stack(sds), plan,
+                   first_plan, prior_rmse)
 
 
 def _round_seeds(seeds: torch.Tensor, r: int) -> torch.Tensor:

@@ -6,8 +6,10 @@ from dataclasses import dataclass
 
 from ..core.validation import check_choice, check_non_negative, check_positive, check_positive_int
 
-PLANNING_MAPS = ("mean", "ucb")
+PLANNING_MAPS = ("mean", "ucb", "explore")
 BELIEFS = ("exact", "reduced_rank")
+RESIDUALS = ("log", "additive")
+CONTROLS = ("replan_prior", "oracle")
 
 
 @dataclass(frozen=True)
@@ -22,8 +24,16 @@ class MissionSettings:
             maximum); one value applies to every sensor.
         length_scale: the GP kernel's length scale, in domain units.
         kernel_sd: the GP prior std of the map's deviation from the prior, relative to the scale.
-        map: the planning map of a round: the posterior ``mean``, or ``ucb`` = mean + ``kappa`` sd.
-        kappa: the ``ucb`` weight.
+        map: the planning map of a round: the belief's ``mean`` (map), ``ucb`` = mean + ``kappa``
+            sd, or ``explore``: the mean mixed with the posterior variance, weight
+            ``explore_weight`` in round 0 falling to 0 by the last round
+            (:mod:`ergosense.mission.belief`).
+        kappa: the ``ucb`` weight; explore_weight: the ``explore`` mixture's first weight.
+        controls: control missions run beside the closed loop on the same elements and round-0
+            plan: ``replan_prior`` (R rounds planned on the prior: re-optimisation without
+            learning) and ``oracle`` (R rounds planned on the true maps, and its round 0 executed
+            whole: the offline plan on the truth). The offline plan on the prior (round 0
+            executed whole) is always reported with ``R > 1``.
         prior_samples: seeded sample sites per (setup, sensor) measured before the mission
             (prior knowledge; not counted in the budget).
         replan_iterations: Adam steps of every round after the first (``None``: ``iterations``);
@@ -35,7 +45,18 @@ class MissionSettings:
         fit: choose ``length_scale`` and ``kernel_sd`` every round, per (element, sensor), by
             maximising the evidence (log marginal likelihood) over the grids
             ``fit_length_scales`` x ``fit_kernel_sds`` (exact belief only).
-        fit_length_scales, fit_kernel_sds: the candidate grids of the fit.
+        fit_length_scales, fit_kernel_sds: the candidate grids of the fit;
+            fit_noise_factors: the noise std candidates, multiples of ``noise``.
+        hyperprior_sd: std (log units) of the log-normal prior on each hyperparameter, centred
+            at ``length_scale``, ``kernel_sd`` and ``noise`` (0: maximum evidence alone).
+        fit_pool: one hyperparameter set per sensor for the whole batch (the evidence summed
+            over the elements) instead of one per (element, sensor).
+        keep_incumbent: a later round keeps, per element, the rest of the previous round's plan
+            when it scores better than the new plan on the round's planning maps (whole-mission
+            mean ergodic metric; replanning then costs nothing by the planner's measure).
+        residual: the prior's error the GP models: ``log`` (a smooth factor: a GP on
+            ``log((y + c) / (prior + c))``, ``c = log_offset`` times the scale) or ``additive``
+            (a GP on ``y - prior``).
     """
 
     enabled: bool = False
@@ -54,7 +75,15 @@ class MissionSettings:
     noise_floor: float = 1e-3
     fit: bool = True
     fit_length_scales: tuple = (0.03, 0.05, 0.08, 0.13, 0.2)
-    fit_kernel_sds: tuple = (0.25, 0.5, 1.0, 2.0)
+    fit_kernel_sds: tuple = (0.125, 0.18, 0.25, 0.35, 0.5, 0.7, 1.0, 1.4, 2.0)
+    fit_noise_factors: tuple = (1.0, 2.0, 4.0)
+    hyperprior_sd: float = 1.0
+    fit_pool: bool = False
+    residual: str = "log"
+    log_offset: float = 0.05
+    explore_weight: float = 0.5
+    controls: tuple = ()
+    keep_incumbent: bool = True
 
     def __post_init__(self):
         check_positive_int(self.rounds, name="closed_loop.rounds")
@@ -77,7 +106,17 @@ class MissionSettings:
         check_non_negative(self.margin, name="closed_loop.margin")
         check_positive(self.floor, name="closed_loop.floor")
         check_positive(self.noise_floor, name="closed_loop.noise_floor")
-        for name in ("fit_length_scales", "fit_kernel_sds"):
+        check_choice(self.residual, RESIDUALS, name="closed_loop.residual")
+        check_positive(self.log_offset, name="closed_loop.log_offset")
+        check_non_negative(self.hyperprior_sd, name="closed_loop.hyperprior_sd")
+        if not 0 <= self.explore_weight <= 1:
+            raise ValueError(f"closed_loop.explore_weight must be in [0, 1], got "
+                             f"{self.explore_weight!r}")
+        controls = tuple(self.controls)
+        for c in controls:
+            check_choice(c, CONTROLS, name="closed_loop.controls")
+        object.__setattr__(self, "controls", controls)
+        for name in ("fit_length_scales", "fit_kernel_sds", "fit_noise_factors"):
             values = tuple(getattr(self, name))
             if not values:
                 raise ValueError(f"closed_loop.{name} is empty; expected candidate values")

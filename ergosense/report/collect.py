@@ -17,14 +17,15 @@ from ..maps import plot_maps
 from .figures import plot_metric_vs_budget, plot_pareto, plot_plans
 from .tables import paired_comparisons, render_all
 
-ROW_KEY = ["dataset", "scenario", "method", "budget", "setup", "objective_index", "round"]
+ROW_KEY = ["dataset", "scenario", "method", "mode", "budget", "setup", "objective_index",
+           "round"]
 # a job's identity is its config hash; a cell found twice (the same config in two folders)
 # keeps its newest copy
-DEDUP_KEY = ["config_hash", "budget", "setup", "objective_index", "round"]
+DEDUP_KEY = ["config_hash", "mode", "budget", "setup", "objective_index", "round"]
 BASELINES = ("uniform", "heuristic", "lawnmower", "random")
 # study factors: when one varies across the collected jobs, the tables label methods with it
 FACTORS = ("prior_noise", "one_sensor_at_a_time", "normalisation", "beta", "combine_candidates",
-           "rounds")
+           "rounds", "mode")
 
 
 def job_dirs(sweep_dirs) -> list[Path]:
@@ -58,6 +59,9 @@ def gather(sweep_dirs) -> pd.DataFrame:
     if "round" not in df:  # files written before missions existed: one offline round
         df["round"] = 0
     df["round"] = df["round"].fillna(0).astype(int)
+    if "mode" not in df:  # files written before the closed-loop controls: offline plans
+        df["mode"] = "offline"
+    df["mode"] = df["mode"].fillna("offline")
     df = df.drop_duplicates(DEDUP_KEY, keep="last").drop(columns="_mtime")
     return df.sort_values(ROW_KEY).reset_index(drop=True)
 
