@@ -29,9 +29,19 @@ def mission_job(tmp_path_factory):
 
 
 def test_rows_per_round(mission_job):
-    rows = mission_job["rows"]
-    assert len(rows) == ROUNDS * ROWS
-    assert set(rows["mode"]) == {"closed_loop"}
+    every = mission_job["rows"]
+    assert set(every["mode"]) == {"closed_loop", "offline"}
+    offline = every[every["mode"] == "offline"]
+    rows = every[every["mode"] == "closed_loop"]
+    assert len(rows) == ROUNDS * ROWS and len(offline) == ROWS
+    assert (offline["rounds"] == 1).all() and offline["final"].all()
+    # the prior's own error, before any sample, beside the belief's
+    assert np.isfinite(every["prior_rmse"]).all() and (every["prior_rmse"] > 0).all()
+    assert every.groupby(["setup", "budget", "objective_index"])["prior_rmse"].nunique().max() == 1
+    for col in ("length_scale", "kernel_sd", "noise_sd"):
+        assert np.isfinite(rows[col]).all() and (rows[col] > 0).all(), col
+    assert (rows["adam_steps"] == 5 + (ROUNDS - 1) * 5).all()
+    assert (offline["adam_steps"] == 5).all()
     assert sorted(rows["round"].unique()) == list(range(ROUNDS))
     assert (rows["final"] == (rows["round"] == ROUNDS - 1)).all()
     for col in ("belief_rmse", "posterior_sd", "metric"):
@@ -50,7 +60,8 @@ def test_final_metrics_recompute_from_plan_npz_against_the_true_maps(mission_job
     assert {"maps", "prior_maps", "round_bounds", "belief_mean", "belief_sd"} <= set(plan)
     assert not np.allclose(plan["prior_maps"], plan["maps"])
     rows = mission_job["rows"]
-    rows = rows[rows["final"]].set_index(["setup", "budget", "objective_index"]).sort_index()
+    rows = rows[rows["final"] & (rows["mode"] == "closed_loop")]
+    rows = rows.set_index(["setup", "budget", "objective_index"]).sort_index()
     domain, K = tuple(float(x) for x in plan["domain"]), int(plan["K"])
     checked = 0
     for e in range(len(plan["element_setup"])):
@@ -75,7 +86,8 @@ def test_collect_and_mission_figures(mission_job, tmp_path):
     out = tmp_path / "collected"
     collect(mission_job["dir"].parent, out)
     table = pd.read_csv(out / "results.csv")
-    assert set(table["mode"]) == {"closed_loop"} and len(table) == ROUNDS * ROWS
+    assert set(table["mode"]) == {"closed_loop", "offline"}
+    assert len(table) == (ROUNDS + 1) * ROWS
     fig = plot_mission_rounds(mission_job["plan"], 1, tmp_path / "rounds.png")
     assert (tmp_path / "rounds.png").read_bytes().startswith(PNG)
     assert len(fig.axes) == (ROUNDS + 1) * N_OBJ
@@ -97,7 +109,8 @@ def test_collected_figures_show_the_whole_mission_not_every_round(mission_job, t
     monkeypatch.setattr(collect_module, "plot_metric_vs_budget", spy)
     collect(mission_job["dir"].parent, tmp_path / "collected")
     rows = seen["rows"]
-    assert len(rows) == ROWS and rows["final"].all() and set(rows["round"]) == {ROUNDS - 1}
+    assert len(rows) == 2 * ROWS and rows["final"].all()
+    assert set(rows.loc[rows["mode"] == "closed_loop", "round"]) == {ROUNDS - 1}
 
 
 def test_round_zero_is_planned_once_for_every_number_of_rounds(mission_job, tmp_path):
@@ -123,7 +136,12 @@ def test_round_zero_is_planned_once_for_every_number_of_rounds(mission_job, tmp_
     first = mission_job["rows"]
     np.testing.assert_array_equal(rows["final_loss"], pd.read_parquet(
         tmp_path / "alone" / "results.parquet")["final_loss"])
-    assert set(rows["mode"]) == {"offline"} and len(first) == ROUNDS * len(rows)
+    assert set(rows["mode"]) == {"offline"} and len(first) == (ROUNDS + 1) * len(rows)
+    # the R = 2 job's offline rows are the R = 1 job's (round 0 executed whole)
+    key = ["setup", "budget", "objective_index"]
+    np.testing.assert_array_equal(
+        first[first["mode"] == "offline"].sort_values(key)["metric"],
+        rows.sort_values(key)["metric"])
     # round 0 on another planning map is another entry, with another plan
     assert run_job(job_cfg(*overrides, "closed_loop.rounds=1", "closed_loop.map=ucb"),
                    tmp_path / "ucb", cache_dir=cache) == "done"
@@ -135,3 +153,27 @@ def test_round_zero_is_planned_once_for_every_number_of_rounds(mission_job, tmp_
     assert not first["round0_cached"].any() and rows["round0_cached"].all()
     for r in (first, rows):
         assert (r["round_plan_s"] > 0).all() and (r["round_plan_s"] <= r["round_wall_s"]).all()
+
+
+def test_controls_share_round_zero_and_do_not_learn(tmp_path):
+    """With ``closed_loop.controls``: replan_prior and oracle missions of R rounds and the
+    offline plan on the truth, beside the closed loop and the offline plan on the prior; the
+    replan_prior mission executes the same first round as the closed loop (same round-0 plan)."""
+    cfg = job_cfg("scenario=homogeneous", "method=mosse_systematic_polish", "prior.noise=1.0",
+                  "closed_loop.enabled=true", f"closed_loop.rounds={ROUNDS}",
+                  "closed_loop.controls=[replan_prior,oracle]")
+    assert run_job(cfg, tmp_path / "job", cache_dir=tmp_path / "cache") == "done"
+    rows = pd.read_parquet(tmp_path / "job" / "results.parquet")
+    counts = rows.groupby("mode").size().to_dict()
+    assert counts == {"closed_loop": ROUNDS * ROWS, "replan_prior": ROUNDS * ROWS,
+                      "oracle": ROUNDS * ROWS, "offline": ROWS, "offline_truth": ROWS}
+    key = ["setup", "budget", "objective_index"]
+    first = rows[rows["round"] == 0].sort_values(key)
+    np.testing.assert_array_equal(first[first["mode"] == "closed_loop"]["metric"],
+                                  first[first["mode"] == "replan_prior"]["metric"])
+    controls = rows[rows["mode"].isin(["replan_prior", "oracle", "offline_truth"])]
+    assert controls["belief_rmse"].isna().all() and controls["length_scale"].isna().all()
+    assert np.isfinite(controls["metric"]).all()
+    with pytest.raises(ValueError, match="unknown closed_loop.controls 'truth'"):
+        from ergosense.mission import MissionSettings
+        MissionSettings(controls=("truth",))

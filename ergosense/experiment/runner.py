@@ -403,7 +403,6 @@ def mission_cell(cell: Cell, mission: MissionSettings, settings: SolverSettings,
     result = run(mission, first_round=round0)
     R = mission.rounds
     frames = [mission_rows(cell, result, "offline" if R == 1 else "closed_loop", mission)]
-    frames[0]["round0_cached"] = not round0.computed
     if R > 1:
         one = replace(mission, rounds=1, map="mean")
         offline = run(one, first_round=_Fixed(result.first_plan) if on_prior else FirstRound(
@@ -418,7 +417,9 @@ def mission_cell(cell: Cell, mission: MissionSettings, settings: SolverSettings,
             frames.append(mission_rows(cell, oracle, "oracle", mission))
             frames.append(mission_rows(cell, run(one, "truth", False, _Fixed(
                 oracle.first_plan)), "offline_truth", one))
-    return pd.concat(frames, ignore_index=True), result
+    rows = pd.concat(frames, ignore_index=True)
+    rows["round0_cached"] = not round0.computed
+    return rows, result
 
 
 def mission_rows(cell: Cell, mission, mode: str, settings: MissionSettings) -> pd.DataFrame:
