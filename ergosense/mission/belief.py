@@ -17,9 +17,10 @@ Per batch element ``b`` (an element's sensor ``i``, scale ``S_b`` the prior map'
 ``exact`` route (default) is :func:`ergosense.belief.exact_grid_posterior` in float64 at every
 cell centre; ``reduced_rank`` is the Hilbert-space GP
 (:func:`ergosense.belief.reduced_rank_posterior`, additive residual with the configured
-hyperparameters only, ``n_basis`` per axis, a ``margin`` of the domain against the mirror-wall artefact of a Neumann basis). The exact route is the default:
-at the observation counts of a mission (tens to low hundreds per element) it is no slower than a
-reduced-rank basis large enough to match it, which needs a margin (``benchmarks/belief.py``).
+hyperparameters only, ``n_basis`` per axis, a ``margin`` of the domain against the mirror-wall
+artefact of a Neumann basis). The exact route is the default: at the observation counts of a
+mission (tens to low hundreds per element) it is no slower than a reduced-rank basis large enough
+to match it, which needs a margin (``benchmarks/belief.py``).
 
 Hyperparameters (``closed_loop.fit``, the default): every round, ``(l, s_f, s_n)`` maximise the
 evidence plus a weak log-normal prior over the grid ``fit_length_scales x fit_kernel_sds x
