@@ -40,3 +40,25 @@ def significance(comp: pd.DataFrame) -> tuple[int, int]:
     significant = comp.p_value < 0.05
     return (int((significant & (comp.rel_change < 0)).sum()),
             int((significant & (comp.rel_change > 0)).sum()))
+
+
+def holm(p_values) -> np.ndarray:
+    """Holm's step-down adjusted p-values of one family (Holm 1979): with the ``m`` p-values
+    sorted ascending, ``p~_(j) = max_{i <= j} min(1, (m - i + 1) p_(i))``; rejecting
+    ``p~ < alpha`` controls the family-wise error rate at ``alpha``."""
+    p = np.asarray(p_values, dtype=float)
+    m = len(p)
+    if m == 0:
+        return p
+    order = np.argsort(p)
+    adjusted = np.minimum(1.0, (m - np.arange(m)) * p[order])
+    out = np.empty(m)
+    out[order] = np.maximum.accumulate(adjusted)
+    return out
+
+
+def holm_significance(comp: pd.DataFrame, alpha: float = 0.05) -> tuple[int, int]:
+    """``(better, worse)`` of one family of ``paired`` comparisons after Holm's correction."""
+    significant = holm(comp.p_value.to_numpy()) < alpha
+    return (int((significant & (comp.rel_change.to_numpy() < 0)).sum()),
+            int((significant & (comp.rel_change.to_numpy() > 0)).sum()))

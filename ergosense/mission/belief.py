@@ -33,7 +33,10 @@ keeps a handful of samples from driving them to the grid's ends (a pair with one
 otherwise pick whatever ties first); ``hyperprior_sd = 0`` is plain maximum evidence. With
 ``fit_pool`` the evidence is summed over all elements of the batch, sensor by sensor (one
 hyperparameter set per sensor and cell: more data per choice, but an element's belief then depends
-on the other elements). Before the first observation the configured values hold. The chosen
+on the other elements). The evidence is that of at most ``fit_max_points`` observations per
+element, spread evenly over the mission so far (the posterior uses all of them): the fit costs
+``O(fit_max_points^3)`` per length scale however many samples there are. Before the first
+observation the configured values hold. The chosen
 values are reported (``length_scale``, ``kernel_sd``, ``noise_sd``, ``(E, N)`` each).
 
 The planning map of a round (``closed_loop.map``) is the belief's map (``mean``), ``ucb`` = map +
@@ -126,9 +129,11 @@ class MapBelief:
         seen = torch.zeros(E * N, dtype=torch.bool)
         for index, group, mean_train in groups:
             r, D = self._targets(group, mean_train, index)
+            x, r, D, mask = _spread_subset(self.settings.fit_max_points, group.mask, group.x,
+                                           r, D)
             _, _, noise = self._candidates(index)
-            score[index] = evidence_grid(group.x, r, group.mask, length_scales=ell,
-                                         signal_sds=ksd, noise_sds=noise, noise_weight=D)
+            score[index] = evidence_grid(x, r, mask, length_scales=ell, signal_sds=ksd,
+                                         noise_sds=noise, noise_weight=D)
             seen[index] = group.mask.any(1)
         if self.settings.fit_pool:
             per_sensor = score.reshape(E, N, *score.shape[1:]).sum(0)
@@ -224,6 +229,22 @@ class MapBelief:
         the scale: ``(E, N)`` each."""
         rmse = ((mean - truth.to(torch.float64)) ** 2).mean(dim=(-2, -1)).sqrt()
         return rmse / self.scale, sd.mean(dim=(-2, -1)) / self.scale
+
+
+def _spread_subset(limit: int, mask: torch.Tensor, *values: torch.Tensor):
+    """At most ``limit`` of each row's real points, spread evenly over their order (rows of
+    ``mask`` ``(b, n)`` hold their real points first, :func:`~ergosense.belief.groups.compact`):
+    point ``floor(j c / limit)`` for ``j < limit`` of a row with ``c > limit`` points. Returns
+    ``(*values, mask)`` cut to ``min(n, limit)`` columns."""
+    b, n = mask.shape
+    if n <= limit:
+        return (*values, mask)
+    counts = mask.sum(1, keepdim=True)  # (b, 1)
+    j = torch.arange(limit)[None, :]
+    pick = torch.where(counts > limit, (j * counts) // limit, j).clamp_max(n - 1)  # (b, limit)
+    out = [v.gather(1, pick.reshape(b, limit, *([1] * (v.ndim - 2))).expand(
+        b, limit, *v.shape[2:])) for v in values]
+    return (*out, j < counts)
 
 
 def relative_rmse(estimate: torch.Tensor, truth: torch.Tensor, scale: torch.Tensor):

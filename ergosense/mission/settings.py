@@ -49,6 +49,8 @@ class MissionSettings:
             fit_noise_factors: the noise std candidates, multiples of ``noise``.
         hyperprior_sd: std (log units) of the log-normal prior on each hyperparameter, centred
             at ``length_scale``, ``kernel_sd`` and ``noise`` (0: maximum evidence alone).
+        fit_max_points: the evidence of the fit is that of at most this many observations per
+            element, spread evenly over the mission (the posterior uses all).
         fit_pool: one hyperparameter set per sensor for the whole batch (the evidence summed
             over the elements) instead of one per (element, sensor).
         keep_incumbent: a later round keeps, per element, the rest of the previous round's plan
@@ -79,6 +81,7 @@ class MissionSettings:
     fit_noise_factors: tuple = (1.0, 2.0, 4.0)
     hyperprior_sd: float = 1.0
     fit_pool: bool = False
+    fit_max_points: int = 64
     residual: str = "log"
     log_offset: float = 0.05
     explore_weight: float = 0.5
@@ -106,6 +109,7 @@ class MissionSettings:
         check_non_negative(self.margin, name="closed_loop.margin")
         check_positive(self.floor, name="closed_loop.floor")
         check_positive(self.noise_floor, name="closed_loop.noise_floor")
+        check_positive_int(self.fit_max_points, name="closed_loop.fit_max_points")
         check_choice(self.residual, RESIDUALS, name="closed_loop.residual")
         check_positive(self.log_offset, name="closed_loop.log_offset")
         check_non_negative(self.hyperprior_sd, name="closed_loop.hyperprior_sd")

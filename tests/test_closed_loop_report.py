@@ -1,0 +1,65 @@
+"""The closed-loop report's statistics: Holm's correction, the gap closed, the controls' checks
+(experiments/closed_loop_report.py on a small synthetic table)."""
+
+from __future__ import annotations
+
+import itertools
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
+import closed_loop_report as report  # noqa: E402
+from _compare import holm, holm_significance  # noqa: E402
+
+
+def test_holm_equals_its_step_down_definition():
+    g = np.random.default_rng(0)
+    for m in (1, 2, 5, 9):
+        p = g.uniform(0, 0.2, m)
+        adjusted = holm(p)
+        order = np.argsort(p)
+        for rank, i in enumerate(order):
+            ref = max(min(1.0, (m - j) * p[order[j]]) for j in range(rank + 1))
+            assert adjusted[i] == pytest.approx(ref)
+        # rejections at alpha: the step-down rule, stopping at the first acceptance
+        reject = np.zeros(m, bool)
+        for rank, i in enumerate(order):
+            if p[i] >= 0.05 / (m - rank):
+                break
+            reject[i] = True
+        np.testing.assert_array_equal(adjusted < 0.05, reject)
+    comp = pd.DataFrame({"p_value": [0.001, 0.03, 0.04], "rel_change": [-0.1, 0.2, -0.3]})
+    assert holm_significance(comp) == (1, 0)  # Holm: 0.003, 0.06, 0.06
+
+
+def _table():
+    """Final rows of 8 setups: offline 1.0, closed loop 0.8, replan_prior 0.9, oracle 0.7,
+    offline on the truth 0.6 (+ setup noise), one method, two cells."""
+    g = np.random.default_rng(1)
+    level = {"offline": 1.0, "closed_loop": 0.8, "replan_prior": 0.9, "oracle": 0.6,
+             "offline_truth": 0.6}
+    rows = []
+    for (scenario, mode, setup, obj) in itertools.product(("single", "homogeneous"), level,
+                                                          range(8), range(2)):
+        rows.append({"dataset": "synthetic", "scenario": scenario, "method": "m", "mode": mode,
+                     "prior_noise": 0.5, "budget": 0.5, "setup": setup, "objective": obj,
+                     "metric": level[mode] * (1 + 0.01 * setup) + 0.001 * g.standard_normal(),
+                     "final": True})
+    return pd.DataFrame(rows)
+
+
+def test_gap_closed_and_the_comparisons():
+    s = report.summary(_table())
+    gaps = s["gaps"]
+    # (1.0 - 0.8) / (1.0 - 0.6) = 0.5, up to the small noise
+    np.testing.assert_allclose(gaps["closed"], 0.5, atol=0.02)
+    c = s["closed_vs_offline"]
+    assert len(c) == 2 and (c.rel_change < 0).all() and holm_significance(c) == (2, 0)
+    v = s["closed_vs_replan_prior"]
+    assert holm_significance(v) == (2, 0)
+    _, cost = s["replanning_cost"]
+    np.testing.assert_allclose(cost["median_excess"], 0.0, atol=0.01)
