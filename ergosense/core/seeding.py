@@ -7,7 +7,8 @@ heuristic's Gumbel keys, 3 random-waypoint paths, 4 random samples, 5 NSGA-II's 
 :data:`DIRECT_STREAMS` are the streams of a mission's draws
 (:mod:`ergosense.mission.measurement`), which seed ``numpy.random.default_rng`` with
 ``[config seed, setup, stream, ...]`` directly (not through :func:`setup_seed`): 6 measurement
-noise, 7 prior sample sites, 8 their noise.
+noise, 7 prior sample sites, 8 their noise. :data:`PRIOR_STREAMS` are the direct streams of the
+inaccurate priors (:mod:`ergosense.maps.perturb`), one per ``prior.model``.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 STREAMS = {"controls": 0, "logits": 1, "heuristic": 2, "waypoints": 3, "random_samples": 4,
            "nsga2": 5}
 DIRECT_STREAMS = {"measurement_noise": 6, "prior_sites": 7, "prior_site_noise": 8}
+PRIOR_STREAMS = {"prior_multiplicative": 3, "prior_additive": 9, "prior_shift": 10}
 
 
 def setup_seed(settings_seed: int, setup_seed: int, stream: int | str) -> int:

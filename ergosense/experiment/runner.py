@@ -30,7 +30,6 @@ from ..core.optimise import Trajectory, optimise_mosse
 from ..core.problem import Problem, make_problem
 from ..core.solver import SolverResult, SolverSettings
 from ..core.validation import check_choice
-from ..maps import perturb_maps
 from ..maps.files import derived_layers
 from ..methods import MethodSpec, Plan, get_method, method_names, plain_trajectory, solve
 from ..methods.solve import joint_settings, sensor_targets
@@ -46,7 +45,7 @@ from .config import (
     without,
 )
 from .memory import check_memory, estimate_bytes
-from .setups import Setups, make_setups, setup_plan
+from .setups import Setups, exact_prior, make_setups, planning_prior, setup_plan
 
 MOES_FIELDS = ("chosen", "candidates", "costs", "pareto", "closeness", "chosen_index", "valid")
 
@@ -220,8 +219,7 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, callbacks=(),
     setups = make_setups(cfg["dataset"], cfg["scenario"], setups=cfg["setups"], seed=cfg["seed"],
                          domain=cfg["problem"]["domain"])
     prior = cfg["prior"]
-    prior_maps = perturb_maps(setups.maps, float(prior["noise"]), float(prior["length"]),
-                              cfg["seed"], setups.ids)
+    prior_maps = planning_prior(setups, prior, cfg["seed"])
     base = build_problem(setups, cfg, prior_maps)
     weights, moes = combination(base, cfg, settings, cache_dir, callbacks)
     base = base.with_combined(weights)
@@ -255,8 +253,8 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, callbacks=(),
         plan = solve(expanded, method, settings, trajectory=trajectory,
                      polish_iterations=polish_iterations, callbacks=callbacks)
         # an inaccurate prior plans on perturbed maps; the plan is scored against the true maps
-        scored = expanded.with_maps(setups.maps[element_setup]) if prior["noise"] > 0 \
-            else expanded
+        scored = expanded if exact_prior(setups, prior) \
+            else expanded.with_maps(setups.maps[element_setup])
         ev = evaluate(scored, plan.positions, plan.samples)
         rows = result_rows(cell, ev, plan.per_setup())
         arrays = plan_arrays(cfg, setups, base, prior_maps, weights, element_setup,
@@ -356,6 +354,7 @@ def result_rows(cell: Cell, ev, record_terms, *, mode: str = "offline", round_: 
     rows["normalisation"] = cfg["objective"]["normalisation"]
     rows["beta"] = float(cfg["objective"]["beta"])
     rows["prior_noise"] = float(cfg["prior"]["noise"])
+    rows["prior_model"], rows["prior_shift"] = cfg["prior"]["model"], float(cfg["prior"]["shift"])
     rows["one_sensor_at_a_time"] = bool(p["one_sensor_at_a_time"])
     rows["seed"] = cfg["seed"]
     rows["dtype"], rows["device"] = cfg["dtype"], str(cfg["device"])
@@ -384,7 +383,7 @@ def plan_arrays(cfg, setups, base, prior_maps, weights, element_setup, element_b
                 plan) -> dict:
     """Everything needed to recompute every reported number (``plan.npz``)."""
     p = cfg["problem"]
-    noisy = cfg["prior"]["noise"] > 0 or cfg["closed_loop"]["enabled"]
+    noisy = not exact_prior(setups, cfg["prior"]) or cfg["closed_loop"]["enabled"]
     return {
         "maps": setups.maps.astype(np.float32),
         "objective_names": np.array(base.objective_names),

@@ -26,7 +26,7 @@ from ..combine import CombineSettings
 from ..core.objective import ObjectiveSettings
 from ..core.problem import make_problem
 from ..core.solver import SolverSettings
-from ..maps import synthetic_maps, terrain_maps
+from ..maps import perturb_maps, synthetic_maps, terrain_maps
 from ..methods import method_names
 from ..mission import MissionSettings
 from .naming import job_dir_name
@@ -141,8 +141,11 @@ class ScenarioConfig:
 class PriorConfig:
     """An inaccurate prior: plan on perturbed maps (:func:`ergosense.maps.perturb_maps`)."""
 
-    noise: float = 0.0     # std of the smooth log-multiplier (0: exact prior)
-    length: float = 4.0    # smoothing length of the perturbation, in grid cells
+    # multiplicative phi*exp(a z) | additive max(0, phi + a max(phi) z) | shift (features warped)
+    model: str = default_of(perturb_maps, "model")
+    noise: float = 0.0     # a: std of the log-multiplier / of the residual over max(phi) (0: exact)
+    length: float = 4.0    # smoothing length of z (and of the shift's warp), in grid cells
+    shift: float = default_of(perturb_maps, "shift")  # largest displacement of `shift`, cells
 
 
 @dataclass

@@ -31,6 +31,7 @@ from ..core.problem import random_starts
 from ..core.validation import check_choice, check_positive_int
 from ..maps import TERRAIN_OBJECTIVES, load_elevation, synthetic_maps, terrain_maps
 from ..maps.files import derived_layers, file_maps
+from ..maps.perturb import perturb_maps
 
 SCENARIOS = ("single", "homogeneous", "heterogeneous")
 DATASETS = ("synthetic", "terrain", "files")
@@ -227,3 +228,23 @@ def make_setups(dataset, scenario, *, setups: int, seed: int, domain) -> Setups:
     starts = random_starts(sizes, [(seed, int(s)) for s in ids], Domain(*domain))
     return Setups(ids=ids, maps=maps, teams=teams, starts=starts, objective_names=names,
                   info=info)
+
+
+def prior_strength(prior) -> float:
+    """The size of the ``prior`` config's perturbation: ``shift`` for the ``shift`` model, else
+    ``noise`` (0: the prior is not perturbed)."""
+    return float(prior["shift"] if prior["model"] == "shift" else prior["noise"])
+
+
+def exact_prior(setups: Setups, prior) -> bool:
+    """Whether a planner with the ``prior`` config plans on the true maps of ``setups``."""
+    return prior_strength(prior) == 0
+
+
+def planning_prior(setups: Setups, prior, seed: int) -> np.ndarray:
+    """The prior maps ``(S, N, G1, G2)`` a planner plans on (SPEC 10): the true maps perturbed by
+    :func:`~ergosense.maps.perturb_maps` with the ``prior`` config (``model``, ``noise``,
+    ``length``, ``shift``), setup ``s`` seeded by ``seed`` and its id; the true maps themselves
+    for an exact prior."""
+    return perturb_maps(setups.maps, float(prior["noise"]), float(prior["length"]), seed,
+                        setups.ids, model=prior["model"], shift=float(prior["shift"]))
