@@ -121,6 +121,9 @@ class DatasetConfig:
     n_entropy_samples: int = default_of(terrain_maps, "n_entropy_samples")
     # files (the files option sets window: 1.0, the whole maps)
     paths: list[str] = field(default_factory=list)
+    # a user's prior: one file per file of `paths` (same order, formats, grid and windows);
+    # empty: the prior is the truth perturbed by `prior.*`
+    prior_paths: list[str] = field(default_factory=list)
     elevation_path: Any = None
     dx: Any = None
     dy: Any = None

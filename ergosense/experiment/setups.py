@@ -30,7 +30,7 @@ from ..core.basis import Domain
 from ..core.problem import random_starts
 from ..core.validation import check_choice, check_positive_int
 from ..maps import TERRAIN_OBJECTIVES, load_elevation, synthetic_maps, terrain_maps
-from ..maps.files import derived_layers, file_maps
+from ..maps.files import derived_layers, file_maps, file_priors
 from ..maps.perturb import perturb_maps
 
 SCENARIOS = ("single", "homogeneous", "heterogeneous")
@@ -48,6 +48,8 @@ class Setups:
         starts: list of ``S`` ``(M_s, 2)`` start positions.
         objective_names: ``N`` names.
         info: per-setup dataset metadata (e.g. terrain windows and sun angles), may be empty.
+        prior: ``(S, N, G1, G2)`` the user's prior maps (``files`` with ``prior_paths``), or
+            ``None``: the prior is derived from ``maps`` (:func:`planning_prior`).
     """
 
     ids: np.ndarray
@@ -56,6 +58,7 @@ class Setups:
     starts: list
     objective_names: tuple
     info: dict
+    prior: np.ndarray | None = None
 
     @property
     def team_sizes(self) -> np.ndarray:
@@ -109,7 +112,14 @@ def _given(dataset, keys) -> dict:
 
 
 def dataset_maps(dataset, ids: np.ndarray, seed: int, domain) -> tuple[np.ndarray, tuple, dict]:
-    """Maps ``(S, N, G1, G2)``, objective names and metadata for setup ``ids``.
+    """Maps ``(S, N, G1, G2)``, objective names and metadata for setup ``ids``
+    (:func:`dataset_maps_and_prior` without the prior)."""
+    return dataset_maps_and_prior(dataset, ids, seed, domain)[:3]
+
+
+def dataset_maps_and_prior(dataset, ids: np.ndarray, seed: int, domain):
+    """Maps ``(S, N, G1, G2)``, objective names, metadata and the user's prior maps (``None``
+    without ``prior_paths``) for setup ``ids``.
 
     ``dataset`` is a mapping with ``name`` in ``synthetic``, ``terrain``, ``files`` and that
     dataset's keys (see ``conf/dataset/*.yaml``):
@@ -131,6 +141,11 @@ def dataset_maps(dataset, ids: np.ndarray, seed: int, domain) -> tuple[np.ndarra
       ``files`` with ``elevation_path`` formerly used the terrain default window 0.5; set
       ``dataset.window=0.5`` for those windows.
 
+    User priors: ``prior_paths`` (``files`` only) gives one prior file per file of ``paths``, in
+    the same order, co-registered with it (:func:`~ergosense.maps.files.file_priors`: the same
+    formats, checks and windows); the derived layers are their own prior. Without it the prior
+    is derived from the truth (:func:`planning_prior`).
+
     ``objective_names`` (optional) names every objective, or for ``files`` only the user maps
     (then followed by the derived names). Default names: ``objective_<n>`` for ``synthetic`` and
     for ``files`` without an elevation model, the terrain layer names for
@@ -144,6 +159,12 @@ def dataset_maps(dataset, ids: np.ndarray, seed: int, domain) -> tuple[np.ndarra
     maps).
     """
     name = check_choice(dataset["name"], DATASETS, name="dataset")
+    prior_paths = list(dataset.get("prior_paths") or [])
+    if prior_paths and name != "files":
+        raise ValueError(
+            f"dataset.prior_paths {prior_paths} needs dataset 'files' (a truth read from "
+            f"dataset.paths), got dataset {name!r}"
+        )
     if name == "synthetic":
         maps = synthetic_maps(
             ids, n_maps=dataset["n_maps"], grid=dataset["grid"], n_peaks=tuple(dataset["n_peaks"]),
@@ -151,7 +172,7 @@ def dataset_maps(dataset, ids: np.ndarray, seed: int, domain) -> tuple[np.ndarra
             seed=seed,
         )
         names = tuple(f"objective_{i + 1}" for i in range(maps.shape[1]))
-        return maps, _names(dataset, names), {}
+        return maps, _names(dataset, names), {}, None
     if name == "terrain":
         maps, info = terrain_maps(
             ids, grid=dataset["grid"], window=dataset["window"],
@@ -165,7 +186,7 @@ def dataset_maps(dataset, ids: np.ndarray, seed: int, domain) -> tuple[np.ndarra
             if not names:
                 raise ValueError("dataset 'terrain' needs at least one derived layer, got []")
             maps = maps[:, [TERRAIN_OBJECTIVES.index(n) for n in names]]
-        return maps, _names(dataset, names), _info_arrays(info)
+        return maps, _names(dataset, names), _info_arrays(info), None
     paths = list(dataset.get("paths") or [])
     elevation_path = dataset.get("elevation_path")
     if not paths and not elevation_path:
@@ -181,7 +202,15 @@ def dataset_maps(dataset, ids: np.ndarray, seed: int, domain) -> tuple[np.ndarra
     )
     if not given and dem is None:
         names = tuple(f"objective_{i + 1}" for i in range(maps.shape[1]))
-    return maps, names, _files_info_arrays(infos)
+    prior = None
+    if prior_paths:
+        if not paths:
+            raise ValueError(
+                f"dataset.prior_paths {prior_paths} are priors of the map files dataset.paths, "
+                "which is empty; expected one prior file per map file"
+            )
+        prior = file_priors(prior_paths, paths, maps, infos)
+    return maps, names, _files_info_arrays(infos), prior
 
 
 def _names(dataset, default: tuple) -> tuple:
@@ -222,12 +251,12 @@ def make_setups(dataset, scenario, *, setups: int, seed: int, domain) -> Setups:
     """All setups of one (dataset, scenario) cell."""
     name = check_choice(scenario["name"], SCENARIOS, name="scenario")
     ids, sizes = setup_plan(setups, scenario["team_sizes"], bool(scenario.get("per_size", False)))
-    maps, names, info = dataset_maps(dataset, ids, seed, domain)
+    maps, names, info, prior = dataset_maps_and_prior(dataset, ids, seed, domain)
     N = maps.shape[1]
     teams = [team_for(name, int(m), N, seed, int(s)) for s, m in zip(ids, sizes, strict=True)]
     starts = random_starts(sizes, [(seed, int(s)) for s in ids], Domain(*domain))
     return Setups(ids=ids, maps=maps, teams=teams, starts=starts, objective_names=names,
-                  info=info)
+                  info=info, prior=prior)
 
 
 def prior_strength(prior) -> float:
@@ -238,13 +267,20 @@ def prior_strength(prior) -> float:
 
 def exact_prior(setups: Setups, prior) -> bool:
     """Whether a planner with the ``prior`` config plans on the true maps of ``setups``."""
-    return prior_strength(prior) == 0
+    return setups.prior is None and prior_strength(prior) == 0
 
 
 def planning_prior(setups: Setups, prior, seed: int) -> np.ndarray:
-    """The prior maps ``(S, N, G1, G2)`` a planner plans on (SPEC 10): the true maps perturbed by
-    :func:`~ergosense.maps.perturb_maps` with the ``prior`` config (``model``, ``noise``,
-    ``length``, ``shift``), setup ``s`` seeded by ``seed`` and its id; the true maps themselves
-    for an exact prior."""
-    return perturb_maps(setups.maps, float(prior["noise"]), float(prior["length"]), seed,
+    """The prior maps ``(S, N, G1, G2)`` a planner plans on (SPEC 10).
+
+    The base is the user's prior (``setups.prior``, from ``dataset.prior_paths``) if there is
+    one, else the true maps; it is perturbed by :func:`~ergosense.maps.perturb_maps` with the
+    ``prior`` config (``model``, ``noise``, ``length``, ``shift``; setup ``s`` seeded by ``seed``
+    and its id) when the model's strength (:func:`prior_strength`) is above 0. The strengths
+    default to 0, so a user's prior is used exactly as read unless ``prior.noise`` (or
+    ``prior.shift`` for ``prior.model=shift``) is set above 0; a value set by a preset counts
+    (``experiment=closed_loop`` sweeps ``prior.noise``).
+    """
+    base = setups.maps if setups.prior is None else setups.prior
+    return perturb_maps(base, float(prior["noise"]), float(prior["length"]), seed,
                         setups.ids, model=prior["model"], shift=float(prior["shift"]))

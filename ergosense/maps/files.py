@@ -21,6 +21,10 @@ Per-setup maps (:func:`file_maps`): each setup cuts one random window of the use
 co-registered elevation model) shared by all its layers and resamples it to the output grid;
 DEM-derived layers (``entropy``, ``shade``, ``slope``, as in
 :func:`~ergosense.maps.terrain.terrain_maps`) can follow the user maps.
+
+User priors (:func:`file_priors`): one prior file per map file, co-registered with it (the same
+number of maps on the same grid), read and checked like the map files and cut from the same
+windows, so a setup's truth and prior cover the same ground cell for cell.
 """
 
 from __future__ import annotations
@@ -56,6 +60,7 @@ __all__ = [
     "FilesInfo",
     "derived_layers",
     "file_maps",
+    "file_priors",
     "load_elevation",
     "load_maps",
     "random_window",
@@ -565,3 +570,66 @@ def file_maps(
                                source_shape=source, terrain=tinfo))
     check_maps(out, name="file maps", ndim=4)
     return (out, names, infos) if return_info else (out, names)
+
+
+def file_priors(prior_paths, paths, maps, infos) -> np.ndarray:
+    """A user's prior maps ``(S, N, G1, G2)``, co-registered with the truth of :func:`file_maps`.
+
+    File ``k`` of ``prior_paths`` is the prior of file ``k`` of ``paths``: it must hold as many
+    maps, on the same grid (cell ``[i, j]`` of a prior covers cell ``[i, j]`` of its map). Prior
+    files are read and checked like map files (:func:`load_maps`: the same formats, NaN cells set
+    to 0 with a warning naming the file, negative, inf or all-zero maps an error naming it). Each
+    setup's prior is cut from the setup's window and resampled to the maps' grid exactly as its
+    truth (:func:`~ergosense.maps.dem.dem_window`, :func:`~ergosense.maps.dem.resample`; the whole
+    maps as read for whole windows). The DEM-derived layers after the user maps are their own
+    prior (the planner knows the elevation model).
+
+    Args:
+        prior_paths: one prior file per file of ``paths``, in the same order.
+        paths: the map files the truth ``maps`` were read from.
+        maps: ``(S, N, G1, G2)`` the truth, :func:`file_maps` of ``paths``.
+        infos: its ``S`` :class:`FilesInfo` (``return_info=True``): the windows.
+
+    Raises:
+        ValueError: a different number of files, a prior file with a different number of maps or
+            grid shape than its map file, a bad prior file, or a prior map zero everywhere in a
+            setup's window.
+    """
+    prior_paths = _as_paths(prior_paths)
+    paths = _as_paths(paths)
+    if len(prior_paths) != len(paths):
+        raise ValueError(
+            f"prior_paths has {len(prior_paths)} file(s) {[str(p) for p in prior_paths]} but paths "
+            f"has {len(paths)} {[str(p) for p in paths]}; expected one prior file per map file, in "
+            "the same order"
+        )
+    arr = check_maps(maps, name="maps", ndim=4)
+    if len(infos) != arr.shape[0]:
+        raise ValueError(f"infos has {len(infos)} entries; expected one per setup ({arr.shape[0]})")
+    layers = []
+    for prior_path, path in zip(prior_paths, paths, strict=True):
+        truth, prior = load_maps(path), load_maps(prior_path)
+        if prior.shape != truth.shape:
+            raise ValueError(
+                f"prior file {prior_path} holds {prior.shape[0]} map(s) of grid {prior.shape[1:]}, "
+                f"its map file {path} {truth.shape[0]} of grid {truth.shape[1:]}; expected the "
+                "same number of maps on the same grid (co-registered)"
+            )
+        layers.extend((str(prior_path), m) for m in prior)
+    if len(layers) > arr.shape[1]:
+        raise ValueError(
+            f"the prior files hold {len(layers)} maps but maps has {arr.shape[1]} objectives; "
+            "expected maps from file_maps of the same paths"
+        )
+    out = arr.copy()  # the derived layers are their own prior
+    for k, info in enumerate(infos):
+        for n, (label, m) in enumerate(layers):
+            cut = dem_window(m, info.window_offset, info.window_cells)
+            if not np.any(cut > 0):
+                raise ValueError(
+                    f"prior map {n} from {label} is zero everywhere in the window of setup "
+                    f"{info.setup} (offset {info.window_offset}, {info.window_cells} cells of "
+                    f"{info.source_shape}); expected some positive value in every window"
+                )
+            out[k, n] = resample(cut, arr.shape[-2:])
+    return check_maps(out, name="prior maps", ndim=4)
