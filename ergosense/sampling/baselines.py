@@ -3,7 +3,15 @@
 - ``uniform``: the ``n`` measurements are split evenly over the team's agents (``n div M`` each,
   one more for the first ``n mod M`` agents), each agent's ``n_m`` measurements evenly spaced over
   its ``T`` steps (measurement ``j`` at time ``floor((j + 1/2) T / n_m)``), and each agent uses its
-  onboard sensors in turn (round robin, starting with its lowest-index sensor).
+  onboard sensors in turn (round robin, starting with its lowest-index sensor). A mission round
+  (``problem.past`` set, SPEC 10) continues the rotation instead of restarting it: the whole
+  mission's per-sensor counts ``C_i`` are those of the offline rule for its ``n = past + n_round``
+  samples, the round's are ``D_i = C_i - past_i`` (``past_i``: the samples of sensor ``i`` already
+  taken, ``problem.past.totals``), and its measurements, in time order (then agent), each take
+  the agent's onboard sensor with the largest share ``left_i / max(D_i, 1)`` of its round count
+  still unassigned (ties to the lowest index). For one agent that is the offline rotation
+  continued; the last round places exactly the counts left, so a mission's per-sensor totals are
+  the offline plan's (for teams, wherever the agents' onboard sensors allow it).
 - ``heuristic``: ``n`` (agent, time, sensor) triples drawn without replacement with probability
   proportional to ``phi_i(x[m, t])`` (the density of map ``i`` at the cell under the agent),
   onboard sensors only, one sensor per agent and time, seeded per setup. Implemented exactly
@@ -23,20 +31,79 @@ from ..core.seeding import setup_seed
 from .projection import project
 
 
+def _shares(n: int, m_real: int) -> np.ndarray:
+    """Measurements per agent: ``n div M``, one more for the first ``n mod M`` agents."""
+    return np.full(m_real, n // m_real) + (np.arange(m_real) < n % m_real)
+
+
+def rotation_counts(masks: np.ndarray, n: int) -> np.ndarray:
+    """Per-sensor counts ``(N,)`` of the offline ``uniform`` rule for ``n`` measurements by the
+    agents with onboard sensors ``masks`` ``(M_real, N)`` (each agent's round robin)."""
+    counts = np.zeros(masks.shape[1], dtype=np.int64)
+    for a, share in enumerate(_shares(n, masks.shape[0])):
+        onboard = np.flatnonzero(masks[a])
+        np.add.at(counts, onboard[np.arange(share) % onboard.size], 1)
+    return counts
+
+
+def _continued_sensors(masks: np.ndarray, times: list, past: np.ndarray) -> list:
+    """Sensors of each agent's measurements at ``times[a]`` in a mission round, continuing the
+    rotation from the ``past`` ``(N,)`` counts (module docstring)."""
+    n_round = sum(len(t) for t in times)
+    target = rotation_counts(masks, n_round + int(past.sum())) - past  # D_i
+    left = target.astype(np.float64)
+    scale = np.maximum(target, 1).astype(np.float64)
+    slots_left = np.array([len(t) for t in times], dtype=np.float64)
+    # Hall's condition of the agents x sensors transport problem: every set Q of sensors needs
+    # at most the slots of the agents carrying one of them (all subsets Q, N is small)
+    codes = np.arange(1, 2 ** masks.shape[1])
+    inc = ((codes[:, None] >> np.arange(masks.shape[1])) & 1).astype(np.float64)  # (Q, N)
+    carriers = (inc @ masks.T.astype(np.float64) > 0).astype(np.float64)  # (Q, M)
+
+    def feasible() -> bool:
+        return bool(np.all(inc @ np.maximum(left, 0) <= carriers @ slots_left + 1e-9))
+
+    check = not masks.all() and target.min() >= 0 and feasible()
+    sensors = [np.empty(len(t), dtype=np.int64) for t in times]
+    slots = sorted((int(t), a, j) for a, ts in enumerate(times) for j, t in enumerate(ts))
+    for _, a, j in slots:
+        onboard = np.flatnonzero(masks[a])
+        order = onboard[np.argsort(-(left[onboard] / scale[onboard]), kind="stable")]
+        slots_left[a] -= 1
+        for i in order:  # the largest share left first (ties: lowest index), if still feasible
+            left[i] -= 1
+            if not check or feasible():
+                break
+            left[i] += 1
+        else:
+            i = order[0]
+            left[i] -= 1
+        sensors[a][j] = i
+    return sensors
+
+
 def uniform_samples(problem: Problem, positions: torch.Tensor) -> torch.Tensor:
-    """Evenly spaced measurements with round-robin sensors (module docstring)."""
+    """Evenly spaced measurements with round-robin sensors (module docstring), continued from
+    ``problem.past`` in a mission round."""
     S, M, T, _ = positions.shape
     N = problem.n_objectives
     out = np.zeros((S, M, T, N), dtype=bool)
     masks = problem.sensor_mask.cpu().numpy()
+    past = None if problem.past is None else \
+        np.rint(problem.past.totals[:, :N].detach().cpu().numpy()).astype(np.int64)
     for s in range(S):
         m_real = int(problem.team_sizes[s])
-        n = int(problem.n_samples[s])
-        share = np.full(m_real, n // m_real) + (np.arange(m_real) < n % m_real)
+        share = _shares(int(problem.n_samples[s]), m_real)
+        times = [np.floor((np.arange(share[a]) + 0.5) * T / share[a]).astype(np.int64)
+                 for a in range(m_real)]
+        if past is None:
+            sensors = [np.flatnonzero(masks[s, a])[np.arange(share[a])
+                                                   % np.count_nonzero(masks[s, a])]
+                       for a in range(m_real)]
+        else:
+            sensors = _continued_sensors(masks[s, :m_real], times, past[s])
         for a in range(m_real):
-            times = np.floor((np.arange(share[a]) + 0.5) * T / share[a]).astype(np.int64)
-            onboard = np.flatnonzero(masks[s, a])
-            out[s, a, times, onboard[np.arange(share[a]) % onboard.size]] = True
+            out[s, a, times[a], sensors[a]] = True
     return torch.as_tensor(out, device=positions.device)
 
 
