@@ -8,20 +8,29 @@ The architecture, by package:
 - :mod:`ergosense.sampling` — choosing binary samples (uniform, heuristic, greedy, top-lambda,
   systematic);
 - :mod:`ergosense.methods` — the method registry and :func:`solve`;
-- :mod:`ergosense.combine` — the combined map (MO-ES, Pareto, TOPSIS);
-- :mod:`ergosense.maps` — synthetic, terrain and user maps;
+- :mod:`ergosense.combine` — the combined map (MO-ES, Pareto, TOPSIS;
+  :func:`ergosense.combine.combine`);
+- :mod:`ergosense.maps` — synthetic, terrain and user maps, inaccurate priors;
+- :mod:`ergosense.mission` — closed-loop missions (:func:`run_mission`): measure, update the
+  belief, replan;
+- :mod:`ergosense.belief` — Gaussian-process beliefs over the maps (exact and reduced-rank);
 - :mod:`ergosense.experiment` / :mod:`ergosense.report` — sweeps, result files, tables, figures;
 - :mod:`ergosense.cli` — the ``ergosense`` and ``ergosense-collect`` commands.
+
+``__all__`` is the public API a user needs: building a problem, solving and evaluating it, the
+solver object, the combined map's settings, closed-loop missions and their belief, and the
+registries that extend the methods and dynamics. The packages hold the rest.
 """
 
-from .combine import Combination, CombineSettings, combine
-from .core.basis import Domain, FourierBasis
-from .core.dynamics import Dynamics, dynamics_names, make_dynamics, register_dynamics
+from . import belief, combine, maps, mission
+from .combine import Combination, CombineSettings
+from .core.basis import Domain
+from .core.dynamics import Dynamics, dynamics_names, register_dynamics
 from .core.evaluate import Evaluation, evaluate
 from .core.metric import ergodic_metric, score_trajectory
 from .core.objective import ObjectiveSettings
 from .core.optimise import Trajectory, optimise_mosse, optimise_plain, polish
-from .core.problem import Problem, make_problem, random_starts, sample_count
+from .core.problem import Problem, make_problem
 from .core.solver import Plateau, Solver, SolverResult, SolverSettings, SolverState
 from .methods import (
     MethodSpec,
@@ -34,15 +43,27 @@ from .methods import (
     register_sampler,
     solve,
 )
+from .mission import MapBelief, Mission, MissionSettings, run_mission
 
 __version__ = "0.2.0"
 
 __all__ = [
-    "Combination", "CombineSettings", "Domain", "Dynamics", "Evaluation", "FourierBasis",
-    "MethodSpec", "ObjectiveSettings", "Plan", "Plateau", "Problem", "SolveContext", "Solver",
-    "SolverResult", "SolverSettings", "SolverState", "Trajectory", "__version__", "combine",
-    "dynamics_names", "ergodic_metric", "evaluate", "make_dynamics", "make_problem",
-    "method_names", "optimise_mosse", "optimise_plain", "plain_trajectory", "polish",
-    "random_starts", "register_dynamics", "register_method", "register_path",
-    "register_sampler", "sample_count", "score_trajectory", "solve",
+    "__version__",
+    # a problem: maps, teams, budgets
+    "Domain", "Problem", "make_problem",
+    # solving and scoring it
+    "solve", "Plan", "method_names", "plain_trajectory", "SolverSettings", "ObjectiveSettings",
+    "evaluate", "Evaluation", "score_trajectory", "ergodic_metric",
+    # the solver object underneath
+    "Solver", "SolverResult", "SolverState", "Plateau", "Trajectory", "optimise_plain",
+    "optimise_mosse", "polish",
+    # the combined map (ergosense.combine)
+    "combine", "Combination", "CombineSettings",
+    # closed-loop missions and their belief (ergosense.mission, ergosense.belief)
+    "mission", "run_mission", "MissionSettings", "Mission", "MapBelief", "belief",
+    # inaccurate priors and your own maps
+    "maps",
+    # extending: methods, paths, samplers, dynamics
+    "MethodSpec", "SolveContext", "register_method", "register_path", "register_sampler",
+    "Dynamics", "dynamics_names", "register_dynamics",
 ]

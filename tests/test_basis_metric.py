@@ -13,8 +13,8 @@ import pytest
 import torch
 
 import ergosense
-from ergosense import Domain, FourierBasis, make_problem, score_trajectory
-from ergosense.core.basis import metric_weights
+from ergosense import Domain, make_problem, score_trajectory
+from ergosense.core.basis import FourierBasis, metric_weights
 from ergosense.core.metric import ergodic_metric
 from ergosense.core.objective import ObjectiveSettings, mosse_objective, plain_objective
 from ergosense.core.sensing import relaxed_decisions

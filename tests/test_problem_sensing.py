@@ -11,8 +11,9 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ergosense import SolverSettings, make_problem, random_starts, sample_count, solve
+from ergosense import SolverSettings, make_problem, solve
 from ergosense.core.basis import Domain, FourierBasis
+from ergosense.core.problem import random_starts, sample_count
 from ergosense.core.sensing import initial_logits, option_mask, relaxed_decisions
 from ergosense.sampling.baselines import density_at, heuristic_samples, uniform_samples
 from ergosense.sampling.projection import project
