@@ -1,4 +1,5 @@
-"""Shared helpers of the hand-run benchmarks: machine description, tables, argument parsing.
+"""Shared preamble of the hand-run benchmarks: the standard workload's constants, the CPU
+settings, machine description, tables, argument parsing.
 
 Not a test and not part of the package; imported by the scripts in this folder when they are run
 as ``python benchmarks/<name>.py`` (the script's folder is then on ``sys.path``).
@@ -19,6 +20,10 @@ import numpy as np
 import torch
 
 REPO = Path(__file__).resolve().parents[1]
+
+#: The benchmarks' standard workload (benchmarks/README.md): 3 objectives, T = 100 steps,
+#: K = 10 wave numbers per axis, 64 x 64 maps, budget 0.25.
+N_OBJ, T, K, GRID, BUDGET = 3, 100, 10, 64, 0.25
 
 
 def configure_torch() -> None:

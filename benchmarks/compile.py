@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 import torch
-from _bench import Report, Table, configure_torch, parse_args
+from _bench import BUDGET, GRID, N_OBJ, K, Report, T, Table, configure_torch, parse_args
 
 configure_torch()
 
@@ -31,8 +31,6 @@ from ergosense.core.objective import mosse_objective  # noqa: E402
 from ergosense.core.optimise import channels_first_parameter, initial_controls  # noqa: E402
 from ergosense.core.sensing import initial_logits, option_mask  # noqa: E402
 from ergosense.maps import synthetic_maps  # noqa: E402
-
-N_OBJ, T, K, GRID, BUDGET = 3, 100, 10, 64, 0.25
 
 
 def main() -> None:

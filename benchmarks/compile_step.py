@@ -52,7 +52,19 @@ if "--peer" in sys.argv:  # one core for torch and XLA alike, before jax starts 
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from _bench import REPO, Report, Table, clock, configure_torch, parse_args  # noqa: E402
+from _bench import (  # noqa: E402
+    BUDGET,
+    GRID,
+    N_OBJ,
+    REPO,
+    K,
+    Report,
+    T,
+    Table,
+    clock,
+    configure_torch,
+    parse_args,
+)
 
 configure_torch()
 
@@ -61,7 +73,6 @@ from ergosense import SolverSettings, make_problem, optimise_mosse, optimise_pla
 from ergosense.core.objective import mosse_objective  # noqa: E402
 from ergosense.maps import synthetic_maps  # noqa: E402
 
-N_OBJ, T, K, GRID, BUDGET = 3, 100, 10, 64, 0.25
 DTYPE = torch.float32
 FULL = dict(batches=[(1, 200), (25, 150), (200, 80)], repeats=5, option_batches=[1, 25, 200],
             breakeven=[(4, 150), (100, 100), (400, 40)], recompiles=True)

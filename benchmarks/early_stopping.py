@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from _bench import Report, Table, configure_torch, parse_args
+from _bench import BUDGET, GRID, N_OBJ, K, Report, T, Table, configure_torch, parse_args
 
 configure_torch()
 
@@ -33,7 +33,6 @@ from ergosense import (  # noqa: E402
 )
 from ergosense.maps import synthetic_maps  # noqa: E402
 
-N_OBJ, T, K, GRID, BUDGET = 3, 100, 10, 64, 0.25
 RULES = [(25, 1e-2), (25, 1e-3), (50, 1e-3), (50, 1e-4)]
 
 

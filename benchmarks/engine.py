@@ -40,7 +40,7 @@ import time
 
 import numpy as np
 import torch
-from _bench import Report, Table, clock, configure_torch, parse_args
+from _bench import BUDGET, GRID, N_OBJ, K, Report, T, Table, clock, configure_torch, parse_args
 
 configure_torch()
 
@@ -53,7 +53,6 @@ from ergosense import (  # noqa: E402
 from ergosense.core.metric import pooled_ergodic_metric  # noqa: E402
 from ergosense.maps import synthetic_maps  # noqa: E402
 
-N_OBJ, T, K, GRID, BUDGET = 3, 100, 10, 64, 0.25
 DTYPE = torch.float32
 
 N1 = 1  # the short iteration count of the difference method

@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 import torch
-from _bench import Report, Table, configure_torch, parse_args
+from _bench import GRID, N_OBJ, K, Report, T, Table, configure_torch, parse_args
 
 configure_torch()
 
@@ -33,7 +33,7 @@ import ergosense  # noqa: E402
 from ergosense import SolverSettings, make_problem  # noqa: E402
 from ergosense.maps import synthetic_maps  # noqa: E402
 
-N_SETUPS, N_OBJ, GRID, T, K = 25, 3, 64, 100, 10
+N_SETUPS = 25
 BUDGETS = (0.25, 0.5)
 METHODS = ("mosse_equal_polish", "mosse_free")
 FULL_N = (50, 100, 200, 300, 500, 800, 1200, 2000)

@@ -13,10 +13,11 @@ import argparse
 import time
 
 import numpy as np
-import torch
+from _bench import configure_torch
 
 from ergosense import SolverSettings, make_problem
-from ergosense.combine import candidate_weights, mo_es, objective_vectors
+from ergosense.combine import candidate_weights, mo_es
+from ergosense.combine.moes import objective_vectors
 from ergosense.maps import synthetic_maps
 from ergosense.methods import plain_trajectory
 
@@ -26,8 +27,7 @@ def main():
     parser.add_argument("--teams", action="store_true")
     parser.add_argument("--iterations", type=int, default=300)
     args = parser.parse_args()
-    torch.set_num_threads(1)
-    torch.set_flush_denormal(True)
+    configure_torch()
     S = 25
     maps = synthetic_maps(S, seed=0)
     sizes = [3 + s % 8 for s in range(S)] if args.teams else [1] * S

@@ -78,7 +78,7 @@ os.environ.setdefault("XLA_FLAGS",
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from _bench import Report, Table, clock, configure_torch, parse_args  # noqa: E402
+from _bench import BUDGET, GRID, N_OBJ, K, Report, T, Table, clock, configure_torch, parse_args  # noqa: E402
 from peers import jax_peer as jp  # noqa: E402
 
 configure_torch()
@@ -91,7 +91,6 @@ from ergosense.core.sensing import initial_logits  # noqa: E402
 from ergosense.maps import synthetic_maps  # noqa: E402
 from ergosense.methods import sensor_targets  # noqa: E402
 
-N_OBJ, T, K, GRID, BUDGET = 3, 100, 10, 64, 0.25
 TRIGS = ("xla", "poly")  # the peer's cosine options, timed side by side
 PROBLEMS = {"plain": "plain ergodic (optimise_plain)",
             "mosse": "MO-SS-E, equal per-sensor quotas (optimise_mosse)"}
