@@ -16,23 +16,13 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from _common import BASELINES, DATASETS, EXTRA_BASELINES, PAPER_MOSSE, SCENARIOS, setup_means
 from _compare import wilcoxon
 from scipy import stats
 
 from ergosense.experiment.setups import make_setups
 
 HERE = Path(__file__).resolve().parent
-BASELINES = ("uniform", "heuristic")  # the paper's two
-EXTRA_BASELINES = ("lawnmower", "random")  # the two a reviewer asks for
-PAPER_MOSSE = "mosse_free"  # the paper's method: joint optimisation, projection by lambda value
-SCENARIOS = ("single", "homogeneous", "heterogeneous")
-DATASETS = ("synthetic", "terrain")
-
-
-def setup_means(df: pd.DataFrame) -> pd.DataFrame:
-    """Mean over objectives per (cell, method, budget, setup)."""
-    keys = ["dataset", "scenario", "method", "budget", "setup"]
-    return df.groupby(keys, as_index=False)["metric"].mean()
 
 
 def best_mosse(df: pd.DataFrame) -> str:

@@ -19,16 +19,11 @@ from pathlib import Path
 import _compare
 import numpy as np
 import pandas as pd
+from _common import setup_means
 from matplotlib.figure import Figure
 
 from ergosense.combine import hypervolume, reference_point
 from ergosense.experiment.io import read_npz
-
-KEY = ["dataset", "scenario", "method", "budget", "setup"]
-
-
-def setup_means(df: pd.DataFrame, factor: str) -> pd.DataFrame:
-    return df.groupby([*KEY, factor], as_index=False)["metric"].mean()
 
 
 def paired(sm: pd.DataFrame, factor: str, new, old) -> pd.DataFrame:
