@@ -241,6 +241,68 @@ def summary(df: pd.DataFrame) -> dict:
     return out
 
 
+def _minutes(wall: str | None) -> float | None:
+    """``"14 min 56 s"`` -> 14.93 (``None`` if not given)."""
+    if not wall:
+        return None
+    parts = wall.replace("min", " ").replace("s", " ").split()
+    return float(parts[0]) + float(parts[1]) / 60 if len(parts) == 2 else None
+
+
+def targets(s: dict, df: pd.DataFrame, wall: str | None) -> str:
+    """The closed loop's targets for ``BEST`` (SPEC 10 and the README), measured: met or not."""
+    rows = []
+
+    def add(what, figure, met):
+        rows.append(f"| {what} | {figure} | {'met' if met else 'NOT met'} |")
+
+    c = s["closed_vs_offline"]
+    c = c[c.method == BEST]
+    better, worse = holm_significance(c)
+    add(f"{BEST} closed loop vs offline: significantly better (Holm) in >= 24 of 36, worse in "
+        "0", f"{better} better, {worse} worse of {len(c)}", better >= 24 and worse == 0)
+    if "gaps" in s:
+        g = s["gaps"][s["gaps"].method == BEST].groupby("scenario")["closed"].median()
+        add("median gap closed >= 50 % in each scenario",
+            ", ".join(f"{k} {v:.0%}" for k, v in g.items()), bool((g >= 0.5).all()))
+    if "closed_vs_replan_prior" in s:
+        v = s["closed_vs_replan_prior"]
+        v = v[v.method == BEST]
+        b, w = holm_significance(v)
+        add("value of information, closed loop vs replan_prior: better in >= 24 of 36, worse "
+            "in 0", f"{b} better, {w} worse of {len(v)}", b >= 24 and w == 0)
+    if s["vs_uniform"] is not None:
+        _, u = s["vs_uniform"]
+        b, w = holm_significance(u)
+        add(f"{BEST} vs uniform (each at its better mode): better in >= 30 of 36, worse in 0",
+            f"{b} better, {w} worse of {len(u)}", b >= 30 and w == 0)
+    if "replanning_cost" in s:
+        _, r = s["replanning_cost"]
+        add("replanning costs nothing: oracle <= 1 % worse than offline on the truth (median "
+            "over setups) in every cell, every method",
+            f"{int((r.median_excess > 0.01).sum())} of {len(r)} cells above +1 %; worst "
+            f"{r.median_excess.max():+.2%}", bool((r.median_excess <= 0.01).all()))
+    steps = df.groupby("mode")["adam_steps"].max()
+    if "closed_loop" in steps and "offline" in steps:
+        ratio = steps["closed_loop"] / steps["offline"]
+        add("a mission's Adam steps <= 2x the offline plan's", f"{ratio:.2f}x", ratio <= 2)
+    for m in sorted(df["method"].unique()):
+        g = belief_groups(df, m)
+        half = g.xs(0.5, level="budget")
+        add(f"belief ({m}): every round's RMSE <= the previous round's in every group",
+            f"{int(g.monotone.sum())} of {len(g)} groups", bool(g.monotone.all()))
+        missed = ", ".join(" ".join(str(k) for k in key)
+                           for key in half.index[half.final_over_prior > 0.6])
+        add(f"belief ({m}): final RMSE <= 0.6 x prior_rmse at 50 % in every group",
+            f"{int((half.final_over_prior <= 0.6).sum())} of {len(half)}; worst "
+            f"{half.final_over_prior.max():.2f}" + (f" (missed: {missed})" if missed else ""),
+            bool((half.final_over_prior <= 0.6).all()))
+    minutes = _minutes(wall)
+    if minutes is not None:
+        add("the sweep under 10 minutes (2 parallel jobs)", wall, minutes < 10)
+    return "\n".join(["| target | measured | |", "|---|---|---|", *rows])
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--results", default="results/closed_loop")
@@ -248,6 +310,7 @@ def main():
     parser.add_argument("--wall", help="the sweep's wall time, to quote (e.g. '8 min 08 s')")
     parser.add_argument("--title", default="Closed loop: measure, update the belief, replan")
     parser.add_argument("--design", default="", help="a line on what this folder varies")
+    parser.add_argument("--notes", help="a markdown file appended (what was tried, what next)")
     args = parser.parse_args()
     out = Path(args.results)
     df = pd.read_parquet(out / "results.parquet")
@@ -259,6 +322,8 @@ def main():
             *([f"The sweep ({df.groupby(['dataset', 'scenario', 'method', 'prior_noise']).ngroups}"
                f" jobs, 2 parallel) took {args.wall} wall on the 2-core development machine."]
               if args.wall else []), "",
+            "## Targets", "", targets(s, df, args.wall), "",
+            *([Path(args.notes).read_text()] if args.notes else []),
             "## Mean final metric per mode", "",
             "Modes: `offline` (R = 1 on the prior), `closed_loop` (R rounds, learning), "
             "`replan_prior` (R rounds on the prior, no learning), `oracle` (R rounds on the true "

@@ -3,7 +3,7 @@
 # controls), its collected tables and figures and the analysis (results/closed_loop/README.md),
 # then the studies beside it: the other planning maps (closed_loop.map = ucb, explore) and the
 # other prior models (prior.model = additive, shift), each a smaller sweep (uniform and
-# mosse_systematic_polish, prior strength 1.0) in results/closed_loop/<study>/.
+# mosse_systematic_polish, 12 setups, one prior strength) in results/closed_loop/<study>/.
 # Run from the repository root with the project installed (pip install -e .).
 set -euo pipefail
 launcher="hydra/launcher=local_parallel"   # 2 parallel jobs; hydra/launcher=slurm on a cluster
@@ -12,17 +12,27 @@ ergosense experiment=closed_loop "$launcher" progress=false
 wall="$((SECONDS / 60)) min $((SECONDS % 60)) s"
 ergosense-collect multirun/closed_loop --out results/closed_loop
 python experiments/closed_loop_report.py --results results/closed_loop \
-  --sweep multirun/closed_loop --wall "$wall" \
-  --design "Design: \`experiment=closed_loop\` (the defaults: closed_loop.map=mean, residual=log)."
+  --sweep multirun/closed_loop --wall "$wall" --notes experiments/closed_loop_notes.md \
+  --design "Design: \`experiment=closed_loop\` - methods uniform, mosse_free, \
+mosse_systematic_polish; prior.model=multiplicative with prior noise 0.5 and 1.0; R = 4 rounds (300 \
+Adam steps, then 100 per round); synthetic and terrain maps; single, homogeneous and \
+heterogeneous teams; budgets 10/25/50 %; 25 setups; sensor noise 5 % of the prior map's maximum; \
+the defaults closed_loop.map=mean, residual=log (exact GP), evidence fit with a weak hyperprior; \
+controls replan_prior and oracle. Every metric is the ergodic metric of each sensor's executed \
+samples against its TRUE map (lower is better). Studies beside this folder: map_ucb, \
+map_explore, prior_additive, prior_shift."
 
 study() {  # study <name> <design line> <overrides...>
   local name=$1 design=$2
   shift 2
+  SECONDS=0
   ergosense experiment=closed_loop "$launcher" progress=false name="closed_loop_$name" \
-    method=uniform,mosse_systematic_polish "$@"
+    method=uniform,mosse_systematic_polish setups=12 "$@"
+  local wall="$((SECONDS / 60)) min $((SECONDS % 60)) s"
   ergosense-collect "multirun/closed_loop_$name" --out "results/closed_loop/$name"
   python experiments/closed_loop_report.py --results "results/closed_loop/$name" \
-    --sweep "multirun/closed_loop_$name" --title "Closed loop study: $name" --design "$design"
+    --sweep "multirun/closed_loop_$name" --title "Closed loop study: $name" --design "$design" \
+    --wall "$wall"
 }
 study map_ucb "Study: closed_loop.map=ucb (kappa 1), prior noise 1.0." \
   closed_loop.map=ucb prior.noise=1.0 "closed_loop.controls=[replan_prior]"

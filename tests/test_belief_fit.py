@@ -1,0 +1,70 @@
+"""The belief's hyperparameter fit: the evidence subset, pooling, and the residual models
+against the prior errors they are for (SPEC 10)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from ergosense.maps import perturb_maps, synthetic_maps
+from ergosense.mission import MapBelief, MissionSettings
+from ergosense.mission.belief import _spread_subset
+from ergosense.mission.measurement import Observations, map_values
+
+
+def test_spread_subset_takes_evenly_spaced_points_of_each_row():
+    mask = torch.zeros(3, 12, dtype=torch.bool)
+    mask[0, :10] = True
+    mask[1, :3] = True
+    mask[2, :12] = True
+    values = torch.arange(36, dtype=torch.float64).reshape(3, 12)
+    v, m = _spread_subset(4, mask, values)
+    assert m.tolist() == [[True] * 4, [True, True, True, False], [True] * 4]
+    assert v[0].tolist() == [0.0, 2.0, 5.0, 7.0]      # floor(j 10 / 4)
+    assert v[1, :3].tolist() == [12.0, 13.0, 14.0]    # fewer than the limit: all of them
+    assert v[2].tolist() == [24.0, 27.0, 30.0, 33.0]  # floor(j 12 / 4)
+    same = _spread_subset(12, mask, values)
+    assert torch.equal(same[0], values) and torch.equal(same[1], mask)
+
+
+def _observations(truth, count, noise, seed=0):
+    """``count`` uniform noisy samples of each map ``truth`` ``(E, N, G, G)``."""
+    E, N = truth.shape[:2]
+    g = np.random.default_rng(seed)
+    x = torch.as_tensor(g.uniform(0, 1, (E * N, count, 2)))
+    t = torch.as_tensor(truth, dtype=torch.float64).reshape(E * N, *truth.shape[-2:])
+    scale = t.amax(dim=(-2, -1))
+    y = map_values(t, x, (1.0, 1.0)) + noise * scale[:, None] * torch.as_tensor(
+        g.standard_normal((E * N, count)))
+    return Observations(x, y, torch.ones(E * N, count, dtype=torch.bool))
+
+
+def test_the_log_belief_learns_a_multiplicative_error_better_than_the_additive_one():
+    """Under ``phi * exp(a z)`` priors (a = 1), 120 samples per map: the log-ratio GP's RMSE is
+    below the additive GP's and below half the prior's, on average over 4 setups x 3 maps."""
+    truth = synthetic_maps(4, grid=32, seed=2)
+    prior = perturb_maps(truth, 1.0, 2.0, 0, np.arange(4))
+    p = torch.as_tensor(prior, dtype=torch.float64)
+    scale = p.amax(dim=(-2, -1))
+    obs = _observations(truth, 120, 0.05)
+    rmse = {}
+    for residual in ("log", "additive"):
+        b = MapBelief(p, scale, [0.05], MissionSettings(enabled=True, residual=residual),
+                      (1.0, 1.0))
+        mean, sd = b.posterior(obs)
+        rmse[residual] = float(b.errors(mean, sd, torch.as_tensor(truth))[0].mean())
+    t = torch.as_tensor(truth, dtype=torch.float64)
+    prior_rmse = float(((p - t).square().mean(dim=(-2, -1)).sqrt() / scale).mean())
+    assert rmse["log"] < rmse["additive"] and rmse["log"] < 0.5 * prior_rmse, (rmse, prior_rmse)
+
+
+def test_pooled_fit_chooses_one_set_per_sensor():
+    truth = synthetic_maps(3, grid=16, seed=1)
+    prior = torch.as_tensor(perturb_maps(truth, 0.5, 2.0, 0, np.arange(3)), dtype=torch.float64)
+    obs = _observations(truth, 20, 0.05)
+    b = MapBelief(prior, prior.amax(dim=(-2, -1)), [0.05],
+                  MissionSettings(enabled=True, fit_pool=True), (1.0, 1.0))
+    b.posterior(obs)
+    for name in ("length_scale", "kernel_sd", "noise_sd"):
+        value = getattr(b, name)
+        assert torch.equal(value, value[:1].expand_as(value)), name
