@@ -30,9 +30,10 @@ study() {  # study <name> <design line> <overrides...>
     method=uniform,mosse_systematic_polish setups=12 "$@"
   local wall="$((SECONDS / 60)) min $((SECONDS % 60)) s"
   ergosense-collect "multirun/closed_loop_$name" --out "results/closed_loop/$name"
+  rm "results/closed_loop/$name/results.csv"  # the rows are in results.parquet
   python experiments/closed_loop_report.py --results "results/closed_loop/$name" \
     --sweep "multirun/closed_loop_$name" --title "Closed loop study: $name" --design "$design" \
-    --wall "$wall"
+    --wall "$wall" --no-gif
 }
 study map_ucb "Study: closed_loop.map=ucb (kappa 1), prior noise 1.0." \
   closed_loop.map=ucb prior.noise=1.0 "closed_loop.controls=[replan_prior]"
