@@ -239,7 +239,7 @@ def test_dense_noise_free_observations_drive_the_sd_down():
     assert sd[0][near].max() < 0.01 * sd0[0][near].min()
     np.testing.assert_allclose(mean[0][near], 1.0, atol=1e-2)
     np.testing.assert_allclose(sd[0][far], sd0[0][far], rtol=1e-3)
-    assert torch.all(sd <= sd0 + 1e-12)
+    assert torch.all(sd <= sd0 * (1 + 1e-9))  # float64 rounding of a near-noise-free update
 
 
 def test_incremental_update_equals_batch_update():

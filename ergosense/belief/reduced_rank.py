@@ -109,8 +109,21 @@ from dataclasses import dataclass
 
 import torch
 
-from ..core.basis import Domain
-from .exact import _hyper
+from ..core.basis import cosine_table
+from .checks import (
+    INTERPOLATIONS,
+    KERNELS,
+    _check_choice,
+    _check_dtype,
+    _check_lengths,
+    _check_margin,
+    _check_n_basis,
+    _check_observations,
+    _check_points,
+    _check_prior_map,
+    _per_element,
+)
+from .grid import grid_centres, lookup_map
 
 __all__ = [
     "KERNELS",
@@ -125,159 +138,8 @@ __all__ = [
     "truncated_kernel",
 ]
 
-#: Kernels with a spectral density here (and in :func:`ergosense.belief.exact_posterior`).
-KERNELS: tuple[str, ...] = ("se", "matern52")
-
-#: How the prior map is looked up at an observation point.
-INTERPOLATIONS: tuple[str, ...] = ("nearest", "bilinear")
-
 #: Work arrays are cut into chunks of about this many elements.
 _CHUNK = 1 << 22
-
-
-# --------------------------------------------------------------------------------------------
-# Input checks
-# --------------------------------------------------------------------------------------------
-
-
-def _check_choice(value, choices: tuple[str, ...], name: str) -> str:
-    if not isinstance(value, str) or value not in choices:
-        raise ValueError(f"unknown {name} {value!r}; expected one of {list(choices)}")
-    return value
-
-
-def _check_lengths(lengths) -> tuple[float, float]:
-    try:
-        out = tuple(float(v) for v in lengths)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"lengths must be a pair (L1, L2) of positive numbers, got {lengths!r}"
-        ) from None
-    if len(out) != 2 or not all(math.isfinite(v) and v > 0 for v in out):
-        raise ValueError(f"lengths must be a pair (L1, L2) of positive numbers, got {lengths!r}")
-    return out
-
-
-def _check_margin(margin) -> tuple[float, float]:
-    try:
-        out = (float(margin),) * 2 if isinstance(margin, int | float) else tuple(
-            float(v) for v in margin)
-    except (TypeError, ValueError):
-        out = ()
-    if len(out) != 2 or not all(math.isfinite(v) and v >= 0 for v in out):
-        raise ValueError(
-            f"margin must be a number >= 0 or a pair of them (domain units), got {margin!r}"
-        )
-    return out
-
-
-def _check_n_basis(n_basis) -> int:
-    if isinstance(n_basis, bool) or not isinstance(n_basis, int) or n_basis < 1:
-        raise ValueError(f"n_basis must be an integer >= 1 (basis size per axis), got {n_basis!r}")
-    return n_basis
-
-
-def _check_dtype(dtype) -> torch.dtype:
-    if dtype not in (torch.float32, torch.float64):
-        raise ValueError(f"dtype must be torch.float32 or torch.float64, got {dtype!r}")
-    return dtype
-
-
-def _per_element(value, B: int, name: str, *, dtype, device, zero_ok: bool = False):
-    """A scalar or ``(B,)`` hyperparameter as a ``(B,)`` tensor, checked positive and finite."""
-    return _hyper(value, B, name, zero_ok=zero_ok).to(dtype=dtype, device=device)
-
-
-def _check_prior_map(prior_map, dtype) -> torch.Tensor:
-    m = torch.as_tensor(prior_map)
-    if m.ndim != 3 or m.shape[1] < 2 or m.shape[2] < 2:
-        raise ValueError(
-            f"prior_map must have shape (B, G1, G2) with G1, G2 >= 2, got {tuple(m.shape)}"
-        )
-    if m.shape[0] < 1:
-        raise ValueError("prior_map must hold at least one batch element, got B = 0")
-    if m.is_complex() or m.dtype == torch.bool:
-        raise ValueError(f"prior_map must be a real tensor, got dtype {m.dtype}")
-    m = m.to(dtype)
-    if not bool(torch.isfinite(m).all()):
-        raise ValueError("prior_map contains NaN/inf; expected finite values")
-    return m
-
-
-def _check_points(x, B: int | None, name: str, lengths=None, valid=None) -> torch.Tensor:
-    """``(B, P, 2)`` points, finite and inside the box where ``valid`` ``(B, P)``."""
-    t = torch.as_tensor(x)
-    if t.ndim != 3 or t.shape[2] != 2 or (B is not None and t.shape[0] != B):
-        lead = "B" if B is None else str(B)
-        raise ValueError(f"{name} must have shape ({lead}, P, 2), got {tuple(t.shape)}")
-    if not t.is_floating_point():
-        t = t.to(torch.float64)
-    live = t.reshape(-1, 2) if valid is None else t[valid]
-    if not bool(torch.isfinite(live).all()):
-        raise ValueError(f"{name} contains NaN/inf at unmasked points; expected finite points")
-    if lengths is not None and live.numel():
-        tol = 1e-9 * max(lengths)
-        for d, length in enumerate(lengths):
-            c = live[:, d]
-            lo, hi = float(c.min()), float(c.max())
-            if lo < -tol or hi > length + tol:
-                bad = lo if lo < -tol else hi
-                raise ValueError(
-                    f"{name} has x{d + 1} = {bad!r} outside the domain [0, {length}]; "
-                    f"expected points in the box [0, L1] x [0, L2]"
-                )
-    return t
-
-
-def _check_observations(x, y, mask, B: int, lengths, dtype, device):
-    """Validated ``x (B, n, 2)``, ``y (B, n)``, ``mask (B, n)``; padded entries set to 0."""
-    xt = torch.as_tensor(x)
-    if xt.ndim != 3 or xt.shape[0] != B or xt.shape[2] != 2:
-        raise ValueError(f"x must have shape ({B}, n, 2), got {tuple(xt.shape)}")
-    n = xt.shape[1]
-    yt = torch.as_tensor(y)
-    if tuple(yt.shape) != (B, n):
-        raise ValueError(f"y must have shape ({B}, {n}) to match x, got {tuple(yt.shape)}")
-    if mask is None:
-        mt = torch.ones(B, n, dtype=torch.bool, device=xt.device)
-    else:
-        mt = torch.as_tensor(mask)
-        if mt.dtype != torch.bool:
-            raise ValueError(f"mask must be a bool tensor (True = observed), got dtype {mt.dtype}")
-        if tuple(mt.shape) != (B, n):
-            raise ValueError(f"mask must have shape ({B}, {n}) to match x, got {tuple(mt.shape)}")
-    mt = mt.to(xt.device)
-    xt = _check_points(xt, B, "x", lengths, mt)
-    yt = yt.to(device=xt.device, dtype=xt.dtype if yt.is_floating_point() else torch.float64)
-    if not bool(torch.isfinite(yt[mt]).all()):
-        raise ValueError("y contains NaN/inf at unmasked observations; expected finite values")
-    xt = torch.where(mt[..., None], xt, torch.zeros((), dtype=xt.dtype, device=xt.device))
-    yt = torch.where(mt, yt, torch.zeros((), dtype=yt.dtype, device=yt.device))
-    return xt.to(device=device, dtype=dtype), yt.to(device=device, dtype=dtype), mt.to(device)
-
-
-# --------------------------------------------------------------------------------------------
-# Basis, spectrum, prior-mean lookup
-# --------------------------------------------------------------------------------------------
-
-
-def cosine_table(x: torch.Tensor, n_basis: int, length: float) -> torch.Tensor:
-    """1-D basis table ``f_k(x) = cos(k pi x / L) / h_{d,k}``, ``h_{d,k} = sqrt(L (1 or 1/2))``.
-
-    ``F_k(x) = f_{k1}(x1) f_{k2}(x2)`` with the tables of the two axes.
-
-    Args:
-        x: positions along one axis, any shape ``(...)``.
-        n_basis: wave numbers ``0 <= k < n_basis``.
-        length: ``L_d``.
-
-    Returns:
-        ``(..., n_basis)``, the dtype and device of ``x``.
-    """
-    k = torch.arange(n_basis, dtype=x.dtype, device=x.device)
-    inv_h = torch.full((n_basis,), math.sqrt(2.0 / length), dtype=x.dtype, device=x.device)
-    inv_h[0] = math.sqrt(1.0 / length)
-    return torch.cos(x.unsqueeze(-1) * (k * (math.pi / length))) * inv_h
 
 
 def _axis_table(x: torch.Tensor, n_basis: int, length: float, margin: float) -> torch.Tensor:
@@ -331,58 +193,6 @@ def _spectrum(n_basis: int, lengths, length_scale, signal_var, kernel: str) -> t
         omega_sq, length_scale=length_scale[:, None, None], signal_var=signal_var[:, None, None],
         kernel=kernel,
     )
-
-
-def grid_centres(grid, lengths=(1.0, 1.0), *, dtype=torch.float64, device="cpu"):
-    """Cell centres ``(x1 (G1,), x2 (G2,))``, ``x_d[i] = (i + 0.5) L_d / G_d``."""
-    g1, g2 = (int(g) for g in grid)
-    L1, L2 = _check_lengths(lengths)
-    return (
-        (torch.arange(g1, dtype=dtype, device=device) + 0.5) * (L1 / g1),
-        (torch.arange(g2, dtype=dtype, device=device) + 0.5) * (L2 / g2),
-    )
-
-
-def lookup_map(maps: torch.Tensor, x: torch.Tensor, lengths=(1.0, 1.0),
-               interpolation: str = "nearest") -> torch.Tensor:
-    """Values of grid maps at points: ``m_b(x_{b,p})``.
-
-    ``"nearest"``: the map at the cell containing the point,
-    :meth:`ergosense.core.basis.Domain.cell_index` (a point on an inner cell edge belongs to the
-    upper cell). ``"bilinear"``: bilinear
-    interpolation between the four surrounding cell centres, the coordinate clamped to the
-    outermost centres.
-
-    Args:
-        maps: ``(B, G1, G2)``.
-        x: ``(B, P, 2)`` points in the box.
-        lengths: ``(L1, L2)``.
-        interpolation: ``"nearest"`` or ``"bilinear"``.
-
-    Returns:
-        ``(B, P)``, the dtype of ``maps``.
-    """
-    _check_choice(interpolation, INTERPOLATIONS, "interpolation")
-    lengths = _check_lengths(lengths)
-    if maps.ndim != 3:
-        raise ValueError(f"maps must have shape (B, G1, G2), got {tuple(maps.shape)}")
-    B, G1, G2 = maps.shape
-    x = _check_points(x, B, "x")
-    flat = maps.reshape(B, G1 * G2)
-    if interpolation == "nearest":  # the cell rule of the whole engine
-        return torch.gather(flat, 1, Domain(*lengths).cell_index(x.to(maps.dtype), (G1, G2)))
-    u = x[..., 0].to(maps.dtype) * (G1 / lengths[0])
-    v = x[..., 1].to(maps.dtype) * (G2 / lengths[1])
-    u = (u - 0.5).clamp(0.0, G1 - 1.0)
-    v = (v - 0.5).clamp(0.0, G2 - 1.0)
-    i0 = u.floor().long().clamp_(max=G1 - 2)
-    j0 = v.floor().long().clamp_(max=G2 - 2)
-    a, c = u - i0, v - j0
-
-    def at(di, dj):
-        return torch.gather(flat, 1, (i0 + di) * G2 + (j0 + dj))
-
-    return (1 - a) * ((1 - c) * at(0, 0) + c * at(0, 1)) + a * ((1 - c) * at(1, 0) + c * at(1, 1))
 
 
 def truncated_kernel(a: torch.Tensor, b: torch.Tensor, *, n_basis: int, length_scale,
