@@ -114,6 +114,25 @@ def _check_kernel(kernel) -> str:
     return kernel
 
 
+def _masked_cholesky(K: torch.Tensor, mask: torch.Tensor, noise_var: torch.Tensor,
+                     signal_var: torch.Tensor, jitter: float) -> torch.Tensor:
+    """The Cholesky factor of ``K + diag(s_n^2 + eps s_f^2)`` over the real points, the
+    identity's rows and columns at the padded ones (module docstring).
+
+    Args:
+        K: ``(B, n, n)`` kernel matrix of the (zeroed where padded) inputs; its padded rows and
+            columns are overwritten. mask: ``(B, n)``; noise_var: ``(B,)`` or ``(B, n)``;
+            signal_var: ``(B,)``.
+    """
+    w = mask.to(torch.float64)
+    K = K * (w[:, :, None] * w[:, None, :])
+    sn2 = noise_var if noise_var.ndim == 2 else noise_var[:, None]
+    diag = torch.where(mask, sn2 + (jitter * signal_var)[:, None],
+                       torch.ones((), dtype=torch.float64))
+    K.diagonal(dim1=1, dim2=2).add_(diag)
+    return torch.linalg.cholesky(K)
+
+
 def kernel_matrix(a, b, *, length_scale, signal_var, kernel: str = "se") -> torch.Tensor:
     """Batched kernel matrix ``k(a_p, b_q)`` (SE-ARD or Matern-5/2-ARD, module docstring).
 
@@ -223,10 +242,7 @@ def exact_posterior(train_x, train_y, train_mask, query_x, *, length_scale, sign
     tx = torch.where(mask[..., None], tx, zero)
     resid = torch.where(mask, ty - (mt if mt is not None else zero), zero)
     w = mask.to(torch.float64)
-    K = _kernel(tx, tx, ell, sf2, kernel) * (w[:, :, None] * w[:, None, :])
-    diag = torch.where(mask, (sn2 + jitter * sf2)[:, None], torch.ones((), dtype=torch.float64))
-    K.diagonal(dim1=1, dim2=2).add_(diag)
-    L = torch.linalg.cholesky(K)
+    L = _masked_cholesky(_kernel(tx, tx, ell, sf2, kernel), mask, sn2, sf2, jitter)
     alpha = torch.cholesky_solve(resid[..., None], L)  # (B, n, 1)
     mean = mq.clone()
     step = max(1, _CHUNK // max(1, B * n))
@@ -315,14 +331,9 @@ def log_marginal_likelihood(train_x, train_y, train_mask, *, length_scale, signa
     mt = zero if mean_train is None else _as_f64(mean_train, "mean_train", "(B, n)")
     resid = torch.where(mask, ty - mt, zero)
     w = mask.to(torch.float64)
-    if correlation is not None:
-        K = sf2[:, None, None] * _as_f64(correlation, "correlation", "(B, n, n)") * (
-            w[:, :, None] * w[:, None, :])
-    else:
-        K = _kernel(tx, tx, ell, sf2, kernel) * (w[:, :, None] * w[:, None, :])
-    diag = torch.where(mask, (sn2 + jitter * sf2)[:, None], torch.ones((), dtype=torch.float64))
-    K.diagonal(dim1=1, dim2=2).add_(diag)
-    L = torch.linalg.cholesky(K)
+    K = (sf2[:, None, None] * _as_f64(correlation, "correlation", "(B, n, n)")
+         if correlation is not None else _kernel(tx, tx, ell, sf2, kernel))
+    L = _masked_cholesky(K, mask, sn2, sf2, jitter)
     z = torch.linalg.solve_triangular(L, resid[..., None], upper=False)[..., 0]
     logdet = torch.log(L.diagonal(dim1=1, dim2=2)).sum(-1)  # padded rows: log 1 = 0
     return -0.5 * z.square().sum(-1) - logdet - 0.5 * w.sum(-1) * math.log(2 * math.pi)
@@ -366,11 +377,8 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
                         - _as_f64(mean_train, "mean_train", "(B, n)"), zero)
     w = mask.to(torch.float64)
     ell2 = (2.0 * ell.square())[:, None, None]
-    K = sf2[:, None, None] * torch.exp(-scaled_sq_dist(tx, tx) / ell2) * (w[:, :, None]
-                                                                            * w[:, None, :])
-    diag = torch.where(mask, sn2 + (jitter * sf2)[:, None], torch.ones((), dtype=torch.float64))
-    K.diagonal(dim1=1, dim2=2).add_(diag)
-    L = torch.linalg.cholesky(K)
+    L = _masked_cholesky(sf2[:, None, None] * torch.exp(-scaled_sq_dist(tx, tx) / ell2), mask,
+                         sn2, sf2, jitter)
     alpha = torch.cholesky_solve(resid[..., None], L)[..., 0]  # (B, n)
     e1 = torch.exp(-(tx[..., 0, None] - c1).square() / ell2) * w[..., None]  # (B, n, G1)
     e2 = torch.exp(-(tx[..., 1, None] - c2).square() / ell2) * w[..., None]  # (B, n, G2)
