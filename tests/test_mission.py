@@ -373,3 +373,33 @@ def test_ucb_prior_samples_and_reduced_rank_run():
         mission(p, rounds=2, noise=(0.1, 0.2))
     with pytest.raises(ValueError, match="unknown closed_loop.map 'max'"):
         MissionSettings(map="max")
+
+
+@pytest.mark.parametrize("one_at_a_time", [True, False])
+def test_top_up_equals_greedy_best_free_slot_first(one_at_a_time):
+    """``_top_up`` (through the projection's slot rule) == adding one sample at a time at the
+    best free slot, earliest first among ties (scores with ties, and no scores)."""
+    p = problem(T=6, one_sensor_at_a_time=one_at_a_time)
+    g = np.random.default_rng(3)
+    samples = torch.as_tensor(g.uniform(size=(3, 3, 6, 3)) < 0.2)
+    onboard = (p.sensor_mask & p.agent_mask[..., None])[:, :, None, :]
+    samples &= onboard
+    if one_at_a_time:
+        first = samples.to(torch.int8).argmax(-1, keepdim=True)
+        samples &= torch.zeros_like(samples).scatter_(-1, first, True)
+    need = torch.tensor([2, 5, 40])  # the last more than there are free slots
+    for scores in (None, torch.as_tensor(g.integers(0, 3, (3, 3, 6, 3)), dtype=torch.float64)):
+        got = _top_up(samples, need, scores, p)
+        ref = samples.clone()
+        order = torch.zeros(3, 3, 6, 3, dtype=torch.float64) if scores is None else scores
+        order = order - 1e-9 * torch.arange(6, dtype=torch.float64)[None, None, :, None]
+        for e in range(3):
+            for _ in range(int(need[e])):
+                free = onboard[e].expand(3, 6, 3) & ~ref[e]
+                if one_at_a_time:
+                    free &= ~ref[e].any(-1, keepdim=True)
+                if not free.any():
+                    break
+                k = int(torch.argmax(torch.where(free, order[e], -torch.inf)))
+                ref[e].view(-1)[k] = True
+        assert torch.equal(got, ref)

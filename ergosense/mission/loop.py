@@ -34,6 +34,7 @@ from ..core.problem import PastStatistics, Problem
 from ..core.solver import SolverSettings
 from ..core.validation import check_choice
 from ..methods import Plan, solve
+from ..sampling.projection import project_one, project_one_shared
 from .belief import MapBelief, relative_rmse
 from .measurement import Observations, concat, measure, noise_field, prior_observations
 from .settings import MissionSettings
@@ -119,7 +120,9 @@ def _capacity(problem: Problem, steps: int) -> torch.Tensor:
 
 def _top_up(samples: torch.Tensor, need: torch.Tensor, scores, problem: Problem):
     """Add ``need[e]`` samples to ``samples`` ``(E, M, t, N)`` at free onboard slots, highest
-    ``scores`` first (earliest slots where no scores)."""
+    ``scores`` first (earliest slots where no scores, and among equal scores), by the sample
+    projection's own slot rule (:func:`~ergosense.sampling.projection.project_one`, or
+    ``project_one_shared`` without one sensor at a time) on the free slots."""
     E, M, t, N = samples.shape
     onboard = (problem.sensor_mask & problem.agent_mask.unsqueeze(-1))[:, :, None, :]
     free = onboard.expand(E, M, t, N) & ~samples
@@ -129,19 +132,15 @@ def _top_up(samples: torch.Tensor, need: torch.Tensor, scores, problem: Problem)
              else scores.detach().to(torch.float64).cpu())
     # earliest first among equal scores: a tiny time penalty
     order = order - 1e-9 * torch.arange(t, dtype=torch.float64)[None, None, :, None]
+    project = project_one if problem.one_sensor_at_a_time else project_one_shared
     out = samples.clone()
     for e in torch.nonzero(need > 0).flatten().tolist():
-        for _ in range(int(need[e])):
-            cand = torch.where(free[e], order[e], -torch.inf)
-            k = int(torch.argmax(cand))
-            m, rest = divmod(k, t * N)
-            tt, i = divmod(rest, N)
-            if not bool(free[e, m, tt, i]):
-                break
-            out[e, m, tt, i] = True
-            free[e, m, tt, i] = False
-            if problem.one_sensor_at_a_time:
-                free[e, m, tt] = False
+        slots = free[e].any(-1) if problem.one_sensor_at_a_time else free[e]
+        n = min(int(need[e]), int(slots.sum()))
+        if n == 0:
+            continue
+        score = torch.where(free[e], order[e], -torch.inf).numpy()
+        out[e] |= torch.from_numpy(project(score, n, None)).to(out.device)
     return out
 
 
