@@ -68,3 +68,15 @@ def test_pooled_fit_chooses_one_set_per_sensor():
     for name in ("length_scale", "kernel_sd", "noise_sd"):
         value = getattr(b, name)
         assert torch.equal(value, value[:1].expand_as(value)), name
+
+
+def test_both_beliefs_are_grid_posteriors():
+    from ergosense.belief import ExactGridPosterior, GridPosterior, reduced_rank_prior
+
+    prior = torch.zeros(2, 8, 8, dtype=torch.float64)
+    rr = reduced_rank_prior(prior, n_basis=6, length_scale=0.2, signal_var=1.0, noise_var=0.01)
+    exact = ExactGridPosterior(prior, torch.ones_like(prior))
+    for post in (rr, exact):
+        assert isinstance(post, GridPosterior)
+        mean, sd = post.predict_grid()
+        assert mean.shape == sd.shape == (2, 8, 8)

@@ -4,6 +4,8 @@
   methods for reduced-rank Gaussian process regression", Statistics and Computing 2020) in the
   planner's Neumann cosine basis, batched over (setup, objective) elements, with incremental
   updates, grid predictions and the posterior coefficients in the planner's basis.
+* :mod:`ergosense.belief.protocol`: :class:`GridPosterior`, what both beliefs give the
+  planner (the grid posterior's mean and sd).
 * :mod:`ergosense.belief.exact`: batched exact GP regression (float64), and
   :func:`posterior_variance`, a single-set posterior variance.
 """
@@ -15,6 +17,7 @@ from ergosense.belief.exact import (
     log_marginal_likelihood,
     posterior_variance,
 )
+from ergosense.belief.protocol import ExactGridPosterior, GridPosterior
 from ergosense.belief.reduced_rank import (
     INTERPOLATIONS,
     KERNELS,
@@ -29,6 +32,8 @@ from ergosense.belief.reduced_rank import (
 )
 
 __all__ = [
+    "ExactGridPosterior",
+    "GridPosterior",
     "INTERPOLATIONS",
     "KERNELS",
     "ReducedRankPosterior",

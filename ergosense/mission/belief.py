@@ -51,7 +51,7 @@ from __future__ import annotations
 
 import torch
 
-from ..belief import exact_grid_posterior, reduced_rank_posterior
+from ..belief import ExactGridPosterior, GridPosterior, exact_grid_posterior, reduced_rank_posterior
 from ..belief.exact import evidence_grid
 from ..belief.groups import compact, count_groups
 from ..belief.reduced_rank import grid_centres
@@ -165,8 +165,7 @@ class MapBelief:
                 length_scale=self.settings.length_scale, signal_var=sf2,
                 noise_var=(self.noise_sd * self.scale).reshape(B) ** 2, lengths=self.lengths,
                 margin=self.settings.margin)
-            mean, sd = post.predict_grid(sd=True)
-            return mean.reshape(E, N, G1, G2), sd.reshape(E, N, G1, G2)
+            return _as_maps(post, (E, N, G1, G2))
         mask, x, y = compact(obs.mask, obs.x, obs.y)
         groups = []
         for index, n in count_groups(mask):
@@ -185,13 +184,14 @@ class MapBelief:
                 noise_var=self.noise_sd.reshape(B)[index, None] ** 2 * D,
                 mean_train=torch.zeros_like(r), prior_map=torch.zeros_like(prior[index]))
         if self.settings.residual == "additive":
-            mean = prior + scale[:, None, None] * g_mean
-            sd = scale[:, None, None] * g_var.sqrt()
+            post = ExactGridPosterior(prior + scale[:, None, None] * g_mean,
+                                      scale[:, None, None] * g_var.sqrt())
         else:
             base = prior + self._offset(torch.arange(B))[:, None, None]
-            mean = base * torch.exp(g_mean) - (base - prior)
-            sd = base * torch.exp(g_mean + g_var / 2) * torch.expm1(g_var).clamp_min(0).sqrt()
-        return mean.reshape(E, N, G1, G2), sd.reshape(E, N, G1, G2)
+            post = ExactGridPosterior(
+                base * torch.exp(g_mean) - (base - prior),
+                base * torch.exp(g_mean + g_var / 2) * torch.expm1(g_var).clamp_min(0).sqrt())
+        return _as_maps(post, (E, N, G1, G2))
 
     def prior_sd(self) -> torch.Tensor:
         """The belief's sd before any observation, ``(E, N, G1, G2)``."""
@@ -229,6 +229,12 @@ class MapBelief:
         the scale: ``(E, N)`` each."""
         rmse = ((mean - truth.to(torch.float64)) ** 2).mean(dim=(-2, -1)).sqrt()
         return rmse / self.scale, sd.mean(dim=(-2, -1)) / self.scale
+
+
+def _as_maps(post: GridPosterior, shape) -> tuple[torch.Tensor, torch.Tensor]:
+    """A grid posterior's ``(mean, sd)`` as ``shape`` ``(E, N, G1, G2)`` maps."""
+    mean, sd = post.predict_grid(sd=True)
+    return mean.reshape(shape), sd.reshape(shape)
 
 
 def _spread_subset(limit: int, mask: torch.Tensor, *values: torch.Tensor):
