@@ -11,7 +11,7 @@ from scipy import ndimage
 from ergosense.core.seeding import PRIOR_STREAMS
 from ergosense.experiment import io
 from ergosense.experiment.job import run_job
-from ergosense.experiment.setups import exact_prior, make_setups, planning_prior
+from ergosense.experiment.setups import exact_prior, make_setups, planning_prior, prior_strength
 from ergosense.maps import synthetic_maps
 from ergosense.maps.perturb import PRIOR_MODELS, perturb_maps, shift_field, warp_maps
 
@@ -152,7 +152,7 @@ def test_zero_strength_is_the_truth(maps, model, noise, shift):
     out = perturb_maps(maps, noise, 4.0, 0, range(4), model=model, shift=shift)
     np.testing.assert_array_equal(out, maps)
     prior = {"model": model, "noise": noise, "shift": shift, "length": 4.0}
-    assert exact_prior(None, prior)
+    assert prior_strength(prior) == 0
 
 
 @pytest.mark.parametrize("kwargs,match", [
