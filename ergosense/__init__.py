@@ -22,7 +22,7 @@ solver object, the combined map's settings, closed-loop missions and their belie
 registries that extend the methods and dynamics. The packages hold the rest.
 """
 
-from . import belief, combine, maps, mission
+from . import belief, combine, mission
 from .combine import Combination, CombineSettings
 from .core.basis import Domain
 from .core.dynamics import Dynamics, dynamics_names, register_dynamics
@@ -61,8 +61,6 @@ __all__ = [
     "combine", "Combination", "CombineSettings",
     # closed-loop missions and their belief (ergosense.mission, ergosense.belief)
     "mission", "run_mission", "MissionSettings", "Mission", "MapBelief", "belief",
-    # inaccurate priors and your own maps
-    "maps",
     # extending: methods, paths, samplers, dynamics
     "MethodSpec", "SolveContext", "register_method", "register_path", "register_sampler",
     "Dynamics", "dynamics_names", "register_dynamics",
