@@ -80,3 +80,26 @@ def test_both_beliefs_are_grid_posteriors():
         assert isinstance(post, GridPosterior)
         mean, sd = post.predict_grid()
         assert mean.shape == sd.shape == (2, 8, 8)
+
+
+def test_explore_mixes_the_variance_in_and_fades_by_the_last_round():
+    """``map=explore``: round r plans on ``(1 - w_r) m + w_r |m| var / |var|``,
+    ``w_r = explore_weight (1 - r / (R - 1))``; the last round plans on the mean map."""
+    g = torch.Generator().manual_seed(0)
+    mean = torch.rand(2, 3, 8, 8, generator=g, dtype=torch.float64)
+    sd = torch.rand(2, 3, 8, 8, generator=g, dtype=torch.float64)
+    prior = torch.ones(2, 3, 8, 8, dtype=torch.float64)
+    kw = dict(enabled=True, floor=1e-9)
+    plain = MapBelief(prior, torch.ones(2, 3), [0.05], MissionSettings(map="mean", **kw),
+                      (1.0, 1.0), rounds=4)
+    explore = MapBelief(prior, torch.ones(2, 3), [0.05],
+                        MissionSettings(map="explore", explore_weight=0.6, **kw), (1.0, 1.0),
+                        rounds=4)
+    torch.testing.assert_close(explore.planning_maps(mean, sd, 3), plain.planning_maps(mean, sd))
+    w = 0.6 * (1 - 1 / 3)
+    var = sd.square()
+    mass = mean.sum(dim=(-2, -1), keepdim=True)
+    expected = (1 - w) * mean + w * mass * var / var.sum(dim=(-2, -1), keepdim=True)
+    torch.testing.assert_close(explore.planning_maps(mean, sd, 1), expected)
+    # the mixture keeps the map's mass
+    torch.testing.assert_close(expected.sum(dim=(-2, -1)), mean.sum(dim=(-2, -1)))
