@@ -16,6 +16,7 @@ team-size group is further cut into near-equal chunks of at most ``chunk_points`
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import torch
@@ -134,3 +135,27 @@ def merge_records(parts, S: int) -> SolverResult:
             history = np.full((len(rec.history), S), np.nan) if history is None else history
             history[:, idx] = rec.history
     return SolverResult.from_setup_arrays(arrays, max(r.iterations for _, r in parts), history)
+
+
+def grouped_solve(problem: Problem, settings, solve_chunk, assemble, agent_fields: tuple,
+                  record_fields: tuple):
+    """The one adapter that solves ``problem`` per team size and chunk, or ``None`` when
+    ``settings.grouped`` is off or the batch needs no grouping (:func:`needs_grouping`).
+
+    ``solve_chunk(sub, idx, flat)`` solves the sub-batch ``sub`` (setups ``idx``, agents
+    trimmed) with ``flat`` = ``settings`` without grouping and returns an object whose
+    attributes ``agent_fields`` are tensors ``(S_g, M_g, ...)`` (or ``None``) and
+    ``record_fields`` solver records (or ``None``); ``assemble(agents, records)`` builds the
+    whole batch's result from the dicts :func:`by_team_size` reassembles.
+    """
+    if not (settings.grouped and needs_grouping(problem, settings.chunk_points)):
+        return None
+    flat = replace(settings, grouped=False)
+
+    def run(sub, idx):
+        out = solve_chunk(sub, idx, flat)
+        agents = {k: getattr(out, k) for k in agent_fields if getattr(out, k) is not None}
+        return agents, {k: getattr(out, k) for k in record_fields}
+
+    agents, records = by_team_size(problem, run, settings.chunk_points, settings.pack_points)
+    return assemble(agents, records)

@@ -30,11 +30,12 @@ def boundary_penalty(
         agent_mask: ``(S, M)`` bool, padded agents excluded.
     """
     upper = torch.as_tensor(lengths, dtype=positions.dtype, device=positions.device)
-    return _BoundaryPenalty.apply(positions, upper, agent_mask)
+    return _BoundaryPenalty.apply(positions, upper, agent_mask)[0]
 
 
 class _BoundaryPenalty(torch.autograd.Function):
-    """:func:`boundary_penalty` with a hand-made backward (cheaper than autograd's graph).
+    """:func:`boundary_penalty` with a hand-made backward (cheaper than autograd's graph;
+    ``setup_context`` style, so ``torch.func`` and ``torch.compile`` trace it).
 
     With ``d = x - clamp(x, 0, L)`` (the signed excursion per coordinate; ``d^2 = max(0, -x)^2 +
     max(0, x - L)^2``), ``penalty = sum_{m real, t, d} d^2 / (M_real T)`` and
@@ -42,16 +43,21 @@ class _BoundaryPenalty(torch.autograd.Function):
     """
 
     @staticmethod
-    def forward(ctx, positions, upper, agent_mask):
+    def forward(positions, upper, agent_mask):
         d = positions - torch.minimum(positions.clamp_min(0), upper)
         mask = agent_mask.to(positions.dtype)
         scale = mask / (mask.sum(-1, keepdim=True).clamp_min(1) * positions.shape[2])  # (S, M)
-        ctx.save_for_backward(positions, upper, scale)
         # one reduction over the contiguous (T, 2) block per agent, then over the agents
-        return ((d * d).sum(dim=(2, 3)) * scale).sum(-1)
+        return ((d * d).sum(dim=(2, 3)) * scale).sum(-1), scale
 
     @staticmethod
-    def backward(ctx, grad):
+    def setup_context(ctx, inputs, output):
+        positions, upper, _ = inputs
+        ctx.save_for_backward(positions, upper, output[1])
+        ctx.mark_non_differentiable(output[1])
+
+    @staticmethod
+    def backward(ctx, grad, _):
         # d recomputed from the positions with differentiable operations, so that the backward
         # itself can be differentiated (Hessian-vector products) when asked with create_graph
         positions, upper, scale = ctx.saved_tensors

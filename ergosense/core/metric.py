@@ -62,36 +62,63 @@ def pooled_ergodic_metric(basis: FourierBasis, positions: torch.Tensor, weights:
         ``(S, C)``, in the promoted dtype of the three inputs (as autograd's type promotion
         would give).
     """
+    dtype = torch.promote_types(torch.promote_types(positions.dtype, weights.dtype), xi.dtype)
+    tables = axis_tables(basis.K, basis.domain.lengths, dtype, positions.device)
+    Lambda = metric_weights_tensor(basis.K, dtype, positions.device)
+    pool = None if groups is None else group_pool(groups, weights.shape[1], dtype,
+                                                  positions.device)
+    past_raw, past_totals = (None, None) if past is None else (past.raw, past.totals)
+    return pooled_metric(positions, weights, xi, Lambda, tables, pool, past_raw, past_totals)
+
+
+def group_pool(groups, C: int, dtype, device) -> torch.Tensor:
+    """``(C, C)`` ``pool[c, c'] = 1`` where channels ``c`` and ``c'`` share a normaliser."""
+    g = torch.as_tensor(groups, device=device)
+    if g.shape != (C,):
+        raise ValueError(f"groups must have shape ({C},), got {tuple(g.shape)}")
+    return (g[:, None] == g[None, :]).to(dtype)
+
+
+def pooled_metric(positions: torch.Tensor, weights: torch.Tensor, xi: torch.Tensor,
+                  Lambda: torch.Tensor, tables: tuple, pool: torch.Tensor | None = None,
+                  past_raw: torch.Tensor | None = None,
+                  past_totals: torch.Tensor | None = None) -> torch.Tensor:
+    """:func:`pooled_ergodic_metric` on explicit tensors (what the solver's objectives call).
+
+    Args:
+        positions: ``(S, M, T, 2)``; weights: ``(S, C, M, T)``; xi: ``(S, C, K, K)``.
+        Lambda: ``(K, K)`` metric weights; tables: :func:`~ergosense.core.basis.axis_tables`.
+        pool: ``(C, C)`` shared normalisers (:func:`group_pool`) or ``None``.
+        past_raw, past_totals: ``(S, C, K, K)`` / ``(S, C)`` executed sums, or ``None``.
+    Returns:
+        ``(S, C)``.
+    """
     S, M, T, _ = positions.shape
     C = weights.shape[1]
+    K = Lambda.shape[-1]
     if weights.shape != (S, C, M, T):
         raise ValueError(f"weights must have shape {(S, C, M, T)}, got {tuple(weights.shape)}")
     dtype = torch.promote_types(torch.promote_types(positions.dtype, weights.dtype), xi.dtype)
     positions, weights, xi = positions.to(dtype), weights.to(dtype), xi.to(dtype)
-    tables = axis_tables(basis.K, basis.domain.lengths, dtype, positions.device)
-    Lambda = metric_weights_tensor(basis.K, dtype, positions.device)
-    pool = None
-    if groups is not None:
-        g = torch.as_tensor(groups, device=positions.device)
-        if g.shape != (C,):
-            raise ValueError(f"groups must have shape ({C},), got {tuple(g.shape)}")
-        pool = (g[:, None] == g[None, :]).to(dtype)  # (C, C): channels sharing a normaliser
-    past_raw = past_totals = None
-    if past is not None:
-        past_raw, past_totals = past.raw.to(dtype), past.totals.to(dtype)
-        if past_raw.shape != (S, C, basis.K, basis.K) or past_totals.shape != (S, C):
-            raise ValueError(f"past statistics must have shapes {(S, C, basis.K, basis.K)} and "
+    if past_raw is not None:
+        past_raw, past_totals = past_raw.to(dtype), past_totals.to(dtype)
+        if past_raw.shape != (S, C, K, K) or past_totals.shape != (S, C):
+            raise ValueError(f"past statistics must have shapes {(S, C, K, K)} and "
                              f"{(S, C)}, got {tuple(past_raw.shape)} and "
                              f"{tuple(past_totals.shape)}")
     return _PooledMetric.apply(positions[..., 0].reshape(S, M * T),
                                positions[..., 1].reshape(S, M * T),
-                               weights.reshape(S, C, M * T), xi, Lambda, pool, past_raw,
-                               past_totals, *tables)
+                               weights.reshape(S, C, M * T), xi, Lambda.to(dtype), pool,
+                               past_raw, past_totals, *tables)[0]
 
 
 class _PooledMetric(torch.autograd.Function):
+    """The fused metric (forward and hand-made backward; :func:`pooled_ergodic_metric`),
+    written with ``setup_context`` so that ``torch.func`` transforms and ``torch.compile``
+    trace it."""
+
     @staticmethod
-    def forward(ctx, x1, x2, w, xi, Lambda, pool, past_raw, past_totals, *tables):
+    def forward(x1, x2, w, xi, Lambda, pool, past_raw, past_totals, *tables):
         raw, saved = outer_sum_forward(x1, x2, w, tables)
         if past_raw is None and pool is None:
             inv = inverse_totals(w)
@@ -106,22 +133,29 @@ class _PooledMetric(torch.autograd.Function):
         c = raw * inv[..., None, None]
         weighted = (c - xi).mul_(Lambda)  # Lambda (c - xi)
         phi = (weighted * (c - xi)).sum(dim=(-2, -1))
-        ctx.pool = pool
-        ctx.save_for_backward(c, weighted, inv, *saved)
-        return phi
+        # the intermediates the backward reads are outputs (``setup_context`` saves them); the
+        # weights themselves are an input (saved[0] is ``w`` or its contiguous copy)
+        return (phi, c, weighted, inv, *saved[1:])
 
     @staticmethod
-    @torch.autograd.function.once_differentiable
-    def backward(ctx, grad):
-        c, weighted, inv, *saved = ctx.saved_tensors
+    def setup_context(ctx, inputs, output):
+        _, c, weighted, inv, *saved = output
+        ctx.has_pool = inputs[5] is not None
+        ctx.save_for_backward(c, weighted, inv, inputs[5], inputs[2], *saved)
+        ctx.mark_non_differentiable(c, weighted, inv, *saved)
+
+    @staticmethod
+    def backward(ctx, grad, *unused):
+        c, weighted, inv, pool, *saved = ctx.saved_tensors
+        pool = pool if ctx.has_pool else None
         dc = weighted * (2.0 * grad)[..., None, None]  # dL/dc
         need_x1, need_x2, need_w = ctx.needs_input_grad[:3]
         gx1, gx2, gw = outer_sum_backward(saved, dc * inv[..., None, None],
                                           (need_x1, need_x2, need_w))
         if need_w:
             through_norm = (dc * c).sum(dim=(-2, -1)) * inv  # (S, C)
-            if ctx.pool is not None:
-                through_norm = through_norm @ ctx.pool
+            if pool is not None:
+                through_norm = through_norm @ pool
             gw = gw - through_norm.unsqueeze(-1)
         gxi = -dc if ctx.needs_input_grad[3] else None
         return (gx1, gx2, gw, gxi) + (None,) * 8  # Lambda, pool, past and the 4 axis tables

@@ -113,6 +113,11 @@ class Problem:
         return self.agent_mask.sum(-1)
 
     @property
+    def onboard(self) -> torch.Tensor:
+        """``(S, M, N)`` bool: agent ``m`` is real and carries sensor ``i``."""
+        return self.sensor_mask & self.agent_mask.unsqueeze(-1)
+
+    @property
     def dtype(self) -> torch.dtype:
         return self.starts.dtype
 

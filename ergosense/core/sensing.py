@@ -18,10 +18,21 @@ import math
 import torch
 
 
+def onboard_mask(sensor_mask: torch.Tensor, agent_mask: torch.Tensor) -> torch.Tensor:
+    """``(S, M, N)`` bool: agent ``m`` is real and carries sensor ``i``
+    (:attr:`~ergosense.core.problem.Problem.onboard`)."""
+    return sensor_mask & agent_mask.unsqueeze(-1)
+
+
 def option_mask(sensor_mask: torch.Tensor, agent_mask: torch.Tensor) -> torch.Tensor:
     """``(S, M, N + 1)`` bool: onboard sensors of real agents, plus the always-open "none"."""
     none = torch.ones_like(sensor_mask[..., :1])
-    return torch.cat([sensor_mask & agent_mask.unsqueeze(-1), none], dim=-1)
+    return torch.cat([onboard_mask(sensor_mask, agent_mask), none], dim=-1)
+
+
+def channels_first_options(sensor_mask: torch.Tensor, agent_mask: torch.Tensor) -> torch.Tensor:
+    """:func:`option_mask` laid out like channels-first logits: ``(S, N + 1, M, 1)``."""
+    return option_mask(sensor_mask, agent_mask).transpose(1, 2).unsqueeze(-1)
 
 
 def relaxed_decisions(
@@ -37,22 +48,31 @@ def relaxed_decisions(
     several sensors at once): ``lambda_i = sigmoid(z_i)`` independently per onboard sensor, exact 0
     for absent sensors and padded agents; the "none" logit is unused.
     """
+    opts = channels_first_options(sensor_mask, agent_mask)
+    return decisions(logits.permute(0, 3, 1, 2), opts, onboard_mask(sensor_mask, agent_mask),
+                     temperature, exclusive, all_open=bool(opts.all()))
+
+
+def decisions(z: torch.Tensor, opts: torch.Tensor, onboard: torch.Tensor, temperature: float,
+              exclusive: bool, all_open: bool = False) -> torch.Tensor:
+    """:func:`relaxed_decisions` of channels-first logits ``z`` ``(S, N + 1, M, T)``: the
+    ``(S, M, T, N)`` view of channels-first memory.
+
+    Args:
+        opts: ``(S, N + 1, M, 1)`` open options (:func:`channels_first_options`).
+        onboard: ``(S, M, N)`` (:func:`onboard_mask`; read when not ``exclusive``).
+        all_open: every option of every agent is open (then the mask is skipped).
+    """
     if not exclusive:
-        onboard = (sensor_mask & agent_mask.unsqueeze(-1)).unsqueeze(2)
-        return torch.sigmoid(logits[..., :-1] / temperature) * onboard
-    # the softmax runs over dim 1 of the channels-first view (S, N + 1, M, T): torch's softmax
+        return torch.sigmoid(z.permute(0, 2, 3, 1)[..., :-1] / temperature) * onboard.unsqueeze(2)
+    # the softmax runs over dim 1 of the channels-first (S, N + 1, M, T): torch's softmax
     # vectorises along the contiguous inner axis, which the size-(N + 1) option axis is too
-    # short for (benchmarks/README.md). Logits stored channels-first (a permuted view of a
-    # contiguous (S, N + 1, M, T), as the solver keeps them) are used without a copy, and the
-    # decisions
-    # come back as a view of channels-first memory.
-    opts = option_mask(sensor_mask, agent_mask).transpose(1, 2).unsqueeze(-1)  # (S, N+1, M, 1)
-    z = logits.permute(0, 3, 1, 2)
+    # short for (benchmarks/README.md); the decisions come back as a view of that memory.
     if temperature != 1.0:
         z = z / temperature
     # masked softmax: closed options get exp(-inf) = 0 exactly; "none" is always open, so every
-    # row has a finite maximum and the softmax is well defined (no mask needed if all are open)
-    if not bool(opts.all()):
+    # row has a finite maximum and the softmax is well defined
+    if not all_open:
         z = torch.where(opts, z, -math.inf)
     lam = torch.softmax(z, dim=1)[:, :-1]
     return lam.permute(0, 2, 3, 1)

@@ -1,10 +1,11 @@
-"""A batched optimiser with an explicit state: ``init`` / ``update`` / ``run`` (SPEC 5).
+"""The eager driver of the optimiser step: ``init`` / ``update`` / ``run`` / ``result`` (SPEC 5).
 
 :class:`Solver` minimises a per-setup loss ``loss_fn(params, iteration) -> (loss (S,), terms)``
-over named parameter tensors whose first axis is the setup. One ``torch.optim.Adam`` updates
-every setup at once; the loss that is back-propagated is the sum of the per-setup losses, and
-since Adam is element-wise and setups share no parameters, each setup follows exactly the path it
-would follow alone.
+over named parameter tensors whose first axis is the setup. Each ``update`` is one
+:func:`~ergosense.core.step.step` (value and gradient, divergence guard, stopping rules, Adam),
+the same function the compiled driver (:mod:`ergosense.core.compiled`) runs inside one graph;
+the gradient is that of the sum of the per-setup losses, and since Adam is element-wise and
+setups share no parameters, each setup follows exactly the path it would follow alone.
 
 The caller owns the loop if it wants to (jaxopt / optax style)::
 
@@ -35,23 +36,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from .compiled import compile_mode
 from .objective import ObjectiveSettings
+from .step import Plateau, StepConfig, StepState, as_rule, init_state, step
 from .validation import check_non_negative, check_positive, check_positive_int
 
 LossFn = Callable[[dict, int], tuple[torch.Tensor, dict]]
-
-# ``solver.compile``: the compiled whole step (:mod:`ergosense.core.compiled`)
-COMPILE_MODES = ("auto", "true", "false")
-
-
-def compile_mode(value) -> str:
-    """``value`` as one of :data:`COMPILE_MODES` (``on``/``off``, ``1``/``0`` and booleans are
-    accepted); a clear error otherwise."""
-    text = str(value).strip().lower()
-    text = {"on": "true", "off": "false", "1": "true", "0": "false"}.get(text, text)
-    if text not in COMPILE_MODES:
-        raise ValueError(f"solver.compile must be one of {list(COMPILE_MODES)}, got {value!r}")
-    return text
 
 
 @dataclass(frozen=True)
@@ -125,42 +115,64 @@ class SolverSettings:
 
 @dataclass
 class SolverState:
-    """Everything a :class:`Solver` run needs to continue (all per-setup tensors ``(S,)``).
+    """Everything a :class:`Solver` run needs to continue: the step's
+    :class:`~ergosense.core.step.StepState` plus the run's bookkeeping.
 
     Attributes:
-        params: the optimised leaf tensors by name, each ``(S, ...)``.
-        optimizer: the ``torch.optim.Adam`` holding the moment estimates.
-        iteration: steps taken so far.
-        loss: loss of the iterate the last step started from (``(S,)``, detached; ``None``
-            before the first step).
-        diverged, stopped: setups held by the divergence guard / a stopping rule.
-        diverged_at, stopped_at: the iteration it happened (-1: never).
+        step: the optimiser state (parameters, Adam moments, guard and rule carries).
+        config: the step's learning rates and stopping rules.
         history: ``(iteration, loss (S,))`` records every ``log_every`` steps.
         name: what is being solved (e.g. ``"mo-ss-e"``), for callbacks.
         halt: set by a callback to end :meth:`Solver.run` after the current step.
+        leaves: the caller's leaf tensors that receive the final parameters in place.
+
+    ``params``, ``iteration``, ``loss`` (``None`` before the first step), ``diverged``,
+    ``stopped``, ``diverged_at``, ``stopped_at`` (all per setup, ``(S,)``) read the step state.
     """
 
-    params: dict[str, torch.Tensor]
-    optimizer: torch.optim.Optimizer
-    held: dict[str, torch.Tensor]
-    diverged: torch.Tensor
-    stopped: torch.Tensor
-    diverged_at: torch.Tensor
-    stopped_at: torch.Tensor
-    iteration: int = 0
-    loss: torch.Tensor | None = None
+    step: StepState
+    config: StepConfig
     history: list = field(default_factory=list)
     name: str = ""
     halt: bool = False
+    leaves: dict = field(default_factory=dict)
+
+    @property
+    def params(self) -> dict[str, torch.Tensor]:
+        return self.step.params
+
+    @property
+    def iteration(self) -> int:
+        return int(self.step.iteration)
+
+    @property
+    def loss(self) -> torch.Tensor | None:
+        return None if self.iteration == 0 else self.step.loss
+
+    @property
+    def diverged(self) -> torch.Tensor:
+        return self.step.diverged
+
+    @property
+    def stopped(self) -> torch.Tensor:
+        return self.step.stopped
+
+    @property
+    def diverged_at(self) -> torch.Tensor:
+        return self.step.diverged_at
+
+    @property
+    def stopped_at(self) -> torch.Tensor:
+        return self.step.stopped_at
 
     @property
     def n_setups(self) -> int:
-        return int(self.diverged.shape[0])
+        return int(self.step.diverged.shape[0])
 
     @property
     def frozen(self) -> torch.Tensor:
         """``(S,)`` setups whose parameters no longer change (diverged or stopped)."""
-        return self.diverged | self.stopped
+        return self.step.frozen
 
 
 @dataclass
@@ -211,39 +223,9 @@ class SolverResult:
                    stopped_at=flags["stopped_at"], iterations=int(iterations), history=history)
 
 
-class Plateau:
-    """Stop a setup once its best loss has not improved by ``tolerance`` (relative) for
-    ``patience`` iterations: ``best - loss_t > tolerance * |best|`` counts as an improvement."""
-
-    def __init__(self, patience: int, tolerance: float = 1e-4):
-        self.patience = check_positive_int(patience, name="patience")
-        self.tolerance = check_non_negative(tolerance, name="tolerance")
-        self.best = self.since = None
-
-    def __call__(self, loss: torch.Tensor, iteration: int) -> torch.Tensor:
-        """Setups to stop now, ``(S,)`` bool, given the current iterate's ``loss`` ``(S,)``."""
-        if self.best is None or self.best.shape != loss.shape:
-            self.best = torch.full_like(loss, float("inf"))
-            self.since = torch.zeros_like(loss, dtype=torch.long)
-        finite = torch.isfinite(loss)
-        improved = finite & (self.best - loss > self.tolerance * self.best.abs().nan_to_num(0))
-        improved |= finite & ~torch.isfinite(self.best)
-        self.best = torch.where(improved, loss, self.best)
-        self.since = torch.where(improved, 0, self.since + 1)
-        return self.since >= self.patience
-
-
-def adam_options(param: torch.Tensor) -> dict:
-    """``fused=True`` (one kernel per step) where this torch build supports it, else foreach."""
-    try:
-        torch.optim.Adam([torch.zeros(1, dtype=param.dtype, device=param.device)], fused=True)
-        return {"fused": True}
-    except (RuntimeError, TypeError):
-        return {"foreach": True}
-
-
 class Solver:
-    """Batched Adam with per-setup divergence guard, stopping rules and callbacks.
+    """Batched Adam with per-setup divergence guard, stopping rules and callbacks, one
+    :func:`~ergosense.core.step.step` per update.
 
     Args:
         loss_fn: ``loss_fn(params, iteration) -> (loss (S,), terms)``, ``terms`` a dict of
@@ -252,7 +234,8 @@ class Solver:
         settings: :class:`SolverSettings` (``iterations``, ``log_every``).
         callbacks: objects with any of ``on_start(state)``, ``on_step(state)``,
             ``on_end(state)``.
-        stopping: per-setup stopping rules, ``rule(loss (S,), iteration) -> stop (S,) bool``.
+        stopping: per-setup stopping rules: :class:`~ergosense.core.step.Plateau`, or any
+            ``rule(loss (S,), iteration) -> stop (S,) bool``.
         name: what is solved, handed to callbacks through ``state.name``.
     """
 
@@ -262,40 +245,30 @@ class Solver:
         self.settings = settings
         self.callbacks = list(callbacks)
         self.stopping = list(stopping)
+        self.rules = tuple(as_rule(r) for r in self.stopping)
         self.name = name
 
     # ------------------------------------------------------------------ state
+    def config(self, lr: dict[str, float]) -> StepConfig:
+        """The step's configuration: learning rates ``lr`` by name and these stopping rules."""
+        return StepConfig(lr=tuple((k, float(v)) for k, v in lr.items()), rules=self.rules)
+
     def init(self, params: dict[str, torch.Tensor], lr: dict[str, float]) -> SolverState:
         """A fresh state: ``params`` (tensors ``(S, ...)``) and one learning rate per name.
 
         A tensor is copied (the caller's tensors never change), except a leaf that already
-        requires grad: that one is optimised in place, so views of it stay current.
+        requires grad: that one receives the final parameters in place (:meth:`result`).
         """
-        if not params:
-            raise ValueError("params is empty; expected at least one tensor")
-        missing = sorted(set(params) - set(lr))
-        if missing:
-            raise ValueError(f"no learning rate for parameter(s) {missing}")
-        leaves = {k: p if p.requires_grad and p.is_leaf else p.detach().clone().requires_grad_()
-                  for k, p in params.items()}
-        first = next(iter(leaves.values()))
-        S = first.shape[0]
-        for k, p in leaves.items():
-            if p.shape[0] != S:
-                raise ValueError(f"parameter {k!r} has {p.shape[0]} setups, expected {S}")
-        groups = [{"params": [p], "lr": lr[k]} for k, p in leaves.items()]
-        device = first.device
-        state = SolverState(
-            params=leaves,
-            optimizer=torch.optim.Adam(groups, **adam_options(first)),
-            held={k: p.detach().clone() for k, p in leaves.items()},
-            diverged=torch.zeros(S, dtype=torch.bool, device=device),
-            stopped=torch.zeros(S, dtype=torch.bool, device=device),
-            diverged_at=torch.full((S,), -1, dtype=torch.long, device=device),
-            stopped_at=torch.full((S,), -1, dtype=torch.long, device=device),
-            name=self.name,
-        )
-        return state
+        config = self.config(lr)
+        return SolverState(step=init_state(params, config), config=config, name=self.name,
+                           leaves={k: p for k, p in params.items()
+                                   if p.requires_grad and p.is_leaf})
+
+    def wrap(self, state: StepState, config: StepConfig, *, history=(),
+             leaves=None) -> SolverState:
+        """A :class:`SolverState` around a step state (the compiled driver's)."""
+        return SolverState(step=state, config=config, history=list(history), name=self.name,
+                           leaves=dict(leaves or {}))
 
     def done(self, state: SolverState) -> bool:
         """Whether :meth:`run` would stop: all iterations taken, halted, or every setup held."""
@@ -304,53 +277,13 @@ class Solver:
 
     # ------------------------------------------------------------------ one step
     def update(self, state: SolverState) -> SolverState:
-        """One Adam step for every setup that is not held (module docstring); returns ``state``
+        """One step for every setup that is not held (module docstring); returns ``state``
         (updated in place)."""
-        params, held = list(state.params.values()), list(state.held.values())
         it = state.iteration
-        opt = state.optimizer
-        opt.zero_grad(set_to_none=True)
-        loss, _ = self.loss_fn(state.params, it)
-        bad = ~torch.isfinite(loss.detach())
-        if bool(bad.any()):
-            torch.where(bad, torch.zeros_like(loss), loss).sum().backward()
-        else:
-            loss.sum().backward()
-        for p in params:
-            # one reduction per parameter; the per-setup check only when something is off
-            if not bool(torch.isfinite(p.grad.sum())):
-                bad |= ~torch.isfinite(p.grad).flatten(1).all(1)
-        newly = bad & ~state.frozen
-        with torch.no_grad():
-            if bool(newly.any()):
-                # the current iterate is the first non-finite one: go back to the last finite
-                state.diverged |= newly
-                state.diverged_at[newly] = it
-                for p, h in zip(params, held, strict=True):
-                    p[newly] = h[newly]
-            state.loss = loss.detach()
-            for rule in self.stopping:
-                stop = rule(state.loss, it) & ~state.frozen
-                if bool(stop.any()):
-                    state.stopped |= stop
-                    state.stopped_at[stop] = it
-            frozen = state.frozen
-            any_frozen = bool(frozen.any())
-            for p, h in zip(params, held, strict=True):
-                if any_frozen:
-                    p.grad[frozen] = 0
-                    h[~state.diverged] = p[~state.diverged]
-                else:
-                    h.copy_(p)  # this iterate is finite for every setup
-        opt.step()
-        if any_frozen:
-            with torch.no_grad():
-                for p, h in zip(params, held, strict=True):
-                    p[frozen] = h[frozen]
+        state.step = step(state.step, self.loss_fn, state.config)
         every = self.settings.log_every
         if every and it % every == 0:
-            state.history.append((it, state.loss.cpu().numpy()))
-        state.iteration = it + 1
+            state.history.append((it, state.step.loss.cpu().numpy()))
         for cb in self.callbacks:
             if hasattr(cb, "on_step"):
                 cb.on_step(state)
@@ -373,25 +306,32 @@ class Solver:
     def result(self, state: SolverState) -> SolverResult:
         """The final record: loss and terms of the held iterate (no gradients). An iterate the
         last step made non-finite is held back at the last finite one, flagged diverged."""
-        params, held = list(state.params.values()), list(state.held.values())
+        st = state.step
         with torch.no_grad():
-            loss, terms = self.loss_fn(state.params, state.iteration)
-            last = ~torch.isfinite(loss) & ~state.frozen
+            loss, terms = self.loss_fn(st.params, state.iteration)
+            last = ~torch.isfinite(loss) & ~st.frozen
             if bool(last.any()):
-                state.diverged |= last
-                state.diverged_at[last] = state.iteration
-                for p, h in zip(params, held, strict=True):
-                    p[last] = h[last]
-                loss, terms = self.loss_fn(state.params, state.iteration)
+                params = {k: torch.where(last.view(-1, *([1] * (p.dim() - 1))), st.held[k], p)
+                          for k, p in st.params.items()}
+                st = st._replace(params=params, diverged=st.diverged | last,
+                                 diverged_at=torch.where(last, state.iteration, st.diverged_at))
+                state.step = st
+                loss, terms = self.loss_fn(st.params, state.iteration)
+            params = {}
+            for k, p in st.params.items():
+                leaf = state.leaves.get(k)
+                if leaf is not None:
+                    leaf.copy_(p)
+                params[k] = p.detach() if leaf is None else leaf.detach()
         history = (np.array([h for _, h in state.history]) if state.history
                    else np.zeros((0, state.n_setups)))
         return SolverResult(
-            params={k: p.detach() for k, p in state.params.items()},
+            params=params,
             loss=loss.cpu().numpy(),
             terms={k: v.cpu().numpy() for k, v in terms.items()},
-            diverged=state.diverged.cpu().numpy(),
-            diverged_at=state.diverged_at.cpu().numpy(),
-            stopped_at=state.stopped_at.cpu().numpy(),
+            diverged=st.diverged.cpu().numpy(),
+            diverged_at=st.diverged_at.cpu().numpy(),
+            stopped_at=st.stopped_at.cpu().numpy(),
             iterations=state.iteration,
             history=history,
         )
@@ -399,3 +339,7 @@ class Solver:
     def solve(self, params: dict[str, torch.Tensor], lr: dict[str, float]) -> SolverResult:
         """``result(run(init(params, lr)))``."""
         return self.result(self.run(self.init(params, lr)))
+
+
+__all__ = ["LossFn", "Plateau", "Solver", "SolverResult", "SolverSettings", "SolverState",
+           "compile_mode"]

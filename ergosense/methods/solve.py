@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
-from ..core.batching import by_team_size, needs_grouping
+from ..core.batching import grouped_solve
 from ..core.optimise import (
     Trajectory,
     optimise_mosse,
@@ -78,7 +78,7 @@ def sensor_targets(problem: Problem, targets: str | None) -> torch.Tensor | None
     quota of the whole budget."""
     if targets is None:
         return None
-    onboard = (problem.sensor_mask & problem.agent_mask.unsqueeze(-1)).cpu().numpy()
+    onboard = problem.onboard.cpu().numpy()
     agents = problem.agent_mask.cpu().numpy()
     weights = problem.combine_weights.detach().cpu().numpy()
     n = problem.n_samples.cpu().numpy()
@@ -135,9 +135,10 @@ def solve(
     """
     settings = settings or SolverSettings()
     entry = get_method(method)
-    if settings.grouped and needs_grouping(problem, settings.chunk_points):
-        return _solve_grouped(problem, method, settings, trajectory, polish_iterations,
-                              callbacks, init)
+    grouped = _solve_grouped(problem, method, settings, trajectory, polish_iterations,
+                             callbacks, init)
+    if grouped is not None:
+        return grouped
     if not isinstance(entry, MethodSpec):
         plan = entry(problem, settings, SolveContext(trajectory, polish_iterations,
                                                      tuple(callbacks), init))
@@ -167,21 +168,24 @@ def solve(
     return plan
 
 
+_PLAN_FIELDS = ("positions", "samples", "relaxed", "parameters", "logits")
+
+
 def _solve_grouped(problem: Problem, method: str, settings: SolverSettings, trajectory,
-                   polish_iterations, callbacks, init) -> Plan:
-    """:func:`solve` one team size and chunk at a time (:mod:`ergosense.core.batching`): each
-    chunk's trajectory, samples and polish see only its own, trimmed, sub-batch."""
-    flat = replace(settings, grouped=False)
+                   polish_iterations, callbacks, init) -> Plan | None:
+    """:func:`solve` one team size and chunk at a time (:func:`~ergosense.core.batching.
+    grouped_solve`; ``None`` when the batch needs no grouping): each chunk's trajectory,
+    samples and polish see only its own, trimmed, sub-batch."""
 
-    def run(sub, idx):
+    def chunk(sub, idx, flat):
         traj = None if trajectory is None else trajectory.select(idx, sub.max_agents)
-        plan = solve(sub, method, flat, trajectory=traj, polish_iterations=polish_iterations,
+        return solve(sub, method, flat, trajectory=traj, polish_iterations=polish_iterations,
                      callbacks=callbacks, init=select_warm_start(init, idx, sub.max_agents))
-        agents = {k: getattr(plan, k) for k in ("positions", "samples", "relaxed", "parameters",
-                                                 "logits") if getattr(plan, k) is not None}
-        return agents, {"record": plan.record, "polish_record": plan.polish_record}
 
-    agents, records = by_team_size(problem, run, settings.chunk_points, settings.pack_points)
-    return Plan(method, agents["positions"], agents["samples"], agents.get("relaxed"),
-                agents.get("parameters"), agents.get("logits"), records["record"],
-                records["polish_record"])
+    def assemble(agents, records):
+        return Plan(method, agents["positions"], agents["samples"], agents.get("relaxed"),
+                    agents.get("parameters"), agents.get("logits"), records["record"],
+                    records["polish_record"])
+
+    return grouped_solve(problem, settings, chunk, assemble, _PLAN_FIELDS,
+                         ("record", "polish_record"))

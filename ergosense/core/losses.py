@@ -1,0 +1,142 @@
+"""The solver's objectives as functions of the parameters: plain ergodic, MO-SS-E, polish.
+
+An :class:`Objective` is what :func:`~ergosense.core.step.step` minimises:
+``objective(params, iteration) -> (loss (S,), terms)``. It holds a static :class:`LossSpec`
+(the kind, the weights, the horizon: what a compiled graph bakes in), the dynamics model and an
+:class:`~ergosense.core.objective.ObjectiveData` of tensors (what a compiled graph takes as
+inputs). The eager solver calls it as it is; the compiled driver rebuilds it inside the graph
+around the graph's inputs (:meth:`Objective.with_data`), so both run the same formulas.
+
+Parameters: ``v`` ``(S, M, T-1, C)`` the free control parameters (every kind) and ``z``
+``(S, N + 1, M, T)`` the channels-first sensing logits (MO-SS-E).
+
+- ``plain``: ``Phi(c(1), xi') + boundary + control`` (:func:`~ergosense.core.objective.
+  plain_terms`);
+- ``mosse``: J (SPEC 5; :func:`~ergosense.core.objective.mosse_terms`), its decision-entropy
+  weight ramped from 0 to ``binarise`` over the iterations;
+- ``polish``: ``sum_i Phi(c(samples_i), xi_i) + Phi(c(1), xi') + boundary_weight * boundary``,
+  the binary samples fixed (``data.samples``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from .boundary import boundary_penalty
+from .objective import (
+    ObjectiveData,
+    ObjectiveSettings,
+    coverage,
+    mosse_terms,
+    objective_data,
+    plain_terms,
+)
+from .problem import Problem
+from .sensing import decisions
+
+KINDS = ("plain", "mosse", "polish")
+
+
+@dataclass(frozen=True)
+class LossSpec:
+    """What an objective bakes in (hashable: the compiled graph's key, with the shapes).
+
+    Attributes:
+        kind: one of :data:`KINDS`.
+        settings: the objective's weights.
+        dt: the step length; temperature: of the relaxed decisions.
+        exclusive: one sensor at a time; all_open: every sensing option of every agent open.
+        ramp_steps: iterations over which the decision-entropy weight ramps up.
+    """
+
+    kind: str
+    settings: ObjectiveSettings
+    dt: float
+    temperature: float = 1.0
+    exclusive: bool = True
+    all_open: bool = False
+    ramp_steps: int = 1
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"kind must be one of {KINDS}, got {self.kind!r}")
+
+
+class Objective:
+    """``objective(params, iteration) -> (loss (S,), terms)`` (module docstring).
+
+    Args:
+        spec: the :class:`LossSpec`.
+        dynamics: the agents' dynamics model (its ``rollout`` and ``controls``).
+        data: the problem's tensors.
+    """
+
+    def __init__(self, spec: LossSpec, dynamics, data: ObjectiveData):
+        self.spec, self.dynamics, self.data = spec, dynamics, data
+
+    def with_data(self, data: ObjectiveData) -> Objective:
+        """The same objective on other tensors of the same shapes (the compiled graph's
+        inputs)."""
+        return Objective(self.spec, self.dynamics, data)
+
+    def positions(self, v: torch.Tensor) -> torch.Tensor:
+        """Positions ``(S, M, T, 2)`` of parameters ``v`` from the start states."""
+        return self.dynamics.rollout(self.data.start_states, v, self.spec.dt)[..., :2]
+
+    def decisions(self, z: torch.Tensor) -> torch.Tensor:
+        """Relaxed decisions ``(S, M, T, N)`` (a view of channels-first memory) of ``z``."""
+        sp = self.spec
+        return decisions(z, self.data.opts, self.data.onboard, sp.temperature, sp.exclusive,
+                         sp.all_open)
+
+    def __call__(self, params: dict, iteration) -> tuple[torch.Tensor, dict]:
+        sp, d = self.spec, self.data
+        v = params["v"]
+        x = self.positions(v)
+        w = sp.settings
+        controls = self.dynamics.controls(v) if w.control_weight else None
+        if sp.kind == "plain":
+            return plain_terms(d, w, self.dynamics, x, controls)
+        if sp.kind == "mosse":
+            return mosse_terms(d, w, self.dynamics, x, controls, self.decisions(params["z"]),
+                               ramp(w.binarise, iteration, sp.ramp_steps),
+                               exclusive=sp.exclusive)
+        lam = d.samples
+        per_sensor, combined = coverage(d, x, lam)
+        boundary = boundary_penalty(x, d.upper, d.agent_mask)
+        loss = per_sensor.sum(-1) + combined + w.boundary_weight * boundary
+        return loss, {"coverage": per_sensor.sum(-1), "combined": combined,
+                      "boundary": boundary}
+
+
+def ramp(weight: float, iteration, steps: int):
+    """``weight * min(1, iteration / steps)``: a float for an ``int`` iteration, a 0-d tensor
+    for a tensor one (the compiled step's)."""
+    if isinstance(iteration, torch.Tensor):
+        return weight * torch.clamp(iteration.to(torch.float64) / steps, max=1.0)
+    return weight * min(1.0, iteration / steps)
+
+
+def make_objective(problem: Problem, settings, kind: str, *, targets=None,
+                   samples=None) -> Objective:
+    """The ``kind`` objective of ``problem`` under solver ``settings`` (a
+    :class:`~ergosense.core.solver.SolverSettings`: its ``objective``, ``temperature`` and
+    ``iterations``).
+
+    Args:
+        targets: ``(S, N)`` per-sensor sample counts of the budget term (``mosse``), or ``None``
+            (the team total).
+        samples: ``(S, M, T, N)`` the fixed binary samples (``polish``).
+    """
+    if kind == "polish" and samples is None:
+        raise ValueError("the polish objective needs the samples (S, M, T, N)")
+    data = objective_data(problem, settings.objective.normalisation,
+                          targets=targets if kind == "mosse" else None,
+                          samples=None if samples is None else samples.to(problem.dtype))
+    spec = LossSpec(kind=kind, settings=settings.objective, dt=float(problem.dt),
+                    temperature=float(settings.temperature),
+                    exclusive=problem.one_sensor_at_a_time, all_open=bool(data.opts.all()),
+                    ramp_steps=max(1, settings.iterations - 1))
+    return Objective(spec, problem.dynamics, data)

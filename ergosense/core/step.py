@@ -1,0 +1,294 @@
+"""One optimiser step as a function of explicit state (SPEC 5): the step both drivers run.
+
+``step(state, objective, config) -> state`` maps a :class:`StepState` to the next (optax's
+style). :class:`~ergosense.core.solver.Solver` calls it eagerly, one iteration at a time;
+:mod:`ergosense.core.compiled` runs the same function inside one ``torch.compile``d
+``while_loop``. Per setup ``s``, with the objective's loss ``L_s`` and gradient ``g_s``:
+
+1. **value and gradient**: ``objective(params, iteration) -> (loss (S,), terms)``; the gradient
+   of ``sum_s L_s`` over the setups whose loss is finite (autograd eagerly,
+   ``torch.func.grad_and_value`` when compiling; the same derivatives);
+2. **divergence guard**: ``bad_s = !finite(L_s) or !finite(g_s)``; a setup turning bad for the
+   first time is restored to its last finite iterate ``h_s`` and held there (``diverged``,
+   ``diverged_at``);
+3. **stopping rules** (:class:`Plateau`), evaluated on ``L_s`` in order; a stopped setup is held
+   at its current iterate (``stopped``, ``stopped_at``);
+4. **Adam**: torch's own ``torch.optim.adam.adam`` (fused kernel eagerly where the build has
+   it, its single-tensor formula when compiling), one learning rate per parameter, on the
+   gradients with held setups' rows zeroed; held setups are then put back to ``h_s``.
+
+Every branch is a ``torch.where`` mask, so nothing waits on the host and the step traces into
+one graph. Because Adam is element-wise and setups share no parameters, each setup follows
+exactly the path it would follow alone.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import torch
+from torch.optim.adam import adam
+
+from .validation import check_non_negative, check_positive_int
+
+Objective = Callable[[dict, "int | torch.Tensor"], tuple[torch.Tensor, dict]]
+BETA1, BETA2, ADAM_EPS = 0.9, 0.999, 1e-8
+
+
+class StepState(NamedTuple):
+    """The state one :func:`step` maps to the next (every per-setup tensor ``(S,)``).
+
+    Attributes:
+        params: the optimised tensors by name, each ``(S, ...)``.
+        exp_avg, exp_avg_sq: Adam's moment estimates, like ``params``.
+        adam_steps: Adam's step count per parameter (0-d; torch's ``state_steps``).
+        held: the last finite iterate of each parameter, like ``params``.
+        diverged, stopped: ``(S,)`` bool, setups held by the guard / a stopping rule.
+        diverged_at, stopped_at: ``(S,)`` int64, the iteration it happened (-1: never).
+        rules: one carry per stopping rule (:meth:`Plateau.init`).
+        iteration: steps taken (an ``int`` eagerly, a 0-d int64 tensor when compiled).
+        loss: ``(S,)`` loss of the iterate the last step started from (NaN before the first).
+    """
+
+    params: dict
+    exp_avg: dict
+    exp_avg_sq: dict
+    adam_steps: dict
+    held: dict
+    diverged: torch.Tensor
+    stopped: torch.Tensor
+    diverged_at: torch.Tensor
+    stopped_at: torch.Tensor
+    rules: tuple
+    iteration: int | torch.Tensor
+    loss: torch.Tensor
+
+    @property
+    def frozen(self) -> torch.Tensor:
+        """``(S,)`` setups whose parameters no longer change (diverged or stopped)."""
+        return self.diverged | self.stopped
+
+
+class Plateau:
+    """Stop a setup once its best loss has not improved by ``tolerance`` (relative) for
+    ``patience`` iterations: ``best - loss_t > tolerance * |best|`` counts as an improvement.
+
+    Functional (:meth:`init` / :meth:`update` on an explicit carry ``(best, since)``, both
+    ``(S,)``), so it runs inside the compiled step; calling the rule, ``rule(loss, iteration)``,
+    keeps the carry on the object instead.
+    """
+
+    compiles = True
+
+    def __init__(self, patience: int, tolerance: float = 1e-4):
+        self.patience = check_positive_int(patience, name="patience")
+        self.tolerance = check_non_negative(tolerance, name="tolerance")
+        self.best = self.since = None
+
+    def init(self, loss_like: torch.Tensor) -> tuple:
+        """The carry before the first loss: ``best = inf``, ``since = 0``, each ``(S,)``."""
+        return (torch.full_like(loss_like, float("inf")),
+                torch.zeros_like(loss_like, dtype=torch.long))
+
+    def update(self, carry: tuple, loss: torch.Tensor, iteration) -> tuple:
+        """``(carry, stop (S,) bool)`` after the current iterate's ``loss`` ``(S,)``."""
+        best, since = carry
+        finite = torch.isfinite(loss)
+        improved = finite & (best - loss > self.tolerance * best.abs().nan_to_num(0))
+        improved = improved | (finite & ~torch.isfinite(best))
+        best = torch.where(improved, loss, best)
+        since = torch.where(improved, 0, since + 1)
+        return (best, since), since >= self.patience
+
+    def __call__(self, loss: torch.Tensor, iteration: int) -> torch.Tensor:
+        """Setups to stop now, ``(S,)`` bool (the carry kept on the rule)."""
+        if self.best is None or self.best.shape != loss.shape:
+            self.best, self.since = self.init(loss)
+        (self.best, self.since), stop = self.update((self.best, self.since), loss, iteration)
+        return stop
+
+
+class CallableRule:
+    """Any ``rule(loss (S,), iteration) -> stop (S,) bool`` as a stopping rule of the step
+    (its state, if any, lives on the object: eager only)."""
+
+    compiles = False
+
+    def __init__(self, rule: Callable):
+        self.rule = rule
+
+    def init(self, loss_like):
+        return ()
+
+    def update(self, carry, loss, iteration):
+        return (), self.rule(loss, iteration)
+
+    def __repr__(self) -> str:
+        return repr(self.rule)
+
+
+def as_rule(rule):
+    """``rule`` as a stopping rule of the step (:class:`Plateau` or :class:`CallableRule`)."""
+    return rule if hasattr(rule, "update") and hasattr(rule, "init") else CallableRule(rule)
+
+
+@dataclass(frozen=True)
+class StepConfig:
+    """What a step bakes in: one learning rate per parameter and the stopping rules."""
+
+    lr: tuple[tuple[str, float], ...]
+    rules: tuple = ()
+
+    @property
+    def learning_rates(self) -> dict:
+        return dict(self.lr)
+
+
+@functools.lru_cache(maxsize=8)
+def _fused_supported(dtype: torch.dtype, device: torch.device) -> bool:
+    """Whether this torch build has the fused Adam kernel for ``dtype`` on ``device``."""
+    try:
+        torch.optim.Adam([torch.zeros(1, dtype=dtype, device=device)], fused=True)
+        return True
+    except (RuntimeError, TypeError):
+        return False
+
+
+def init_state(params: dict, config: StepConfig, compiling: bool = False) -> StepState:
+    """A fresh state from ``params`` (tensors ``(S, ...)``, copied).
+
+    ``compiling``: the Adam step counts as float64 0-d tensors (the compiled driver's); eagerly
+    as torch's ``Adam`` keeps them (float32 for the fused kernel).
+    """
+    if not params:
+        raise ValueError("params is empty; expected at least one tensor")
+    missing = sorted(set(params) - set(config.learning_rates))
+    if missing:
+        raise ValueError(f"no learning rate for parameter(s) {missing}")
+    first = next(iter(params.values()))
+    S = first.shape[0]
+    for k, p in params.items():
+        if p.shape[0] != S:
+            raise ValueError(f"parameter {k!r} has {p.shape[0]} setups, expected {S}")
+    device = first.device
+    fused = not compiling and _fused_supported(first.dtype, device)
+    step_dtype = torch.float32 if fused else (torch.float64 if compiling
+                                              else torch.get_default_dtype())
+    params = {k: p.detach().clone() for k, p in params.items()}
+    loss = torch.full((S,), float("nan"), dtype=first.dtype, device=device)
+    return StepState(
+        params=params,
+        exp_avg={k: torch.zeros_like(p, memory_format=torch.preserve_format)
+                 for k, p in params.items()},
+        exp_avg_sq={k: torch.zeros_like(p, memory_format=torch.preserve_format)
+                    for k, p in params.items()},
+        adam_steps={k: torch.zeros((), dtype=step_dtype, device=device) for k in params},
+        held={k: p.clone() for k, p in params.items()},
+        diverged=torch.zeros(S, dtype=torch.bool, device=device),
+        stopped=torch.zeros(S, dtype=torch.bool, device=device),
+        diverged_at=torch.full((S,), -1, dtype=torch.long, device=device),
+        stopped_at=torch.full((S,), -1, dtype=torch.long, device=device),
+        rules=tuple(r.init(loss) for r in config.rules),
+        iteration=torch.zeros((), dtype=torch.long, device=device) if compiling else 0,
+        loss=loss)
+
+
+def value_and_grad(objective: Objective, params: dict, iteration) -> tuple:
+    """``(loss (S,), gradients by name)`` of ``sum_s loss_s`` over the finite losses."""
+    names = list(params)
+
+    def total(*values):
+        loss, _ = objective(dict(zip(names, values, strict=True)), iteration)
+        return torch.where(torch.isfinite(loss), loss, 0.0).sum(), loss
+
+    if torch.compiler.is_compiling():
+        grads, loss = torch.func.grad(total, argnums=tuple(range(len(names))), has_aux=True)(
+            *params.values())
+        return loss, dict(zip(names, grads, strict=True))
+    with torch.enable_grad():
+        leaves = [p.detach().requires_grad_() for p in params.values()]
+        value, loss = total(*leaves)
+        grads = torch.autograd.grad(value, leaves, allow_unused=True)
+    # laid out like the parameters (autograd.grad may return other strides; Adam's fused
+    # kernel reads parameters and gradients element by element in memory order)
+    grads = [torch.zeros_like(p) if g is None else g if g.stride() == p.stride()
+             else torch.empty_like(p).copy_(g) for p, g in zip(leaves, grads, strict=True)]
+    return loss.detach(), dict(zip(names, grads, strict=True))
+
+
+def _rows(mask: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """``(S,)`` mask broadcast over a parameter ``(S, ...)``."""
+    return mask.view(-1, *([1] * (like.dim() - 1)))
+
+
+def step(state: StepState, objective: Objective, config: StepConfig) -> StepState:
+    """One iteration (module docstring, items 1-4): the next :class:`StepState`.
+
+    Eagerly the moment estimates are updated in place (the state is the driver's own); when
+    compiling every output is a new tensor.
+    """
+    it = state.iteration
+    loss, grads = value_and_grad(objective, state.params, it)
+    # divergence guard: first non-finite loss or gradient -> back to the last finite iterate
+    # (sum_j 0 * g_j is NaN exactly when some g_j is not finite)
+    bad = ~torch.isfinite(loss)
+    for g in grads.values():
+        bad = bad | ~torch.isfinite((g * 0.0).flatten(1).sum(1))
+    newly = bad & ~state.frozen
+    diverged = state.diverged | newly
+    diverged_at = torch.where(newly, it, state.diverged_at)
+    params = {k: torch.where(_rows(newly, p), state.held[k], p) for k, p in state.params.items()}
+    stopped, stopped_at, carries = state.stopped, state.stopped_at, []
+    for rule, carry in zip(config.rules, state.rules, strict=True):
+        carry, stop = rule.update(carry, loss, it)
+        stop = stop & ~(diverged | stopped)
+        stopped = stopped | stop
+        stopped_at = torch.where(stop, it, stopped_at)
+        carries.append(carry)
+    frozen = diverged | stopped
+    grads = {k: torch.where(_rows(frozen, g), 0.0, g) for k, g in grads.items()}
+    held = {k: torch.where(_rows(diverged, p), state.held[k], p) for k, p in params.items()}
+    params, exp_avg, exp_avg_sq, adam_steps = adam_update(
+        params, grads, state.exp_avg, state.exp_avg_sq, state.adam_steps, config.learning_rates)
+    params = {k: torch.where(_rows(frozen, p), held[k], p) for k, p in params.items()}
+    return StepState(params, exp_avg, exp_avg_sq, adam_steps, held, diverged, stopped,
+                     diverged_at, stopped_at, tuple(carries), it + 1, loss)
+
+
+def adam_update(params: dict, grads: dict, exp_avg: dict, exp_avg_sq: dict, steps: dict,
+                lr: dict) -> tuple:
+    """Torch's Adam (``betas = (0.9, 0.999)``, ``eps = 1e-8``, no weight decay), one learning
+    rate per parameter: ``(params, exp_avg, exp_avg_sq, steps)`` after one update.
+
+    Eagerly: the fused kernel where this build has it (else the foreach one), as
+    ``torch.optim.Adam(fused=True)`` runs it, updating ``params``, the moments and the step
+    counts in place (:func:`step` hands it fresh tensors). When compiling:
+    the single-tensor formula (``capturable``, tensor step counts) on copies.
+    """
+    compiling = torch.compiler.is_compiling()
+    out = ({}, {}, {}, {})
+    with torch.no_grad():
+        for k, p in params.items():
+            p = p.clone() if compiling else p
+            m, v, t = exp_avg[k], exp_avg_sq[k], steps[k]
+            if compiling:
+                m, v, t = m.clone(), v.clone(), t.clone()
+            fused = not compiling and _fused_supported(p.dtype, p.device)
+            adam([p], [grads[k]], [m], [v], [], [t], foreach=False if compiling else not fused,
+                 capturable=compiling, differentiable=False, fused=fused or None,
+                 amsgrad=False, beta1=BETA1, beta2=BETA2, lr=lr[k], weight_decay=0.0,
+                 eps=ADAM_EPS, maximize=False)
+            for d, x in zip(out, (p, m, v, t), strict=True):
+                d[k] = x
+    return out
+
+
+def rules_compile(rules: Sequence) -> str | None:
+    """Why ``rules`` cannot run inside the compiled step (``None``: they can)."""
+    for rule in rules:
+        if not getattr(rule, "compiles", False):
+            return f"stopping rule {rule!r} (only Plateau rules compile)"
+    return None
