@@ -1,14 +1,16 @@
-"""The compiled optimiser step (``ergosense.core.compiled``) against the eager engine.
+"""The compiled driver (``ergosense.core.compiled``) against the eager solver.
 
-The step's mathematics is checked without compiling (``compile=False`` runs the same function
-eagerly, in float64, for every objective feature); a few cases are compiled (one graph per
-shape and settings, ~5-15 s each), and the slow ones are marked ``slow``.
+Both drive the same step (``ergosense.core.step.step``) on the same objective
+(``ergosense.core.losses``); compiled and eager agree to float64 round-off. A compile costs
+~5-30 s per graph (one per objective kind, settings and shape, shared by every test of this
+process through the driver's cache), so the broad parity sweeps are marked ``slow``.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import textwrap
 import types
 import warnings
 
@@ -16,59 +18,37 @@ import numpy as np
 import pytest
 import torch
 
+import ergosense as es
 import ergosense.core.compiled as cc
-import ergosense.methods as methods
-from ergosense import (
-    ObjectiveSettings,
-    SolverSettings,
-    make_problem,
-    optimise_mosse,
-    optimise_plain,
-)
-from ergosense.core.optimise import mosse_loss
+from ergosense import ObjectiveSettings, SolverSettings, make_problem, optimise_mosse
+from ergosense.core.optimise import mosse_loss, plain_loss
 from ergosense.core.solver import Solver
 from ergosense.maps import synthetic_maps
 
 T, K = 20, 4
-ITERATIONS = 60
+ITERATIONS = 40
 # torch's compiler itself uses a deprecated torch.jit API
 pytestmark = pytest.mark.filterwarnings("ignore:`torch.jit.script_method` is deprecated")
 
 
+def _teams(seed=3):
+    rng = np.random.default_rng(seed)
+    teams = [rng.uniform(size=(m, 3)) < 0.6 for m in (1, 3, 2)]
+    for t in teams:  # every agent one sensor at least, every sensor on some agent
+        t[np.arange(len(t)), rng.integers(0, 3, len(t))] = True
+        t[0] = True
+    return teams
+
+
 def _problem(S=3, teams=None, dtype=torch.float64, seed=1, **kw):
     maps = synthetic_maps(S, 3, 16, seed=seed)
-    teams = np.ones((1, 3), dtype=bool) if teams is None else teams
+    teams = _teams() if teams is None else teams
     return make_problem(maps, teams, 0.25, K=K, T=T, dtype=dtype, **kw)
 
 
-def _settings(iterations=ITERATIONS, **objective):
-    return SolverSettings(iterations=iterations, compile="false",
+def _settings(iterations=ITERATIONS, compile="false", **objective):
+    return SolverSettings(iterations=iterations, compile=compile, grouped=False,
                           objective=ObjectiveSettings(**objective))
-
-
-def _engine(problem, settings, kind, targets=None):
-    """The eager engine's parameters: ``{"v": (S, M, T-1, C), "z": (S, N + 1, M, T)}``."""
-    flat = dataclasses.replace(settings, grouped=False)
-    if kind == "plain":
-        t = optimise_plain(problem, flat)
-        return {"v": t.parameters}, t
-    t = optimise_mosse(problem, flat, targets=targets)
-    return {"v": t.parameters, "z": t.logits.permute(0, 3, 1, 2)}, t
-
-
-def _step(problem, settings, kind, targets=None, compile=False, **options):
-    init = cc.initial_parameters(problem, settings)
-    if kind == "plain":
-        init = {"v": init["v"]}
-    step = cc.CompiledStep(problem, settings, kind, targets=targets, compile=compile,
-                           options=cc.CompileOptions(**options))
-    return step, step.init(init)
-
-
-def _assert_params_close(got, want, atol):
-    for k in want:
-        assert got[k].shape == want[k].shape
-        torch.testing.assert_close(got[k], want[k], atol=atol, rtol=0)
 
 
 def _graphs() -> int:
@@ -77,145 +57,86 @@ def _graphs() -> int:
     return int(torch._dynamo.utils.counters["stats"]["unique_graphs"])
 
 
-# ------------------------------------------------------------------- the step's mathematics
-FEATURES = {
-    "default": ({}, {}),
-    "binarise ramp": ({"binarise": 0.5}, {}),
-    "pooled normalisation": ({"normalisation": "pooled"}, {}),
-    "control term": ({"control_weight": 0.3}, {}),
-    "weights": ({"beta": 0.01, "budget_weight": 3.0, "boundary_weight": 50.0}, {}),
-    "several sensors at once": ({}, {"one_sensor_at_a_time": False}),
-    "double integrator": ({"control_weight": 0.1}, {"dynamics": "double_integrator"}),
-    "unicycle": ({}, {"dynamics": "unicycle"}),
-}
+def _strict():
+    """A context in which the driver's fallback warning is an error."""
+    ctx = warnings.catch_warnings()
+    ctx.__enter__()
+    warnings.filterwarnings("error", message="compiled step not used")
+    return ctx
 
 
-@pytest.mark.parametrize("feature", list(FEATURES))
-@pytest.mark.parametrize("kind", ["plain", "mosse"])
-def test_eager_step_equals_engine_float64(kind, feature):
-    objective, build = FEATURES[feature]
-    problem = _problem(**build)
-    settings = _settings(**objective)
-    want, _ = _engine(problem, settings, kind)
-    step, state = _step(problem, settings, kind)
-    state = step.run(state, ITERATIONS)
-    assert int(state.it) == ITERATIONS
-    _assert_params_close(step.params(state), want, atol=1e-12)
+def _plans_close(a, b, atol=1e-12):
+    for name in ("positions", "parameters", "relaxed", "logits"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert (x is None) == (y is None), name
+        if x is not None:
+            torch.testing.assert_close(x, y, atol=atol, rtol=0, msg=name)
+    assert torch.equal(a.samples, b.samples)
+    for rec in ("record", "polish_record"):
+        x, y = getattr(a, rec), getattr(b, rec)
+        assert (x is None) == (y is None), rec
+        if x is not None:
+            assert x.iterations == y.iterations
+            for k, v in x.per_setup().items():
+                np.testing.assert_allclose(v, y.per_setup()[k], rtol=1e-10, atol=atol,
+                                           err_msg=f"{rec}.{k}")
+            np.testing.assert_allclose(x.history, y.history, rtol=1e-10, atol=atol)
 
 
-def test_eager_step_equals_engine_with_targets_temperature_and_padded_agents():
-    rng = np.random.default_rng(3)
-    teams = [rng.uniform(size=(m, 3)) < 0.6 for m in (1, 2, 3)]
-    for t in teams:  # every agent one sensor at least, every sensor on some agent
-        t[np.arange(len(t)), rng.integers(0, 3, len(t))] = True
-        t[0] = True
-    problem = _problem(teams=teams)
-    settings = dataclasses.replace(_settings(binarise=0.2), temperature=0.7)
-    targets = methods.sensor_targets(problem, "equal")
-    for kind in ("plain", "mosse"):
-        want, _ = _engine(problem, settings, kind, targets=targets)
-        step, state = _step(problem, settings, kind, targets=targets)
-        state = step.run(state, ITERATIONS)
-        _assert_params_close(step.params(state), want, atol=1e-12)
+def _eager_and_compiled(problem, method, settings):
+    eager = es.solve(problem, method, dataclasses.replace(settings, compile="false"))
+    ctx = _strict()
+    try:
+        compiled = es.solve(problem, method, dataclasses.replace(settings, compile="true"))
+    finally:
+        ctx.__exit__(None, None, None)
+    return eager, compiled
 
 
-def test_eager_step_equals_engine_with_past_statistics_and_no_samples_left():
-    from ergosense.core.problem import PastStatistics
-
-    base = _problem()
-    g = torch.Generator().manual_seed(0)
-    past = PastStatistics(raw=0.05 * torch.rand(3, 4, K, K, dtype=torch.float64, generator=g),
-                          totals=torch.tensor([[2.0, 1.0, 3.0, 10.0]] * 3, dtype=torch.float64))
-    problem = dataclasses.replace(base, past=past).with_counts([5, 0, 3])
-    settings = _settings()
-    for kind in ("plain", "mosse"):
-        want, _ = _engine(problem, settings, kind)
-        step, state = _step(problem, settings, kind)
-        state = step.run(state, ITERATIONS)
-        _assert_params_close(step.params(state), want, atol=1e-12)
-
-
-def test_chunked_calls_mask_the_surplus_iterations():
+# ------------------------------------------------------------------- compiled == eager
+def test_compiled_solve_equals_eager_float64_and_one_graph_serves_every_problem_of_a_shape():
+    """MO-SS-E with per-sensor targets, the decision-entropy ramp, padded agents and the polish
+    pass, and a plain trajectory: compiled equals eager to float64 round-off. Another problem of
+    the same shapes compiles nothing new, and no process-wide dynamo setting changes."""
+    cfg = torch._dynamo.config
+    limit = cfg.recompile_limit
     problem = _problem()
-    settings = _settings(iterations=7)
-    want, _ = _engine(problem, settings, "mosse")
-    step, state = _step(problem, settings, "mosse", loop=False, chunk=3)
-    state = step.run(state, 7)  # calls of 3 + 3 + 3, the last two iterations masked
-    assert int(state.it) == 7
-    _assert_params_close(step.params(state), want, atol=1e-12)
+    settings = dataclasses.replace(_settings(binarise=0.2), log_every=7)
+    for method in ("mosse_systematic_polish", "uniform"):
+        eager, compiled = _eager_and_compiled(problem, method, settings)
+        _plans_close(eager, compiled)
+    assert cfg.recompile_limit == limit
+    before = _graphs()
+    other = _problem(seed=7)
+    eager, compiled = _eager_and_compiled(other, "mosse_systematic_polish", settings)
+    _plans_close(eager, compiled)
+    assert _graphs() == before
 
 
-def _diverge(solver_update, poke, after: int, more: int):
-    for _ in range(after):
-        solver_update()
-    poke()
-    for _ in range(more):
-        solver_update()
-
-
-def test_divergence_guard_restores_the_last_finite_iterate_and_freezes():
-    """A setup made non-finite mid-run: back to its previous iterate, frozen, flagged; the other
-    setups go on exactly as in the engine's Solver."""
+# --------------------------------------------------------------- the rule: when it applies
+def test_a_user_loss_and_a_user_stopping_rule_fall_back_with_one_stated_reason():
     problem = _problem()
-    settings = _settings(iterations=12)
-    init = cc.initial_parameters(problem, settings)
-    loss_fn = mosse_loss(problem, settings, None)
-    solver = Solver(loss_fn, settings)
-    es = solver.init({"v": init["v"], "z": init["z"]}, {"v": settings.lr, "z": settings.lr_sensing})
+    settings = _settings(iterations=5, compile="true")
+    v0 = cc.initial_parameters(problem, settings)["v"]
+    objective = plain_loss(problem, settings)
 
-    def poke_engine():
-        with torch.no_grad():
-            es.params["v"][1, 0, 3, 0] = float("nan")
-
-    _diverge(lambda: solver.update(es), poke_engine, 5, 4)
-    step, state = _step(problem, settings, "mosse")
-    state = step.run(state, 5)
-    theta = state.theta.clone()
-    theta[1, 3] = float("nan")  # v[1, 0, 3, 0]: coordinate 0, agent 0, step 3
-    state = step.run(state._replace(theta=theta), 4)
-    assert es.diverged.tolist() == state.diverged.tolist() == [False, True, False]
-    assert es.diverged_at.tolist() == state.diverged_at.tolist() == [-1, 5, -1]
-    got = step.params(state)
-    _assert_params_close(got, {"v": es.params["v"].detach(), "z": es.params["z"].detach()},
-                         atol=1e-12)
-    assert torch.isfinite(got["v"]).all()
-
-
-def test_plateau_rule_stops_setups_like_the_engine():
-    problem = _problem()
-    settings = dataclasses.replace(_settings(iterations=40), stop_patience=3,
-                                   stop_tolerance=0.05)
-    _, traj = _engine(problem, settings, "mosse")
-    init = cc.initial_parameters(problem, settings)
-    solver = Solver(mosse_loss(problem, settings, None), settings,
-                    stopping=settings.stopping_rules())
-    record = cc._solve_compiled(solver, problem, dict(init), {"v": settings.lr,
-                                                              "z": settings.lr_sensing},
-                                "mosse", None, cc.CompileOptions(), compile=False)
-    np.testing.assert_array_equal(record.stopped_at, traj.record.stopped_at)
-    assert (record.stopped_at >= 0).all()
-    assert record.iterations == traj.record.iterations < 40  # every setup stopped: early end
-    np.testing.assert_allclose(record.loss, traj.record.loss, rtol=1e-12)
-
-
-# --------------------------------------------------------------- the hook: when it applies
-def test_unsupported_cases_fall_back_to_the_eager_solver():
-    problem = _problem()
-    settings = _settings(iterations=5)
+    def user_loss(params, iteration):
+        return objective(params, iteration)
 
     def never(loss, iteration):  # a stopping rule the compiled step does not know
         return torch.zeros_like(loss, dtype=torch.bool)
 
-    assert cc.unsupported(problem, settings, "mosse") is None
-    assert cc.unsupported(problem, settings, "polish") is not None
-    assert "stopping rule" in cc.unsupported(problem, settings, "mosse", stopping=[never])
-    long = dataclasses.replace(settings, iterations=cc.MAX_ITERATIONS + 1)
-    assert "iterations" in cc.unsupported(problem, long, "mosse")
-    init = cc.initial_parameters(problem, settings)
+    cc.reset_caches()
+    with pytest.warns(UserWarning, match="not an ergosense Objective"):
+        got = cc.minimise(Solver(user_loss, settings), {"v": v0}, {"v": settings.lr})
+    want = Solver(objective, settings).solve({"v": v0}, {"v": settings.lr})
+    assert torch.equal(got.params["v"], want.params["v"])
     with pytest.warns(UserWarning, match="stopping rule"):
-        record = cc.optimise_plain_compiled(problem, settings, init["v"], stopping=[never])
-    want, _ = _engine(problem, settings, "plain")
-    torch.testing.assert_close(record.params["v"], want["v"], atol=0, rtol=0)
+        got = cc.minimise(Solver(objective, settings, stopping=[never]), {"v": v0},
+                          {"v": settings.lr})
+    assert torch.equal(got.params["v"], want.params["v"])
+    assert cc.unsupported(Solver(objective, settings)) is None
+    assert cc.unsupported(Solver(objective, settings, stopping=[es.Plateau(3)])) is None
 
 
 def test_a_failing_compile_falls_back_once_and_is_not_retried(monkeypatch):
@@ -227,18 +148,19 @@ def test_a_failing_compile_falls_back_once_and_is_not_retried(monkeypatch):
 
     monkeypatch.setattr(cc, "_loop_fn", broken)
     monkeypatch.setattr(cc, "_chunk_fn", broken)
-    monkeypatch.setattr(cc, "_FAILED", {})
-    monkeypatch.setattr(cc, "_WARNED", set())
+    cc.reset_caches()
     problem = _problem()
-    settings = _settings(iterations=5)
-    init = cc.initial_parameters(problem, settings)
+    settings = _settings(iterations=5, compile="true")
+    v0 = cc.initial_parameters(problem, settings)["v"]
+    solver = Solver(plain_loss(problem, settings), settings)
     with pytest.warns(UserWarning, match="no compiler here"):
-        record = cc.optimise_plain_compiled(problem, settings, init["v"])
+        got = cc.minimise(solver, {"v": v0}, {"v": settings.lr})
     assert len(calls) == 2  # the while_loop step, then one call per iteration
-    want, _ = _engine(problem, settings, "plain")
-    torch.testing.assert_close(record.params["v"], want["v"], atol=0, rtol=0)
-    cc.optimise_plain_compiled(problem, settings, init["v"])
+    want = solver.solve({"v": v0}, {"v": settings.lr})
+    assert torch.equal(got.params["v"], want.params["v"])
+    cc.minimise(solver, {"v": v0}, {"v": settings.lr})
     assert len(calls) == 2  # not tried again
+    cc.reset_caches()
 
 
 def test_a_compile_failing_at_its_first_call_starts_the_callbacks_once(monkeypatch):
@@ -251,30 +173,17 @@ def test_a_compile_failing_at_its_first_call_starts_the_callbacks_once(monkeypat
 
     monkeypatch.setattr(cc, "_loop_fn", compiles_lazily)
     monkeypatch.setattr(cc, "_chunk_fn", compiles_lazily)
-    monkeypatch.setattr(cc, "_COMPILED", {})  # the broken steps stay out of the real cache
-    monkeypatch.setattr(cc, "_FAILED", {})
-    monkeypatch.setattr(cc, "_WARNED", set())
-
-    class Events:
-        def __init__(self):
-            self.seen = []
-
-        def on_start(self, state, total):
-            self.seen.append("start")
-
-        def on_step(self, state):
-            self.seen.append("step")
-
-        def on_end(self, state):
-            self.seen.append("end")
-
-    events = Events()
+    monkeypatch.setattr(cc.torch, "compile", lambda fn, **kw: fn)
+    cc.reset_caches()
+    events = _Recorder()
     problem = _problem()
-    settings = _settings(iterations=3)
-    init = cc.initial_parameters(problem, settings)
+    settings = _settings(iterations=3, compile="true")
+    v0 = cc.initial_parameters(problem, settings)["v"]
     with pytest.warns(UserWarning, match="compiling failed"):
-        cc.optimise_plain_compiled(problem, settings, init["v"], callbacks=[events])
-    assert events.seen == ["start", "step", "step", "step", "end"]
+        cc.minimise(Solver(plain_loss(problem, settings), settings, callbacks=[events]),
+                    {"v": v0}, {"v": settings.lr})
+    assert [e[0] for e in events.events] == ["start", "step", "step", "step", "end"]
+    cc.reset_caches()
 
 
 def test_modes():
@@ -293,7 +202,7 @@ def test_modes():
 
 
 def test_auto_compiles_a_solve_whose_eager_time_pays_for_the_compile():
-    tiny, big = _problem(S=1), _problem(S=2)
+    tiny, big = _problem(S=1, teams=[np.ones((1, 3), bool)]), _problem(S=3)
     short, long = _settings(iterations=300), _settings(iterations=60000)
     assert cc.estimated_eager_seconds(tiny, short) < cc.AUTO_COMPILE_SECONDS
     assert cc.estimated_eager_seconds(big, short) > cc.estimated_eager_seconds(tiny, short)
@@ -301,74 +210,42 @@ def test_auto_compiles_a_solve_whose_eager_time_pays_for_the_compile():
     assert cc.wanted(tiny, long, "auto")  # one long solve pays for a compile
     # the choice depends on this solve alone: the same answer however often it is asked
     assert [cc.wanted(tiny, short, "auto") for _ in range(200)] == [False] * 200
-    # a batch large enough to take AUTO_COMPILE_SECONDS eagerly compiles at 300 iterations
     per_point = cc.EAGER_POINT_SECONDS * short.iterations
     points = math.ceil(cc.AUTO_COMPILE_SECONDS / per_point)
     wide = types.SimpleNamespace(n_setups=math.ceil(points / (tiny.max_agents * tiny.T)),
                                  max_agents=tiny.max_agents, T=tiny.T)
     assert cc.wanted(wide, short, "auto")
-    assert not cc.wanted(types.SimpleNamespace(n_setups=1, max_agents=1, T=tiny.T), short, "auto")
 
 
-def test_settings_the_step_does_not_know_fall_back(monkeypatch):
-    monkeypatch.setattr(cc, "_OBJECTIVE_FIELDS", cc._OBJECTIVE_FIELDS - {"binarise"})
-    assert cc.unsupported(_problem(), _settings(), "mosse") is None  # binarise at its default
-    assert "objective.binarise" in cc.unsupported(_problem(), _settings(binarise=0.5), "mosse")
+def test_the_graph_cache_is_bounded_and_resettable():
+    cache = cc._Bounded(2)
+    for k in "abc":
+        cache.put(k, k.upper())
+    assert list(cache) == ["b", "c"] and cache.get_recent("a") is None
+    assert cache.get_recent("b") == "B" and list(cache) == ["c", "b"]  # b used last
+    assert len(cc._COMPILED) <= cc.CACHE_SIZE
+    cc._COMPILED.put("probe", None)
+    cc.reset_caches()
+    assert len(cc._COMPILED) == len(cc._FAILED) == len(cc._WARNED) == 0
 
 
-# ------------------------------------------------------------------------ compiled graphs
-def _compiled_equals_engine_float64_without_recompiles(kinds):
+def test_the_uncompiled_driver_with_chunks_equals_the_solver_bitwise():
+    """``CompiledStep(compile=False)`` runs the driver (segments, padding rows, chunked calls
+    with masked surplus steps) eagerly: the very numbers of the Solver."""
     problem = _problem()
-    settings = _settings()
-    optimisers = {"mosse": cc.optimise_mosse_compiled, "plain": cc.optimise_plain_compiled}
-    for kind in kinds:
-        optimise = optimisers[kind]
-        want, traj = _engine(problem, settings, kind)
-        init = cc.initial_parameters(problem, settings)
-        args = (init["v"], init["z"]) if kind == "mosse" else (init["v"],)
-        with warnings.catch_warnings():
-            warnings.filterwarnings("error", message="compiled step not used")
-            record = optimise(problem, settings, *args)
-        _assert_params_close(record.params, want, atol=1e-12)
-        np.testing.assert_allclose(record.loss, traj.record.loss, rtol=1e-12)
-        for name, value in traj.record.terms.items():
-            np.testing.assert_allclose(record.terms[name], value, rtol=1e-10, atol=1e-14)
-        assert record.iterations == ITERATIONS and not record.diverged.any()
-        # the same shapes again (other maps): the compiled graph is reused, nothing recompiles
-        before = _graphs()
-        other = _problem(seed=7)
-        step, state = _step(other, settings, kind, compile=True)
-        state = step.run(state, 25)
-        assert _graphs() == before
-
-
-def test_compiled_mosse_equals_the_engine_float64_and_does_not_recompile():
-    _compiled_equals_engine_float64_without_recompiles(["mosse"])
-
-
-@pytest.mark.slow
-def test_compiled_plain_equals_the_engine_float64_and_does_not_recompile():
-    _compiled_equals_engine_float64_without_recompiles(["plain"])
-
-
-def test_compiled_float32_after_300_steps_and_a_second_batch_size_in_the_bucket():
-    settings = SolverSettings()  # 300 iterations
-    options = cc.CompileOptions(bucket=True)
-    counts = []
-    for S in (5, 7):  # both padded to 8 rows: one graph
-        problem = _problem(S=S, dtype=torch.float32)
-        want, traj = _engine(problem, settings, "mosse")
-        init = cc.initial_parameters(problem, settings)
-        with warnings.catch_warnings():
-            warnings.filterwarnings("error", message="compiled step not used")
-            record = cc.optimise_mosse_compiled(problem, settings, init["v"], init["z"],
-                                                options=options)
-        counts.append(_graphs())
-        assert record.params["v"].shape == want["v"].shape
-        np.testing.assert_allclose(record.loss, traj.record.loss, rtol=1e-4)
-        torch.testing.assert_close(record.params["v"], want["v"], atol=5e-3, rtol=0)
-        torch.testing.assert_close(record.params["z"], want["z"], atol=5e-3, rtol=0)
-    assert counts[1] == counts[0]
+    settings = _settings(iterations=11, binarise=0.3)
+    init = cc.initial_parameters(problem, settings)
+    objective = mosse_loss(problem, settings, None)
+    solver = Solver(objective, settings)
+    lr = {"v": settings.lr, "z": settings.lr_sensing}
+    want = solver.solve(dict(init), lr)
+    step = cc.CompiledStep(objective, solver.config(lr), compile=False, rows=5,
+                           options=cc.CompileOptions(loop=False, chunk=4))
+    state = step.run(step.init(init), settings.iterations)
+    assert int(state.iteration) == settings.iterations
+    got = step.params(state)
+    for k in want.params:
+        torch.testing.assert_close(got[k], want.params[k], atol=1e-14, rtol=0)
 
 
 class _Recorder:
@@ -385,61 +262,144 @@ class _Recorder:
         self.events.append(("end", state.iteration))
 
 
-def test_compiled_solve_keeps_history_and_calls_callbacks_like_the_solver():
+# ------------------------------------------------------------------ broad parity (slow)
+@pytest.mark.slow
+def test_every_built_in_method_compiled_equals_eager_float64():
     problem = _problem()
-    settings = dataclasses.replace(_settings(), log_every=10)  # the same graph as above
-    init = cc.initial_parameters(problem, settings)
-    records = []
-    for use in ("false", "true"):
-        rec = _Recorder()
-        records.append((cc.optimise_mosse_compiled(problem, settings, init["v"], init["z"],
-                                                   mode=use, callbacks=[rec]), rec.events))
-    (eager, eager_events), (comp, comp_events) = records
-    assert comp_events == eager_events
-    assert comp_events[0] == ("start", 0, ITERATIONS) and len(comp_events) == ITERATIONS + 2
-    assert comp.history.shape == eager.history.shape == (ITERATIONS // 10, 3)
-    np.testing.assert_allclose(comp.history, eager.history, rtol=1e-12)
-    before = _graphs()  # other segment ends (history every 7): the same graph
-    again = cc.optimise_mosse_compiled(problem, dataclasses.replace(settings, log_every=7),
-                                       init["v"], init["z"], mode="true")
-    assert _graphs() == before and again.history.shape == (math.ceil(ITERATIONS / 7), 3)
+    settings = _settings()
+    for method in es.method_names():
+        eager, compiled = _eager_and_compiled(problem, method, settings)
+        _plans_close(eager, compiled)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("feature", ["binarise ramp", "pooled normalisation", "double integrator",
-                                     "several sensors at once"])
-def test_compiled_features_equal_the_engine_float64(feature):
-    objective, build = FEATURES[feature]
+@pytest.mark.parametrize("build", [{"dynamics": "double_integrator"},
+                                   {"dynamics": "unicycle"}], ids=["double", "unicycle"])
+def test_dynamics_compiled_equal_eager_float64(build):
     problem = _problem(**build)
-    settings = _settings(**objective)
-    for kind in ("plain", "mosse"):
-        want, _ = _engine(problem, settings, kind)
-        step, state = _step(problem, settings, kind, compile=True)
-        state = step.run(state, ITERATIONS)
-        _assert_params_close(step.params(state), want, atol=1e-12)
+    settings = _settings(control_weight=0.1)
+    for method in ("mosse_systematic_polish", "uniform"):
+        eager, compiled = _eager_and_compiled(problem, method, settings)
+        _plans_close(eager, compiled)
+
+
+SKID = '''
+import torch
+
+import ergosense as es
+
+
+class Skid(es.Dynamics):
+    """Single integrator whose speed bound is a box (each axis at most u_max)."""
+
+    def controls(self, v):
+        return self.u_max * torch.tanh(v)
+
+    def rollout(self, start, v, dt):
+        steps = self.controls(v) * dt / 2 ** 0.5   # |step| <= u_max dt
+        return torch.cat([start.unsqueeze(2), start.unsqueeze(2) + steps.cumsum(2)], dim=2)
+
+
+es.register_dynamics("lab_skid_compiled", Skid)
+'''
 
 
 @pytest.mark.slow
-def test_one_call_per_iteration_does_not_recompile_across_iterations():
-    """Without the while_loop the state goes out and back in every call: its layout must not
-    change (a stride guard would recompile)."""
+def test_a_registered_user_dynamics_compiles_and_equals_eager(tmp_path, monkeypatch):
+    """The registered user dynamics of ``tests/test_registry.py`` compiles (no fallback)."""
+    (tmp_path / "lab_skid_plugin.py").write_text(textwrap.dedent(SKID))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import lab_skid_plugin  # noqa: F401
+
+    problem = _problem(dynamics="lab_skid_compiled")
+    for method in ("mosse_systematic_polish", "uniform"):
+        eager, compiled = _eager_and_compiled(problem, method, _settings())
+        _plans_close(eager, compiled)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("feature", ["pooled", "several sensors at once", "past", "plateau"])
+def test_compiled_features_equal_eager_float64(feature):
+    problem, settings = _problem(), _settings()
+    if feature == "pooled":
+        settings = _settings(normalisation="pooled")
+    elif feature == "several sensors at once":
+        problem = _problem(one_sensor_at_a_time=False)
+    elif feature == "past":
+        from ergosense.core.problem import PastStatistics
+
+        g = torch.Generator().manual_seed(0)
+        past = PastStatistics(raw=0.05 * torch.rand(3, 4, K, K, dtype=torch.float64,
+                                                    generator=g),
+                              totals=torch.tensor([[2.0, 1.0, 3.0, 10.0]] * 3,
+                                                  dtype=torch.float64))
+        problem = dataclasses.replace(problem, past=past).with_counts([5, 0, 3])
+    else:
+        settings = dataclasses.replace(settings, stop_patience=3, stop_tolerance=0.05)
+    eager, compiled = _eager_and_compiled(problem, "mosse_free", settings)
+    _plans_close(eager, compiled)
+    if feature == "plateau":
+        assert (compiled.record.stopped_at >= 0).all()
+        assert compiled.record.iterations < ITERATIONS  # every setup stopped: early end
+
+
+@pytest.mark.slow
+def test_compiled_divergence_guard_and_callbacks_equal_the_solver():
+    """A setup made non-finite mid-run goes back to its previous iterate, is held and flagged,
+    in the compiled step as in the eager one; callbacks and history see the same run."""
     problem = _problem()
-    settings = _settings()
-    want, _ = _engine(problem, settings, "mosse")
-    step, state = _step(problem, settings, "mosse", compile=True, loop=False)
-    state = step.run(state, 2)
-    before = _graphs()
-    state = step.run(state, ITERATIONS - 2)
-    assert _graphs() == before
-    _assert_params_close(step.params(state), want, atol=1e-12)
+    settings = dataclasses.replace(_settings(), log_every=10)
+    objective = mosse_loss(problem, settings, None)
+    lr = {"v": settings.lr, "z": settings.lr_sensing}
+    init = cc.initial_parameters(problem, settings)
+    solver = Solver(objective, settings)
+    eager = solver.init(dict(init), lr)
+    solver.run(eager, 5)
+    step = cc.CompiledStep(objective, solver.config(lr))
+    state = step.run(step.init(init), 5)
+    poked = []
+    for st in (eager.step, state):
+        v = st.params["v"].clone()
+        v[1, 0, 3, 0] = float("nan")
+        poked.append(st._replace(params={**st.params, "v": v}))
+    eager.step = poked[0]
+    solver.run(eager, 4)
+    state = step.run(poked[1], 4)
+    assert eager.diverged.tolist() == state.diverged.tolist() == [False, True, False]
+    assert eager.diverged_at.tolist() == state.diverged_at.tolist() == [-1, 5, -1]
+    for k in init:
+        torch.testing.assert_close(state.params[k], eager.params[k], atol=1e-12, rtol=0)
+    assert torch.isfinite(state.params["v"]).all()
+    records = []
+    for mode in ("false", "true"):
+        rec = _Recorder()
+        traj = optimise_mosse(problem, dataclasses.replace(settings, compile=mode),
+                              callbacks=[rec])
+        records.append((traj.record, rec.events))
+    (a, a_events), (b, b_events) = records
+    assert a_events == b_events and len(a_events) == ITERATIONS + 2
+    assert a.history.shape == b.history.shape == (ITERATIONS // 10, 3)
+    np.testing.assert_allclose(a.history, b.history, rtol=1e-12)
 
 
 @pytest.mark.slow
-def test_compiled_padded_agents_and_chunks_float64():
-    teams = [np.ones((m, 3), bool) for m in (1, 3, 2)]
-    problem = _problem(teams=teams)
-    settings = _settings()
-    want, _ = _engine(problem, settings, "mosse")
-    step, state = _step(problem, settings, "mosse", compile=True, loop=False, chunk=4)
-    state = step.run(state, ITERATIONS)
-    _assert_params_close(step.params(state), want, atol=1e-12)
+def test_compiled_float32_after_300_steps_and_a_second_batch_size_in_the_bucket():
+    settings = SolverSettings(grouped=False)  # 300 iterations
+    options = cc.CompileOptions(bucket=True)
+    counts = []
+    for S in (5, 7):  # both padded to 8 rows: one graph
+        problem = _problem(S=S, teams=[np.ones((2, 3), bool)], dtype=torch.float32)
+        objective = mosse_loss(problem, settings, None)
+        init = cc.initial_parameters(problem, settings)
+        lr = {"v": settings.lr, "z": settings.lr_sensing}
+        want = Solver(objective, settings).solve(dict(init), lr)
+        ctx = _strict()
+        try:
+            got = cc.minimise(Solver(objective, settings), dict(init), lr, mode="true",
+                              options=options)
+        finally:
+            ctx.__exit__(None, None, None)
+        counts.append(_graphs())
+        np.testing.assert_allclose(got.loss, want.loss, rtol=1e-4)
+        torch.testing.assert_close(got.params["v"], want.params["v"], atol=5e-3, rtol=0)
+    assert counts[1] == counts[0]

@@ -8,12 +8,12 @@ import torch
 
 import ergosense.core.basis as basis
 import ergosense.core.dynamics as dynamics
+import ergosense.core.losses as losses
 import ergosense.core.objective as objective
 import ergosense.core.optimise as optimise
 import ergosense.methods as methods
 from ergosense import SolverSettings, evaluate, make_problem
 from ergosense.core.metric import ergodic_metric
-from ergosense.core.sensing import option_mask
 from ergosense.maps import synthetic_maps
 
 
@@ -97,10 +97,11 @@ def test_channels_first_logits_give_the_same_decisions_and_gradients():
     torch.testing.assert_close(out[0][1], out[1][1], rtol=1e-13, atol=1e-15)
 
 
-def _reference_metric(calls):
-    def metric(fb, positions, weights, xi, groups=None, past=None):
+def _reference_metric(calls, fb):
+    def metric(positions, weights, xi, Lambda, tables, pool=None, past_raw=None,
+               past_totals=None):
         # the two-step path in plain autograd: einsum contraction, normalisation, metric
-        assert groups is None and past is None  # per-sensor normalisation, no mission
+        assert pool is None and past_raw is None  # per-sensor normalisation, no mission
         calls.append(1)
         S, C, M, T = weights.shape
         w = weights.reshape(S, C, M * T)
@@ -119,10 +120,11 @@ def _reference_boundary(positions, lengths, agent_mask):
     return (e2 * agent_mask).sum(-1) / (agent_mask.sum(-1).clamp_min(1) * positions.shape[2])
 
 
-def _reference_decisions(logits, sensor_mask, agent_mask, temperature=1.0, exclusive=True):
-    """Masked softmax over the last axis of standard-layout logits."""
+def _reference_decisions(logits, opts, onboard, temperature=1.0, exclusive=True,
+                         all_open=False):
+    """Masked softmax over the last axis of standard-layout logits ``(S, M, T, N + 1)``."""
     assert exclusive
-    opts = option_mask(sensor_mask, agent_mask).unsqueeze(2)
+    opts = torch.cat([onboard, torch.ones_like(onboard[..., :1])], -1).unsqueeze(2)
     return torch.softmax(torch.where(opts, logits / temperature, -math.inf), dim=-1)[..., :-1]
 
 
@@ -147,11 +149,11 @@ def test_optimised_plans_equal_reference_path(monkeypatch, dtype, atol):
     settings = SolverSettings(iterations=60)
     fast = methods.solve(problem, "mosse_equal", settings)
     calls = []
-    monkeypatch.setattr(objective, "pooled_ergodic_metric", _reference_metric(calls))
+    monkeypatch.setattr(objective, "pooled_metric", _reference_metric(calls, problem.basis))
     monkeypatch.setattr(objective, "boundary_penalty", _reference_boundary)
     monkeypatch.setattr(optimise, "channels_first_parameter", _standard_layout)
     monkeypatch.setattr(optimise, "logits_view", lambda z: z)  # the standard layout throughout
-    monkeypatch.setattr(optimise, "relaxed_decisions", _reference_decisions)
+    monkeypatch.setattr(losses, "decisions", _reference_decisions)
     monkeypatch.setattr(dynamics, "bounded_controls", _reference_bounded_controls)
     ref = methods.solve(problem, "mosse_equal", settings)
     assert len(calls) >= settings.iterations  # the reference path really ran

@@ -317,13 +317,14 @@ def compose_cell(overrides):
 def test_run_cell_reports_a_setup_the_solver_flagged_as_diverged(monkeypatch):
     """Element 0's loss is NaN wherever its trajectory differs from its first iterate, so the
     guard freezes it at iteration 1 on its initial (finite) iterate."""
-    import ergosense.core.optimise as solver_module
+    import ergosense.core.losses as solver_module
 
-    original = solver_module.mosse_objective
+    original = solver_module.mosse_terms
     first = {}
 
-    def objective(problem, positions, controls, lam, weights, **kwargs):
-        loss, terms = original(problem, positions, controls, lam, weights, **kwargs)
+    def objective(data, weights, dynamics, positions, controls, lam, *args, **kwargs):
+        loss, terms = original(data, weights, dynamics, positions, controls, lam, *args,
+                               **kwargs)
         x0 = positions.detach()[0].clone()
         first.setdefault("x0", x0)
         if not torch.equal(x0, first["x0"]):
@@ -331,7 +332,7 @@ def test_run_cell_reports_a_setup_the_solver_flagged_as_diverged(monkeypatch):
                                        dtype=loss.dtype)
         return loss, terms
 
-    monkeypatch.setattr(solver_module, "mosse_objective", objective)
+    monkeypatch.setattr(solver_module, "mosse_terms", objective)
     cfg = compose_cell(["setups=2", "iterations=4", "problem.T=8", "problem.K=3",
                         "dataset.grid=8", "budget=[0.5]", "progress=false",
                         "scenario=single", "method=mosse_free", "combine.strategy=equal"])
