@@ -9,6 +9,8 @@ one Hydra job (``--cell`` overrides) run by each checkout's own app.
 
     python benchmarks/versus.py --other /path/to/old/checkout [--quick] [--out FILE]
         [--cell "scenario=heterogeneous per_size=true method=mosse_systematic_polish"]
+        [--other-compiled]   (the other's eager and compiled steps too: eager vs eager,
+                              compiled vs compiled)
 """
 
 from __future__ import annotations
@@ -85,6 +87,8 @@ def main():
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--out")
     parser.add_argument("--cell", default="", help="overrides of a job to time in both")
+    parser.add_argument("--other-compiled", action="store_true",
+                        help="also time the other checkout's compiled step (solver.compile)")
     args = parser.parse_args()
     other = Path(args.other).resolve()
     report = Report("ergosense: this engine vs " + str(other), [
@@ -94,15 +98,23 @@ def main():
     steps = {1: 40, 25: 30, 200: 20} if args.quick else {1: 120, 25: 80, 200: 40}
     repeats = 2 if args.quick else 3
     for kind in ("plain", "mosse"):
+        columns = ["batch", "this eager", "this compiled", "other"]
+        if args.other_compiled:
+            columns += ["other compiled"]
+        columns += ["speed-up eager (other / this)", "speed-up compiled (other / this)"]
         table = Table(f"{kind}: us per setup-iteration (compile excluded: a warm-up solve first)",
-                      ["batch", "this eager", "this compiled", "other",
-                       "speed-up eager (other / this)", "speed-up compiled (other / this)"])
+                      columns)
         for S in sizes:
             args_ = (kind, S, steps[S], repeats)
-            eager, that, comp = best(HERE, *args_, "false"), best(other, *args_, "-"), best(
-                HERE, *args_, "true")
-            table.add(S, f"{1e6 * eager / S:.1f}", f"{1e6 * comp / S:.1f}", f"{1e6 * that / S:.1f}",
-                      f"{that / eager:.2f}", f"{that / comp:.2f}")
+            eager = best(HERE, *args_, "false")
+            that = best(other, *args_, "false" if args.other_compiled else "-")
+            comp = best(HERE, *args_, "true")
+            row = [S, f"{1e6 * eager / S:.1f}", f"{1e6 * comp / S:.1f}", f"{1e6 * that / S:.1f}"]
+            that_comp = that
+            if args.other_compiled:
+                that_comp = best(other, *args_, "true")
+                row.append(f"{1e6 * that_comp / S:.1f}")
+            table.add(*row, f"{that / eager:.2f}", f"{that_comp / comp:.2f}")
         report.add(table)
     if args.cell:
         overrides = args.cell.split()

@@ -25,92 +25,38 @@ recompile limit is raised only inside each compiled call (a scoped ``config.patc
 from __future__ import annotations
 
 import dataclasses
-import math
 import warnings
 from collections import OrderedDict
-from dataclasses import dataclass
 
 import torch
 from torch.utils import _pytree as pytree
 
+from .compile_options import (  # noqa: F401 - the driver's settings, importable from here
+    AUTO_COMPILE_SECONDS,
+    COMPILE_MODES,
+    EAGER_FIXED_SECONDS,
+    EAGER_POINT_SECONDS,
+    CompileOptions,
+    _decide,
+    bucket_size,
+    compile_mode,
+    estimated_eager_seconds,
+    wanted,
+)
 from .initial import initial_controls, seeded_logits
 from .losses import KINDS, Objective
 from .objective import SHARED, ObjectiveData
 from .step import StepConfig, StepState, init_state, rules_compile, step
 
-# ``auto``: compile a solve whose estimated eager time would pay for the compile within it. With
-# a compile of ``C`` seconds and a compiled step ``s`` times faster, a solve of ``E`` eager seconds
-# gains once ``E > C s / (s - 1)``; the constants below are measured (``benchmarks/README.md``,
-# ``benchmarks/compile_step.py``: cold compile ~25 s, large-batch speed-up ~2.4x, eager cost per
-# iteration = fixed + per agent-step), and 40 s covers the cold compile at the large-batch speed.
-AUTO_COMPILE_SECONDS = 40.0
-EAGER_FIXED_SECONDS = 1.2e-3
-EAGER_POINT_SECONDS = 0.3e-6
 # with callbacks, the compiled solve hands back to the host every this many iterations (the
 # callbacks then see each iteration of the segment, with the state at its end)
 CALLBACK_SEGMENT = 10
 CACHE_SIZE = 32  # compiled graphs kept per process
-# ``solver.compile``: whether a solve runs through this driver (:func:`wanted`)
-COMPILE_MODES = ("auto", "true", "false")
-
-
-def compile_mode(value) -> str:
-    """``value`` as one of :data:`COMPILE_MODES` (``on``/``off``, ``1``/``0`` and booleans are
-    accepted); a clear error otherwise."""
-    text = str(value).strip().lower()
-    text = {"on": "true", "off": "false", "1": "true", "0": "false"}.get(text, text)
-    if text not in COMPILE_MODES:
-        raise ValueError(f"solver.compile must be one of {list(COMPILE_MODES)}, got {value!r}")
-    return text
-
-
 RECOMPILE_LIMIT = 64  # dynamo's per-code-object limit inside a compiled call
 
 __all__ = ["AUTO_COMPILE_SECONDS", "CACHE_SIZE", "COMPILE_MODES", "CompileOptions",
            "CompiledStep", "bucket_size", "compile_mode", "estimated_eager_seconds",
            "initial_parameters", "minimise", "reset_caches", "unsupported", "wanted"]
-
-
-@dataclass(frozen=True)
-class CompileOptions:
-    """How the step is compiled.
-
-    Attributes:
-        loop: run all the iterations of a solve in one compiled call, a
-            ``torch._higher_order_ops.while_loop`` whose body is one step (default; no
-            per-iteration host work; the solve is cut into segments only where callbacks or
-            ``log_every`` need per-iteration records).
-        chunk: without ``loop``: steps per compiled call (an unrolled loop; the compile grows
-            with it). A run of ``n`` iterations makes ``ceil(n / chunk)`` calls; the last call's
-            surplus steps are masked out (no recompile).
-        mode: ``torch.compile`` mode (``None``: default; ``"max-autotune-no-cudagraphs"``).
-        dynamic: ``torch.compile(dynamic=...)``; ``False`` (static shapes, the fastest code);
-            ``True`` implies ``loop=False`` (torch 2.13 cannot lower a dynamic ``while_loop``).
-        cpp_wrapper: generate the graph's host code in C++ instead of Python (less per-kernel
-            overhead; slower first compile).
-        bucket: pad the batch up to :func:`bucket_size` so that nearby batch sizes share one
-            compiled graph (padded rows are copies of the first setup, dropped at the end).
-    """
-
-    loop: bool = True
-    chunk: int = 1
-    mode: str | None = None
-    dynamic: bool | None = False
-    cpp_wrapper: bool = True
-    bucket: bool = False
-
-    def __post_init__(self):
-        if not isinstance(self.chunk, int) or self.chunk < 1:
-            raise ValueError(f"chunk must be an int >= 1, got {self.chunk!r}")
-
-
-def bucket_size(n: int) -> int:
-    """The padded batch size of ``n`` setups: ``n`` itself up to 4, then the next of
-    ``4, 8, 16, 25, 32, 50, 64, 100, 128, 200, 256`` and multiples of 100."""
-    for b in (1, 2, 3, 4, 8, 16, 25, 32, 50, 64, 100, 128, 200, 256):
-        if n <= b:
-            return b
-    return int(math.ceil(n / 100) * 100)
 
 
 class _Bounded(OrderedDict):
@@ -150,11 +96,6 @@ def reset_caches(torch_caches: bool = False) -> None:
 
 
 # ------------------------------------------------------------------------------ the graph
-def _flat(state: StepState) -> tuple[list, object]:
-    leaves, spec = pytree.tree_flatten(state)
-    return leaves, spec
-
-
 def _loop_fn(objective: Objective, config: StepConfig, spec):
     """``(leaves, data, limit) -> leaves``: steps until ``iteration == limit`` or every setup is
     held, as one ``while_loop`` whose body is one :func:`step`."""
@@ -168,7 +109,7 @@ def _loop_fn(objective: Objective, config: StepConfig, spec):
             return (st.iteration < limit) & ~st.frozen.all()
 
         def body(*carry):
-            out, _ = _flat(step(pytree.tree_unflatten(list(carry), spec), obj, config))
+            out = pytree.tree_leaves(step(pytree.tree_unflatten(list(carry), spec), obj, config))
             # a loop body may not return its inputs unchanged: copy those (e.g. unused rules)
             return tuple(o.clone() if o is c else o for o, c in zip(out, carry, strict=True))
 
@@ -186,7 +127,7 @@ def _chunk_fn(objective: Objective, config: StepConfig, spec, chunk: int):
         for _ in range(chunk):
             st = pytree.tree_unflatten(list(leaves), spec)
             active = (st.iteration < limit) & ~st.frozen.all()
-            out, _ = _flat(step(st, obj, config))
+            out = pytree.tree_leaves(step(st, obj, config))
             leaves = [torch.where(active, a, b) for a, b in zip(out, leaves, strict=True)]
         return leaves
 
@@ -194,11 +135,9 @@ def _chunk_fn(objective: Objective, config: StepConfig, spec, chunk: int):
 
 
 def _loop_available() -> bool:
-    try:
-        from torch._higher_order_ops.while_loop import while_loop  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    import importlib.util
+
+    return importlib.util.find_spec("torch._higher_order_ops.while_loop") is not None
 
 
 def _dynamics_key(dynamics) -> tuple:
@@ -232,6 +171,7 @@ def _recompile_limit():
 
 
 def _pad_rows(t, rows: int):
+    """``t`` ``(S, ...)`` padded to ``rows`` with copies of its first row."""
     if t is None or t.shape[0] == rows:
         return t
     return torch.cat([t, t[:1].expand(rows - t.shape[0], *t.shape[1:])], 0)
@@ -271,7 +211,7 @@ class CompiledStep:
     def _function(self, state: StepState):
         if self._fn is not None:
             return self._fn
-        leaves, spec = _flat(state)
+        leaves, spec = pytree.tree_flatten(state)
         fn = (_loop_fn(self.objective, self.config, spec) if self.loop
               else _chunk_fn(self.objective, self.config, spec, self.options.chunk))
         if self.compiled:
@@ -295,7 +235,7 @@ class CompiledStep:
         """Step until ``iteration == upto`` or every setup is held (then ``iteration`` is the
         number of steps the eager solver would have taken)."""
         fn = self._function(state)
-        leaves, spec = _flat(state)
+        leaves, spec = pytree.tree_flatten(state)
         limit = torch.tensor(int(upto), dtype=torch.long)
         while True:
             before = int(state.iteration)
@@ -348,33 +288,6 @@ def _compile_available() -> bool:
         return bool(torch._dynamo.is_dynamo_supported())
     except Exception:  # noqa: BLE001 - any import or platform failure means: not available
         return False
-
-
-def estimated_eager_seconds(problem, settings) -> float:
-    """The eager engine's time for this solve: ``iterations * (fixed + per_point * S M T)``
-    (:data:`EAGER_FIXED_SECONDS`, :data:`EAGER_POINT_SECONDS`; ``benchmarks/engine.py``)."""
-    return _estimate(problem.n_setups * problem.max_agents * problem.T, settings.iterations)
-
-
-def _estimate(points: int, iterations: int) -> float:
-    return iterations * (EAGER_FIXED_SECONDS + EAGER_POINT_SECONDS * points)
-
-
-def wanted(problem, settings, mode: str | None = None) -> bool:
-    """Whether ``mode`` (default ``settings.compile``) asks for the compiled step on this
-    problem: ``"true"``; ``"false"``; ``"auto"``: when this solve's estimated eager time
-    (:func:`estimated_eager_seconds`) is at least :data:`AUTO_COMPILE_SECONDS`, i.e. when a
-    compile pays for itself within the solve. The choice depends on the solve alone (never on
-    what the process solved before), so the same config always gives the same numbers."""
-    points = problem.n_setups * problem.max_agents * problem.T
-    return _decide(points, settings, mode)
-
-
-def _decide(points: int, settings, mode) -> bool:
-    mode = compile_mode(mode or settings.compile)
-    if mode != "auto":
-        return mode == "true"
-    return _estimate(points, settings.iterations) >= AUTO_COMPILE_SECONDS
 
 
 def _segments(total: int, every: int, callback_every: int) -> list[int]:

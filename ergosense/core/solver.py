@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from .compiled import compile_mode
+from .compile_options import compile_mode
 from .objective import ObjectiveSettings
 from .step import Plateau, StepConfig, StepState, as_rule, init_state, step
 from .validation import check_non_negative, check_positive, check_positive_int

@@ -202,7 +202,8 @@ def value_and_grad(objective: Objective, params: dict, iteration) -> tuple:
 
     def total(*values):
         loss, _ = objective(dict(zip(names, values, strict=True)), iteration)
-        return torch.where(torch.isfinite(loss), loss, 0.0).sum(), loss
+        finite = torch.isfinite(loss)
+        return (torch.where(finite, loss, 0.0) if _any(~finite) else loss).sum(), loss
 
     if torch.compiler.is_compiling():
         grads, loss = torch.func.grad(total, argnums=tuple(range(len(names))), has_aux=True)(
@@ -219,6 +220,13 @@ def value_and_grad(objective: Objective, params: dict, iteration) -> tuple:
     return loss.detach(), dict(zip(names, grads, strict=True))
 
 
+def _any(mask: torch.Tensor) -> bool:
+    """Whether a masked update can select anything: always when compiling (the update is a
+    ``torch.where`` in the graph), else ``mask.any()`` (an eager step skips empty masks: the
+    same numbers)."""
+    return torch.compiler.is_compiling() or bool(mask.any())
+
+
 def _rows(mask: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
     """``(S,)`` mask broadcast over a parameter ``(S, ...)``."""
     return mask.view(-1, *([1] * (like.dim() - 1)))
@@ -227,8 +235,8 @@ def _rows(mask: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
 def step(state: StepState, objective: Objective, config: StepConfig) -> StepState:
     """One iteration (module docstring, items 1-4): the next :class:`StepState`.
 
-    Eagerly the moment estimates are updated in place (the state is the driver's own); when
-    compiling every output is a new tensor.
+    Eagerly the parameters and moment estimates are updated in place (the state is the
+    driver's own); when compiling every output is a new tensor.
     """
     it = state.iteration
     loss, grads = value_and_grad(objective, state.params, it)
@@ -236,11 +244,14 @@ def step(state: StepState, objective: Objective, config: StepConfig) -> StepStat
     # (sum_j 0 * g_j is NaN exactly when some g_j is not finite)
     bad = ~torch.isfinite(loss)
     for g in grads.values():
-        bad = bad | ~torch.isfinite((g * 0.0).flatten(1).sum(1))
+        if _any(~torch.isfinite(g.sum())):
+            bad = bad | ~torch.isfinite((g * 0.0).flatten(1).sum(1))
     newly = bad & ~state.frozen
-    diverged = state.diverged | newly
-    diverged_at = torch.where(newly, it, state.diverged_at)
-    params = {k: torch.where(_rows(newly, p), state.held[k], p) for k, p in state.params.items()}
+    diverged, diverged_at, params = state.diverged, state.diverged_at, state.params
+    if _any(newly):
+        diverged = diverged | newly
+        diverged_at = torch.where(newly, it, diverged_at)
+        params = {k: torch.where(_rows(newly, p), state.held[k], p) for k, p in params.items()}
     stopped, stopped_at, carries = state.stopped, state.stopped_at, []
     for rule, carry in zip(config.rules, state.rules, strict=True):
         carry, stop = rule.update(carry, loss, it)
@@ -249,11 +260,16 @@ def step(state: StepState, objective: Objective, config: StepConfig) -> StepStat
         stopped_at = torch.where(stop, it, stopped_at)
         carries.append(carry)
     frozen = diverged | stopped
-    grads = {k: torch.where(_rows(frozen, g), 0.0, g) for k, g in grads.items()}
-    held = {k: torch.where(_rows(diverged, p), state.held[k], p) for k, p in params.items()}
+    any_frozen = _any(frozen)
+    if any_frozen:
+        grads = {k: torch.where(_rows(frozen, g), 0.0, g) for k, g in grads.items()}
+        held = {k: torch.where(_rows(diverged, p), state.held[k], p) for k, p in params.items()}
+    else:  # every iterate finite: it is the last finite one (a copy: Adam updates in place)
+        held = {k: p.clone() for k, p in params.items()}
     params, exp_avg, exp_avg_sq, adam_steps = adam_update(
         params, grads, state.exp_avg, state.exp_avg_sq, state.adam_steps, config.learning_rates)
-    params = {k: torch.where(_rows(frozen, p), held[k], p) for k, p in params.items()}
+    if any_frozen:
+        params = {k: torch.where(_rows(frozen, p), held[k], p) for k, p in params.items()}
     return StepState(params, exp_avg, exp_avg_sq, adam_steps, held, diverged, stopped,
                      diverged_at, stopped_at, tuple(carries), it + 1, loss)
 
@@ -263,24 +279,28 @@ def adam_update(params: dict, grads: dict, exp_avg: dict, exp_avg_sq: dict, step
     """Torch's Adam (``betas = (0.9, 0.999)``, ``eps = 1e-8``, no weight decay), one learning
     rate per parameter: ``(params, exp_avg, exp_avg_sq, steps)`` after one update.
 
-    Eagerly: the fused kernel where this build has it (else the foreach one), as
-    ``torch.optim.Adam(fused=True)`` runs it, updating ``params``, the moments and the step
-    counts in place (:func:`step` hands it fresh tensors). When compiling:
-    the single-tensor formula (``capturable``, tensor step counts) on copies.
+    Eagerly: torch's fused kernel where this build has it, exactly as
+    ``torch.optim.Adam(fused=True)`` calls it (else torch's foreach Adam), updating ``params``,
+    the moments and the step counts in place. When compiling: torch's single-tensor Adam
+    (``capturable``, tensor step counts) on copies.
     """
     compiling = torch.compiler.is_compiling()
     out = ({}, {}, {}, {})
     with torch.no_grad():
         for k, p in params.items():
-            p = p.clone() if compiling else p
             m, v, t = exp_avg[k], exp_avg_sq[k], steps[k]
             if compiling:
-                m, v, t = m.clone(), v.clone(), t.clone()
-            fused = not compiling and _fused_supported(p.dtype, p.device)
-            adam([p], [grads[k]], [m], [v], [], [t], foreach=False if compiling else not fused,
-                 capturable=compiling, differentiable=False, fused=fused or None,
-                 amsgrad=False, beta1=BETA1, beta2=BETA2, lr=lr[k], weight_decay=0.0,
-                 eps=ADAM_EPS, maximize=False)
+                p, m, v, t = p.clone(), m.clone(), v.clone(), t.clone()
+            if not compiling and _fused_supported(p.dtype, p.device):
+                torch._foreach_add_([t], 1)
+                torch._fused_adam_([p], [grads[k]], [m], [v], [], [t], amsgrad=False,
+                                   lr=lr[k], beta1=BETA1, beta2=BETA2, weight_decay=0.0,
+                                   eps=ADAM_EPS, maximize=False, grad_scale=None,
+                                   found_inf=None)
+            else:
+                adam([p], [grads[k]], [m], [v], [], [t], foreach=not compiling,
+                     capturable=compiling, differentiable=False, amsgrad=False, beta1=BETA1,
+                     beta2=BETA2, lr=lr[k], weight_decay=0.0, eps=ADAM_EPS, maximize=False)
             for d, x in zip(out, (p, m, v, t), strict=True):
                 d[k] = x
     return out

@@ -1,0 +1,101 @@
+"""When and how a solve is compiled: ``solver.compile``, the ``auto`` rule, compile options.
+
+Settings of the compiled driver (:mod:`ergosense.core.compiled`), kept apart from it so that
+:class:`~ergosense.core.solver.SolverSettings` can check ``solver.compile`` without importing the
+driver.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+# ``auto``: compile a solve whose estimated eager time would pay for the compile within it. With
+# a compile of ``C`` seconds and a compiled step ``s`` times faster, a solve of ``E`` eager seconds
+# gains once ``E > C s / (s - 1)``; the constants below are measured (``benchmarks/README.md``,
+# ``benchmarks/compile_step.py``: cold compile ~25 s, large-batch speed-up ~2.4x, eager cost per
+# iteration = fixed + per agent-step), and 40 s covers the cold compile at the large-batch speed.
+AUTO_COMPILE_SECONDS = 40.0
+EAGER_FIXED_SECONDS = 1.2e-3
+EAGER_POINT_SECONDS = 0.3e-6
+# ``solver.compile``: whether a solve runs through this driver (:func:`wanted`)
+COMPILE_MODES = ("auto", "true", "false")
+
+
+def compile_mode(value) -> str:
+    """``value`` as one of :data:`COMPILE_MODES` (``on``/``off``, ``1``/``0`` and booleans are
+    accepted); a clear error otherwise."""
+    text = str(value).strip().lower()
+    text = {"on": "true", "off": "false", "1": "true", "0": "false"}.get(text, text)
+    if text not in COMPILE_MODES:
+        raise ValueError(f"solver.compile must be one of {list(COMPILE_MODES)}, got {value!r}")
+    return text
+
+
+@dataclass(frozen=True)
+class CompileOptions:
+    """How the step is compiled.
+
+    Attributes:
+        loop: run all the iterations of a solve in one compiled call, a
+            ``torch._higher_order_ops.while_loop`` whose body is one step (default; no
+            per-iteration host work; the solve is cut into segments only where callbacks or
+            ``log_every`` need per-iteration records).
+        chunk: without ``loop``: steps per compiled call (an unrolled loop; the compile grows
+            with it). A run of ``n`` iterations makes ``ceil(n / chunk)`` calls; the last call's
+            surplus steps are masked out (no recompile).
+        mode: ``torch.compile`` mode (``None``: default; ``"max-autotune-no-cudagraphs"``).
+        dynamic: ``torch.compile(dynamic=...)``; ``False`` (static shapes, the fastest code);
+            ``True`` implies ``loop=False`` (torch 2.13 cannot lower a dynamic ``while_loop``).
+        cpp_wrapper: generate the graph's host code in C++ instead of Python (less per-kernel
+            overhead; slower first compile).
+        bucket: pad the batch up to :func:`bucket_size` so that nearby batch sizes share one
+            compiled graph (padded rows are copies of the first setup, dropped at the end).
+    """
+
+    loop: bool = True
+    chunk: int = 1
+    mode: str | None = None
+    dynamic: bool | None = False
+    cpp_wrapper: bool = True
+    bucket: bool = False
+
+    def __post_init__(self):
+        if not isinstance(self.chunk, int) or self.chunk < 1:
+            raise ValueError(f"chunk must be an int >= 1, got {self.chunk!r}")
+
+
+def bucket_size(n: int) -> int:
+    """The padded batch size of ``n`` setups: ``n`` itself up to 4, then the next of
+    ``4, 8, 16, 25, 32, 50, 64, 100, 128, 200, 256`` and multiples of 100."""
+    for b in (1, 2, 3, 4, 8, 16, 25, 32, 50, 64, 100, 128, 200, 256):
+        if n <= b:
+            return b
+    return int(math.ceil(n / 100) * 100)
+
+
+def estimated_eager_seconds(problem, settings) -> float:
+    """The eager engine's time for this solve: ``iterations * (fixed + per_point * S M T)``
+    (:data:`EAGER_FIXED_SECONDS`, :data:`EAGER_POINT_SECONDS`; ``benchmarks/engine.py``)."""
+    return _estimate(problem.n_setups * problem.max_agents * problem.T, settings.iterations)
+
+
+def _estimate(points: int, iterations: int) -> float:
+    return iterations * (EAGER_FIXED_SECONDS + EAGER_POINT_SECONDS * points)
+
+
+def wanted(problem, settings, mode: str | None = None) -> bool:
+    """Whether ``mode`` (default ``settings.compile``) asks for the compiled step on this
+    problem: ``"true"``; ``"false"``; ``"auto"``: when this solve's estimated eager time
+    (:func:`estimated_eager_seconds`) is at least :data:`AUTO_COMPILE_SECONDS`, i.e. when a
+    compile pays for itself within the solve. The choice depends on the solve alone (never on
+    what the process solved before), so the same config always gives the same numbers."""
+    points = problem.n_setups * problem.max_agents * problem.T
+    return _decide(points, settings, mode)
+
+
+def _decide(points: int, settings, mode) -> bool:
+    mode = compile_mode(mode or settings.compile)
+    if mode != "auto":
+        return mode == "true"
+    return _estimate(points, settings.iterations) >= AUTO_COMPILE_SECONDS
