@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import torch
 
+from .metric import traced
+
 
 def excursion(positions: torch.Tensor, lengths: tuple[float, float]) -> torch.Tensor:
     """Distance outside the box per point, ``|max(0, -x) + max(0, x - L)|``, shape ``(S, M, T)``."""
@@ -30,12 +32,31 @@ def boundary_penalty(
         agent_mask: ``(S, M)`` bool, padded agents excluded.
     """
     upper = torch.as_tensor(lengths, dtype=positions.dtype, device=positions.device)
-    return _BoundaryPenalty.apply(positions, upper, agent_mask)[0]
+    fn = _TraceableBoundaryPenalty if traced() else _BoundaryPenalty
+    return fn.apply(positions, upper, agent_mask)
+
+
+def _scale(agent_mask: torch.Tensor, positions: torch.Tensor) -> torch.Tensor:
+    """``(S, M)`` ``1 / (M_real T)`` on real agents, 0 on padded ones."""
+    mask = agent_mask.to(positions.dtype)
+    return mask / (mask.sum(-1, keepdim=True).clamp_min(1) * positions.shape[2])
+
+
+def _penalty(positions, upper, scale):
+    d = positions - torch.minimum(positions.clamp_min(0), upper)
+    # one reduction over the contiguous (T, 2) block per agent, then over the agents
+    return ((d * d).sum(dim=(2, 3)) * scale).sum(-1)
+
+
+def _penalty_grad(positions, upper, scale, grad):
+    # d recomputed from the positions with differentiable operations, so that the backward
+    # itself can be differentiated (Hessian-vector products) when asked with create_graph
+    d = positions - torch.minimum(positions.clamp_min(0), upper)
+    return d * (2.0 * grad[:, None] * scale)[:, :, None, None]
 
 
 class _BoundaryPenalty(torch.autograd.Function):
-    """:func:`boundary_penalty` with a hand-made backward (cheaper than autograd's graph;
-    ``setup_context`` style, so ``torch.func`` and ``torch.compile`` trace it).
+    """:func:`boundary_penalty` with a hand-made backward (cheaper than autograd's graph).
 
     With ``d = x - clamp(x, 0, L)`` (the signed excursion per coordinate; ``d^2 = max(0, -x)^2 +
     max(0, x - L)^2``), ``penalty = sum_{m real, t, d} d^2 / (M_real T)`` and
@@ -43,23 +64,28 @@ class _BoundaryPenalty(torch.autograd.Function):
     """
 
     @staticmethod
+    def forward(ctx, positions, upper, agent_mask):
+        scale = _scale(agent_mask, positions)
+        ctx.save_for_backward(positions, upper, scale)
+        return _penalty(positions, upper, scale)
+
+    @staticmethod
+    def backward(ctx, grad):
+        return _penalty_grad(*ctx.saved_tensors, grad), None, None
+
+
+class _TraceableBoundaryPenalty(torch.autograd.Function):
+    """The same in ``setup_context`` style (``torch.func`` transforms, ``torch.compile``)."""
+
+    @staticmethod
     def forward(positions, upper, agent_mask):
-        d = positions - torch.minimum(positions.clamp_min(0), upper)
-        mask = agent_mask.to(positions.dtype)
-        scale = mask / (mask.sum(-1, keepdim=True).clamp_min(1) * positions.shape[2])  # (S, M)
-        # one reduction over the contiguous (T, 2) block per agent, then over the agents
-        return ((d * d).sum(dim=(2, 3)) * scale).sum(-1), scale
+        return _penalty(positions, upper, _scale(agent_mask, positions))
 
     @staticmethod
     def setup_context(ctx, inputs, output):
-        positions, upper, _ = inputs
-        ctx.save_for_backward(positions, upper, output[1])
-        ctx.mark_non_differentiable(output[1])
+        ctx.save_for_backward(*inputs)
 
     @staticmethod
-    def backward(ctx, grad, _):
-        # d recomputed from the positions with differentiable operations, so that the backward
-        # itself can be differentiated (Hessian-vector products) when asked with create_graph
-        positions, upper, scale = ctx.saved_tensors
-        d = positions - torch.minimum(positions.clamp_min(0), upper)
-        return d * (2.0 * grad[:, None] * scale)[:, :, None, None], None, None
+    def backward(ctx, grad):
+        positions, upper, agent_mask = ctx.saved_tensors
+        return _penalty_grad(positions, upper, _scale(agent_mask, positions), grad), None, None

@@ -106,59 +106,95 @@ def pooled_metric(positions: torch.Tensor, weights: torch.Tensor, xi: torch.Tens
             raise ValueError(f"past statistics must have shapes {(S, C, K, K)} and "
                              f"{(S, C)}, got {tuple(past_raw.shape)} and "
                              f"{tuple(past_totals.shape)}")
-    return _PooledMetric.apply(positions[..., 0].reshape(S, M * T),
-                               positions[..., 1].reshape(S, M * T),
-                               weights.reshape(S, C, M * T), xi, Lambda.to(dtype), pool,
-                               past_raw, past_totals, *tables)[0]
+    args = (positions[..., 0].reshape(S, M * T), positions[..., 1].reshape(S, M * T),
+            weights.reshape(S, C, M * T), xi, Lambda.to(dtype), pool, past_raw, past_totals,
+            *tables)
+    return _TraceablePooledMetric.apply(*args)[0] if traced() else _PooledMetric.apply(*args)
+
+
+def _metric_forward(x1, x2, w, xi, Lambda, pool, past_raw, past_totals, tables):
+    """``phi (S, C)`` and what the backward reads: ``(c, Lambda (c - xi), 1 / Z, outer-sum
+    intermediates)`` (:func:`pooled_ergodic_metric`'s formulas)."""
+    raw, saved = outer_sum_forward(x1, x2, w, tables)
+    if past_raw is None and pool is None:
+        inv = inverse_totals(w)
+    else:
+        totals = w.sum(-1)
+        if past_raw is not None:  # the executed part of a mission
+            raw = raw + past_raw
+            totals = totals + past_totals
+        if pool is not None:  # shared normalisers: Z_c = sum over the channels of c's group
+            totals = totals @ pool
+        inv = inverse_totals(totals.unsqueeze(-1))
+    c = raw * inv[..., None, None]
+    weighted = (c - xi).mul_(Lambda)  # Lambda (c - xi)
+    phi = (weighted * (c - xi)).sum(dim=(-2, -1))
+    return phi, (c, weighted, inv, *saved)
+
+
+def _metric_backward(saved, pool, grad, needs):
+    """``(dx1, dx2, dw, dxi)`` of :func:`_metric_forward` for ``grad = dL/dphi`` ``(S, C)``;
+    ``needs``: which of ``(x1, x2, w, xi)`` need one (``None`` elsewhere)."""
+    c, weighted, inv, *outer = saved
+    dc = weighted * (2.0 * grad)[..., None, None]  # dL/dc
+    gx1, gx2, gw = outer_sum_backward(outer, dc * inv[..., None, None], needs[:3])
+    if needs[2]:
+        through_norm = (dc * c).sum(dim=(-2, -1)) * inv  # (S, C)
+        if pool is not None:
+            through_norm = through_norm @ pool
+        gw = gw - through_norm.unsqueeze(-1)
+    return gx1, gx2, gw, (-dc if needs[3] else None)
 
 
 class _PooledMetric(torch.autograd.Function):
-    """The fused metric (forward and hand-made backward; :func:`pooled_ergodic_metric`),
-    written with ``setup_context`` so that ``torch.func`` transforms and ``torch.compile``
-    trace it."""
+    """The fused metric with its hand-made backward (:func:`_metric_forward`,
+    :func:`_metric_backward`), for eager autograd."""
+
+    @staticmethod
+    def forward(ctx, x1, x2, w, xi, Lambda, pool, past_raw, past_totals, *tables):
+        phi, saved = _metric_forward(x1, x2, w, xi, Lambda, pool, past_raw, past_totals, tables)
+        ctx.pool = pool
+        ctx.save_for_backward(*saved)
+        return phi
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad):
+        grads = _metric_backward(ctx.saved_tensors, ctx.pool, grad, ctx.needs_input_grad[:4])
+        return grads + (None,) * 8  # Lambda, pool, past and the 4 axis tables
+
+
+class _TraceablePooledMetric(torch.autograd.Function):
+    """The same metric and backward in ``setup_context`` style, which ``torch.func``
+    transforms and ``torch.compile`` trace (the backward's inputs are extra, non-differentiable
+    outputs; the eager class avoids their per-call cost)."""
 
     @staticmethod
     def forward(x1, x2, w, xi, Lambda, pool, past_raw, past_totals, *tables):
-        raw, saved = outer_sum_forward(x1, x2, w, tables)
-        if past_raw is None and pool is None:
-            inv = inverse_totals(w)
-        else:
-            totals = w.sum(-1)
-            if past_raw is not None:  # the executed part of a mission
-                raw = raw + past_raw
-                totals = totals + past_totals
-            if pool is not None:  # shared normalisers: Z_c = sum over the channels of c's group
-                totals = totals @ pool
-            inv = inverse_totals(totals.unsqueeze(-1))
-        c = raw * inv[..., None, None]
-        weighted = (c - xi).mul_(Lambda)  # Lambda (c - xi)
-        phi = (weighted * (c - xi)).sum(dim=(-2, -1))
-        # the intermediates the backward reads are outputs (``setup_context`` saves them); the
-        # weights themselves are an input (saved[0] is ``w`` or its contiguous copy)
-        return (phi, c, weighted, inv, *saved[1:])
+        phi, (c, weighted, inv, _, *outer) = _metric_forward(x1, x2, w, xi, Lambda, pool,
+                                                             past_raw, past_totals, tables)
+        # the weights themselves are an input (the saved[3] is ``w`` or its contiguous copy)
+        return (phi, c, weighted, inv, *outer)
 
     @staticmethod
     def setup_context(ctx, inputs, output):
-        _, c, weighted, inv, *saved = output
+        _, c, weighted, inv, *outer = output
         ctx.has_pool = inputs[5] is not None
-        ctx.save_for_backward(c, weighted, inv, inputs[5], inputs[2], *saved)
-        ctx.mark_non_differentiable(c, weighted, inv, *saved)
+        ctx.save_for_backward(inputs[5], c, weighted, inv, inputs[2], *outer)
+        ctx.mark_non_differentiable(c, weighted, inv, *outer)
 
     @staticmethod
     def backward(ctx, grad, *unused):
-        c, weighted, inv, pool, *saved = ctx.saved_tensors
-        pool = pool if ctx.has_pool else None
-        dc = weighted * (2.0 * grad)[..., None, None]  # dL/dc
-        need_x1, need_x2, need_w = ctx.needs_input_grad[:3]
-        gx1, gx2, gw = outer_sum_backward(saved, dc * inv[..., None, None],
-                                          (need_x1, need_x2, need_w))
-        if need_w:
-            through_norm = (dc * c).sum(dim=(-2, -1)) * inv  # (S, C)
-            if pool is not None:
-                through_norm = through_norm @ pool
-            gw = gw - through_norm.unsqueeze(-1)
-        gxi = -dc if ctx.needs_input_grad[3] else None
-        return (gx1, gx2, gw, gxi) + (None,) * 8  # Lambda, pool, past and the 4 axis tables
+        pool, *saved = ctx.saved_tensors
+        grads = _metric_backward(saved, pool if ctx.has_pool else None, grad,
+                                 ctx.needs_input_grad[:4])
+        return grads + (None,) * 8
+
+
+def traced() -> bool:
+    """Whether the caller is being compiled or runs under a ``torch.func`` transform (then the
+    ``setup_context`` form of a hand-made backward is needed)."""
+    return torch.compiler.is_compiling() or torch._C._are_functorch_transforms_active()
 
 
 def score_trajectory(
