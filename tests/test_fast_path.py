@@ -98,7 +98,7 @@ def test_channels_first_logits_give_the_same_decisions_and_gradients():
 
 
 def _reference_metric(calls, fb):
-    def metric(positions, weights, xi, Lambda, tables, pool=None, past_raw=None,
+    def metric(positions, weights, xi, metric_weights, tables, pool=None, past_raw=None,
                past_totals=None):
         # the two-step path in plain autograd: einsum contraction, normalisation, metric
         assert pool is None and past_raw is None  # per-sensor normalisation, no mission

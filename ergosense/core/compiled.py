@@ -348,7 +348,7 @@ def _run_compiled(solver, params: dict, lr: dict, options: CompileOptions):
     state = compiled.init(params)
     total = settings.iterations
     leaves = {k: p for k, p in params.items() if p.requires_grad and p.is_leaf}
-    record = solver.wrap(compiled.trim(state), config, leaves=leaves)
+    solver_state = solver.wrap(compiled.trim(state), config, leaves=leaves)
     every, callbacks = settings.log_every, solver.callbacks
     it = 0
     for upto in _segments(total, every, CALLBACK_SEGMENT if callbacks else 0):
@@ -356,26 +356,26 @@ def _run_compiled(solver, params: dict, lr: dict, options: CompileOptions):
         if it == 0:  # callbacks hear of the run once the compiled step has run
             for cb in callbacks:
                 if hasattr(cb, "on_start"):
-                    cb.on_start(record, total)
+                    cb.on_start(solver_state, total)
         done = int(state.iteration)
         if every and (done - 1) % every == 0 and done > it:
-            record.history.append((done - 1, state.loss[:S].cpu().numpy()))
+            solver_state.history.append((done - 1, state.loss[:S].cpu().numpy()))
         if callbacks:
             trimmed = compiled.trim(state)
             for j in range(it, done):
-                record.step = trimmed._replace(iteration=j + 1)
+                solver_state.step = trimmed._replace(iteration=j + 1)
                 for cb in callbacks:
                     if hasattr(cb, "on_step"):
-                        cb.on_step(record)
+                        cb.on_step(solver_state)
         stopped_early = done < upto
         it = done
-        if stopped_early or record.halt:
+        if stopped_early or solver_state.halt:
             break
-    record.step = compiled.trim(state)._replace(iteration=it)
+    solver_state.step = compiled.trim(state)._replace(iteration=it)
     for cb in callbacks:
         if hasattr(cb, "on_end"):
-            cb.on_end(record)
-    return solver.result(record)
+            cb.on_end(solver_state)
+    return solver.result(solver_state)
 
 
 def initial_parameters(problem, settings) -> dict:

@@ -16,18 +16,18 @@ from .basis import (
 )
 
 
-def ergodic_metric(c: torch.Tensor, xi: torch.Tensor, Lambda: torch.Tensor) -> torch.Tensor:
+def ergodic_metric(c: torch.Tensor, xi: torch.Tensor, metric_weights: torch.Tensor) -> torch.Tensor:
     """``Phi(c, xi) = sum_k Lambda_k (c_k - xi_k)^2`` (paper eq. 2). Lower is better.
 
     Args:
         c: trajectory coefficients ``(..., K, K)``.
         xi: map coefficients, broadcastable to ``c``.
-        Lambda: ``Lambda_k`` of shape ``(K, K)`` (SPEC 1).
+        metric_weights: ``Lambda_k`` of shape ``(K, K)`` (SPEC 1).
     Returns:
         tensor of shape ``(...)``.
     """
     diff = c - xi
-    return (diff * diff * Lambda).sum(dim=(-2, -1))
+    return (diff * diff * metric_weights).sum(dim=(-2, -1))
 
 
 def pooled_ergodic_metric(basis: FourierBasis, positions: torch.Tensor, weights: torch.Tensor,
@@ -64,11 +64,11 @@ def pooled_ergodic_metric(basis: FourierBasis, positions: torch.Tensor, weights:
     """
     dtype = torch.promote_types(torch.promote_types(positions.dtype, weights.dtype), xi.dtype)
     tables = axis_tables(basis.K, basis.domain.lengths, dtype, positions.device)
-    Lambda = metric_weights_tensor(basis.K, dtype, positions.device)
+    weights_k = metric_weights_tensor(basis.K, dtype, positions.device)
     pool = None if groups is None else group_pool(groups, weights.shape[1], dtype,
                                                   positions.device)
     past_raw, past_totals = (None, None) if past is None else (past.raw, past.totals)
-    return pooled_metric(positions, weights, xi, Lambda, tables, pool, past_raw, past_totals)
+    return pooled_metric(positions, weights, xi, weights_k, tables, pool, past_raw, past_totals)
 
 
 def group_pool(groups, C: int, dtype, device) -> torch.Tensor:
@@ -80,14 +80,14 @@ def group_pool(groups, C: int, dtype, device) -> torch.Tensor:
 
 
 def pooled_metric(positions: torch.Tensor, weights: torch.Tensor, xi: torch.Tensor,
-                  Lambda: torch.Tensor, tables: tuple, pool: torch.Tensor | None = None,
+                  metric_weights: torch.Tensor, tables: tuple, pool: torch.Tensor | None = None,
                   past_raw: torch.Tensor | None = None,
                   past_totals: torch.Tensor | None = None) -> torch.Tensor:
     """:func:`pooled_ergodic_metric` on explicit tensors (what the solver's objectives call).
 
     Args:
         positions: ``(S, M, T, 2)``; weights: ``(S, C, M, T)``; xi: ``(S, C, K, K)``.
-        Lambda: ``(K, K)`` metric weights; tables: :func:`~ergosense.core.basis.axis_tables`.
+        metric_weights: ``(K, K)`` ``Lambda_k``; tables: :func:`~ergosense.core.basis.axis_tables`.
         pool: ``(C, C)`` shared normalisers (:func:`group_pool`) or ``None``.
         past_raw, past_totals: ``(S, C, K, K)`` / ``(S, C)`` executed sums, or ``None``.
     Returns:
@@ -95,7 +95,7 @@ def pooled_metric(positions: torch.Tensor, weights: torch.Tensor, xi: torch.Tens
     """
     S, M, T, _ = positions.shape
     C = weights.shape[1]
-    K = Lambda.shape[-1]
+    K = metric_weights.shape[-1]
     if weights.shape != (S, C, M, T):
         raise ValueError(f"weights must have shape {(S, C, M, T)}, got {tuple(weights.shape)}")
     dtype = torch.promote_types(torch.promote_types(positions.dtype, weights.dtype), xi.dtype)
@@ -107,12 +107,12 @@ def pooled_metric(positions: torch.Tensor, weights: torch.Tensor, xi: torch.Tens
                              f"{(S, C)}, got {tuple(past_raw.shape)} and "
                              f"{tuple(past_totals.shape)}")
     args = (positions[..., 0].reshape(S, M * T), positions[..., 1].reshape(S, M * T),
-            weights.reshape(S, C, M * T), xi, Lambda.to(dtype), pool, past_raw, past_totals,
+            weights.reshape(S, C, M * T), xi, metric_weights.to(dtype), pool, past_raw, past_totals,
             *tables)
     return _TraceablePooledMetric.apply(*args)[0] if traced() else _PooledMetric.apply(*args)
 
 
-def _metric_forward(x1, x2, w, xi, Lambda, pool, past_raw, past_totals, tables):
+def _metric_forward(x1, x2, w, xi, weights_k, pool, past_raw, past_totals, tables):
     """``phi (S, C)`` and what the backward reads: ``(c, Lambda (c - xi), 1 / Z, outer-sum
     intermediates)`` (:func:`pooled_ergodic_metric`'s formulas)."""
     raw, saved = outer_sum_forward(x1, x2, w, tables)
@@ -127,7 +127,7 @@ def _metric_forward(x1, x2, w, xi, Lambda, pool, past_raw, past_totals, tables):
             totals = totals @ pool
         inv = inverse_totals(totals.unsqueeze(-1))
     c = raw * inv[..., None, None]
-    weighted = (c - xi).mul_(Lambda)  # Lambda (c - xi)
+    weighted = (c - xi).mul_(weights_k)  # Lambda (c - xi)
     phi = (weighted * (c - xi)).sum(dim=(-2, -1))
     return phi, (c, weighted, inv, *saved)
 
@@ -151,8 +151,8 @@ class _PooledMetric(torch.autograd.Function):
     :func:`_metric_backward`), for eager autograd."""
 
     @staticmethod
-    def forward(ctx, x1, x2, w, xi, Lambda, pool, past_raw, past_totals, *tables):
-        phi, saved = _metric_forward(x1, x2, w, xi, Lambda, pool, past_raw, past_totals, tables)
+    def forward(ctx, x1, x2, w, xi, weights_k, pool, past_raw, past_totals, *tables):
+        phi, saved = _metric_forward(x1, x2, w, xi, weights_k, pool, past_raw, past_totals, tables)
         ctx.pool = pool
         ctx.save_for_backward(*saved)
         return phi
@@ -170,8 +170,8 @@ class _TraceablePooledMetric(torch.autograd.Function):
     outputs; the eager class avoids their per-call cost)."""
 
     @staticmethod
-    def forward(x1, x2, w, xi, Lambda, pool, past_raw, past_totals, *tables):
-        phi, (c, weighted, inv, _, *outer) = _metric_forward(x1, x2, w, xi, Lambda, pool,
+    def forward(x1, x2, w, xi, weights_k, pool, past_raw, past_totals, *tables):
+        phi, (c, weighted, inv, _, *outer) = _metric_forward(x1, x2, w, xi, weights_k, pool,
                                                              past_raw, past_totals, tables)
         # the weights themselves are an input (the saved[3] is ``w`` or its contiguous copy)
         return (phi, c, weighted, inv, *outer)

@@ -89,7 +89,7 @@ class ObjectiveData(NamedTuple):
     ``xi_combined`` ``(S, K, K)``; ``targets`` ``(S, N)`` per-sensor counts or ``None``;
     ``past_raw`` ``(S, N + 1, K, K)`` / ``past_totals`` ``(S, N + 1)`` executed sums or
     ``None``; ``samples`` ``(S, M, T, N)`` fixed binary samples (polish) or ``None``.
-    Shared by every setup (:data:`SHARED`): ``Lambda`` ``(K, K)`` metric weights, ``tables``
+    Shared by every setup (:data:`SHARED`): ``metric_weights`` ``(K, K)`` metric weights, ``tables``
     the four ``(K,)`` axis tables, ``pool`` ``(N + 1, N + 1)`` shared normalisers (``pooled``)
     or ``None``, ``upper`` ``(2,)`` the domain's ``(L1, L2)``.
     """
@@ -106,13 +106,13 @@ class ObjectiveData(NamedTuple):
     past_raw: torch.Tensor | None
     past_totals: torch.Tensor | None
     samples: torch.Tensor | None
-    Lambda: torch.Tensor
+    metric_weights: torch.Tensor
     tables: tuple
     pool: torch.Tensor | None
     upper: torch.Tensor
 
 
-SHARED = ("Lambda", "tables", "pool", "upper")  # ObjectiveData fields without a setup axis
+SHARED = ("metric_weights", "tables", "pool", "upper")  # ObjectiveData fields without a setup axis
 
 
 def objective_data(problem: Problem, normalisation: str = "per_sensor", *, targets=None,
@@ -131,7 +131,7 @@ def objective_data(problem: Problem, normalisation: str = "per_sensor", *, targe
         onboard=problem.onboard, xi=problem.xi, xi_combined=problem.xi_combined,
         targets=targets, past_raw=None if past is None else past.raw,
         past_totals=None if past is None else past.totals, samples=samples,
-        Lambda=metric_weights_tensor(problem.basis.K, dtype, device),
+        metric_weights=metric_weights_tensor(problem.basis.K, dtype, device),
         tables=axis_tables(problem.basis.K, problem.domain.lengths, dtype, device), pool=pool,
         upper=torch.as_tensor(problem.domain.lengths, dtype=problem.dtype, device=device))
 
@@ -145,10 +145,10 @@ def coverage(d: ObjectiveData, positions: torch.Tensor, lam: torch.Tensor | None
     if lam is None:  # the plain trajectory's channel only (and its executed part)
         raw = None if d.past_raw is None else d.past_raw[:, -1:]
         totals = None if d.past_totals is None else d.past_totals[:, -1:]
-        return None, pooled_metric(positions, ones, combined_xi, d.Lambda, d.tables, None, raw,
-                                   totals)[:, 0]
+        return None, pooled_metric(positions, ones, combined_xi, d.metric_weights, d.tables,
+                                   None, raw, totals)[:, 0]
     w = torch.cat([lam.permute(0, 3, 1, 2), ones], dim=1)
-    phi = pooled_metric(positions, w, torch.cat([d.xi, combined_xi], dim=1), d.Lambda,
+    phi = pooled_metric(positions, w, torch.cat([d.xi, combined_xi], dim=1), d.metric_weights,
                         d.tables, d.pool, d.past_raw, d.past_totals)  # (S, N + 1)
     return phi[:, :-1], phi[:, -1]
 

@@ -10,6 +10,7 @@ import torch
 
 from .basis import Domain, FourierBasis, to_density
 from .dynamics import Dynamics, make_dynamics
+from .sensing import onboard_mask
 from .validation import check_budget, check_maps, check_positive, check_positive_int
 
 
@@ -115,7 +116,7 @@ class Problem:
     @property
     def onboard(self) -> torch.Tensor:
         """``(S, M, N)`` bool: agent ``m`` is real and carries sensor ``i``."""
-        return self.sensor_mask & self.agent_mask.unsqueeze(-1)
+        return onboard_mask(self.sensor_mask, self.agent_mask)
 
     @property
     def dtype(self) -> torch.dtype:

@@ -19,17 +19,19 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from ..core.sensing import onboard_mask
 from .quotas import ALLOCATIONS, assign_quotas, quotas, quotas_feasible
 
 
 def project(
-    lam: torch.Tensor, sensor_mask: torch.Tensor, agent_mask: torch.Tensor, n: torch.Tensor,
+    scores: torch.Tensor, sensor_mask: torch.Tensor, agent_mask: torch.Tensor, n: torch.Tensor,
     allocation: str = "free", weights: torch.Tensor | None = None, exclusive: bool = True,
 ) -> torch.Tensor:
     """Binary decisions ``(S, M, T, N)`` with exactly ``n[s]`` ones (module docstring).
 
     Args:
-        lam: ``(S, M, T, N)`` relaxed decisions (any scores; larger is preferred).
+        scores: ``(S, M, T, N)`` what the projection ranks: the relaxed decisions ``lambda``,
+            or any other scores (larger is preferred).
         sensor_mask: ``(S, M, N)`` bool; agent_mask: ``(S, M)`` bool; n: ``(S,)`` counts.
         allocation: ``free``, ``equal`` or ``weights``; weights: ``(S, N)`` for ``weights``.
         exclusive: one sensor per agent and time (default); ``False`` lets a slot hold several
@@ -37,14 +39,14 @@ def project(
     """
     if allocation not in ALLOCATIONS:
         raise ValueError(f"unknown allocation {allocation!r}; expected one of {list(ALLOCATIONS)}")
-    S, M, T, N = lam.shape
-    onboard_t = sensor_mask & agent_mask.unsqueeze(-1)
+    S, M, T, N = scores.shape
+    onboard_t = onboard_mask(sensor_mask, agent_mask)
     capacity = agent_mask.sum(-1) * T if exclusive else onboard_t.sum(dim=(1, 2)) * T
     if torch.any(n > capacity) or torch.any(n < 0):
         limit = "team size * T" if exclusive else "onboard sensors * T"
         raise ValueError(f"sample counts must lie in [0, {limit}]")
-    score = lam.detach().double().cpu().numpy()
-    onboard = (sensor_mask & agent_mask.unsqueeze(-1)).cpu().numpy()  # (S, M, N)
+    score = scores.detach().double().cpu().numpy()
+    onboard = onboard_t.cpu().numpy()  # (S, M, N)
     score = np.where(onboard[:, :, None, :], score, -np.inf)
     counts = n.cpu().numpy()
     q = quotas(counts, onboard, agent_mask.cpu().numpy(), allocation,
@@ -53,7 +55,7 @@ def project(
     for s in range(S):
         one = project_one if exclusive else project_one_shared
         out[s] = one(score[s], int(counts[s]), None if q is None else q[s])
-    return torch.as_tensor(out, device=lam.device)
+    return torch.as_tensor(out, device=scores.device)
 
 
 
