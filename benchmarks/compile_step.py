@@ -11,18 +11,16 @@ Workload (``engine.py``'s W1): synthetic 64 x 64 maps, N = 3 objectives, one age
 three sensors, T = 100, K = 10, float32, budget 0.25, default :class:`~ergosense.SolverSettings`;
 the MO-SS-E objective (``optimise_mosse``) and the plain ergodic one (``optimise_plain``).
 
-The compiled step is :mod:`ergosense.core.compiled` (forward, hand-derived metric backward,
-``torch.func.vjp`` of the other terms, Adam and the divergence guard in one graph; the iteration
-count a 0-d tensor). Tables:
+The compiled step is :mod:`ergosense.core.compiled`: the engine's one step
+(:func:`ergosense.core.step.step`: the objective's value and gradient by ``torch.func.grad``
+through the hand-made metric and boundary backwards, the divergence guard, torch's Adam) in one
+graph, the iteration count a 0-d tensor. Tables:
 
 1. per setup-iteration at batch 1, 25, 200: the eager engine and the compiled step through the
-   same entry point (``optimise_*`` vs ``optimise_*_compiled``), by ``engine.py``'s difference
+   same solver (``optimise_*`` vs ``compiled.minimise``), by ``engine.py``'s difference
    method (``k = 1`` and ``k = n`` iterations, each the minimum over interleaved repeats);
-2. formulations and compile options of the MO-SS-E step (raw calls of the compiled function):
-   several iterations per call (``chunk``), ``dynamic=True``, ``max-autotune-no-cudagraphs``, the
-   engine's own fused ``autograd.Function`` kernels inside the graph (``torch.autograd.grad``
-   traced with ``torch._dynamo.config.trace_autograd_ops``), and a plain-tensor metric
-   differentiated by ``torch.func.vjp``;
+2. compile options of the MO-SS-E step (``CompiledStep.run``): several iterations per call
+   (``chunk``), ``dynamic=True``, ``max-autotune-no-cudagraphs``;
 3. cold start: the first call of a new shape in this process, and in fresh processes with an
    empty inductor cache (``TORCHINDUCTOR_CACHE_DIR``) and then with that cache warm;
 4. recompiles: graphs compiled across iterations, batch sizes (static / bucketed / dynamic) and
@@ -37,7 +35,6 @@ The clock is the process CPU time by default (``engine.py``); cold starts are wa
 from __future__ import annotations
 
 import json
-import math
 import os
 import subprocess
 import sys
@@ -58,7 +55,6 @@ configure_torch()
 
 import ergosense.core.compiled as cc  # noqa: E402
 from ergosense import SolverSettings, make_problem, optimise_mosse, optimise_plain  # noqa: E402
-from ergosense.core.objective import mosse_objective  # noqa: E402
 from ergosense.maps import synthetic_maps  # noqa: E402
 
 N_OBJ, T, K, GRID, BUDGET = 3, 100, 10, 64, 0.25
@@ -90,14 +86,34 @@ def eager_seconds(kind: str, problem, k: int) -> float:
     return CLOCK() - t0
 
 
+def engine_solver(problem, settings, kind: str):
+    """The optimiser's Solver and its initial parameters and learning rates (one team size)."""
+    from ergosense.core.losses import make_objective
+    from ergosense.core.solver import Solver
+
+    init = cc.initial_parameters(problem, settings)
+    lr = {"v": settings.lr, "z": settings.lr_sensing}
+    if kind == "plain":
+        init, lr = {"v": init["v"]}, {"v": settings.lr}
+    return Solver(make_objective(problem, settings, kind), settings), init, lr
+
+
+def compiled_solve(problem, settings, kind: str, options=None):
+    """The optimiser's solve through the compiled driver (its SolverResult)."""
+    solver, init, lr = engine_solver(problem, settings, kind)
+    return cc.minimise(solver, init, lr, mode="true", options=options)
+
+
+def compiled_step(problem, settings, kind: str, options=None, rows=None):
+    """``(CompiledStep, its initial state)`` of the optimiser's solve."""
+    solver, init, lr = engine_solver(problem, settings, kind)
+    step = cc.CompiledStep(solver.loss_fn, solver.config(lr), options=options, rows=rows)
+    return step, step.init(init)
+
+
 def compiled_seconds(kind: str, problem, k: int, options=None) -> float:
     t0 = CLOCK()
-    settings = SolverSettings(iterations=k)
-    init = cc.initial_parameters(problem, settings)
-    if kind == "mosse":
-        cc.optimise_mosse_compiled(problem, settings, init["v"], init["z"], options=options)
-    else:
-        cc.optimise_plain_compiled(problem, settings, init["v"], options=options)
+    compiled_solve(problem, SolverSettings(iterations=k), kind, options)
     return CLOCK() - t0
 
 
@@ -120,75 +136,10 @@ def first_call(fn) -> tuple[float, float]:
     return time.perf_counter() - w, time.process_time() - c
 
 
-# ------------------------------------------------------------------ other formulations (table 2)
-def engine_kernels_objective(problem, settings):
-    """The step's objective through the engine's own ``mosse_objective``: its fused
-    ``autograd.Function`` kernels (hand-made backward) and ``torch.autograd.grad``."""
-    from ergosense.core.sensing import option_mask
-
-    opts = option_mask(problem.sensor_mask, problem.agent_mask).transpose(1, 2).unsqueeze(-1)
-
-    def objective(spec, dynamics, theta, data, ramp):
-        with torch.enable_grad():
-            th = theta.detach().requires_grad_()
-            S, M = spec.S, spec.M
-            v = th[:, :spec.Dv].view(S, spec.C_ctrl, M, T - 1).permute(0, 2, 3, 1)
-            z = th[:, spec.Dv:].view(S, N_OBJ + 1, M, T)
-            x = dynamics.rollout(problem.start_states, v, problem.dt)[..., :2]
-            lam = torch.softmax(torch.where(opts, z, -math.inf), dim=1)[:, :-1]
-            loss, _ = mosse_objective(problem, x, None, lam.permute(0, 2, 3, 1),
-                                      settings.objective)
-            (grad,) = torch.autograd.grad(loss.sum(), [th])
-        return loss.detach(), grad
-
-    return objective
-
-
-def autodiff_metric_objective(spec, dynamics, theta, data, ramp):
-    """Everything, the metric too, as plain tensor code under one ``torch.func.vjp``."""
-    S, M, N, P = spec.S, spec.M, spec.N, spec.P
-    om1, ih1, om2, ih2 = data.tables
-
-    def f(theta):
-        v = theta[:, :spec.Dv].view(S, spec.C_ctrl, M, T - 1).permute(0, 2, 3, 1)
-        x = dynamics.rollout(data.start, v, spec.dt)[..., :2].permute(0, 3, 1, 2)
-        z = theta[:, spec.Dv:].view(S, N + 1, M, T)
-        lam, other = cc._terms(spec, dynamics, data, x, None, z, ramp)
-        X = x.reshape(S, 2, P)
-        fx = torch.cos(X[:, 0, None] * om1[:, None]) * ih1[:, None]
-        fy = torch.cos(X[:, 1, None] * om2[:, None]) * ih2[:, None]
-        w = torch.cat([lam, data.mask[:, None, :, None].expand(S, 1, M, T).reshape(S, 1, P)], 1)
-        a = (w[:, :, None] * fx[:, None]).reshape(S, -1, P)
-        raw = torch.bmm(a, fy.transpose(1, 2)).view(S, N + 1, K, K)
-        c = raw / w.sum(-1)[..., None, None]
-        phi = ((c - data.xi) ** 2 * data.Lambda).sum(dim=(-2, -1))
-        return phi.sum(-1) + other
-
-    loss, back = torch.func.vjp(f, theta)
-    (grad,) = back(torch.ones_like(loss))
-    return loss, grad
-
-
-def variant_step(problem, settings, *, objective=None, options=None, trace_autograd=False):
-    """A compiled MO-SS-E step function: ``(advance(state, k) -> state, initial state)``."""
-    options = options or cc.CompileOptions()
-    step = cc.CompiledStep(problem, settings, "mosse", compile=False, options=options)
-    fn = (cc._loop_fn if options.loop else cc._chunk_fn)(step.spec, step.dynamics,
-                                                          objective=objective)
-    compiled = torch.compile(fn, fullgraph=True, dynamic=options.dynamic,
-                             options=cc._inductor_options(options))
-
-    def advance(state, k: int):
-        limit = state.it + k
-        for _ in range(1 if options.loop else math.ceil(k / options.chunk)):
-            if trace_autograd:
-                with torch._dynamo.config.patch(trace_autograd_ops=True):
-                    state = compiled(state, step.data, limit)
-            else:
-                state = compiled(state, step.data, limit)
-        return state
-
-    return advance, step.init(cc.initial_parameters(problem, settings))
+def variant_step(problem, settings, *, options=None):
+    """A compiled MO-SS-E step: ``(advance(state, k) -> state, initial state)``."""
+    step, state = compiled_step(problem, settings, "mosse", options or cc.CompileOptions())
+    return (lambda st, k: step.run(st, k)), state
 
 
 def time_iterations(advance, state, n: int, repeats: int) -> tuple[float, object]:
@@ -207,12 +158,8 @@ def child_cold_start(kind: str, S: int, loop: bool) -> None:
     t0 = time.perf_counter()
     problem = problem_of(S)
     settings = SolverSettings()
-    init = cc.initial_parameters(problem, settings)
-    if kind == "plain":
-        init = {"v": init["v"]}
     ready = time.perf_counter()
-    step = cc.CompiledStep(problem, settings, kind, options=cc.CompileOptions(loop=loop))
-    state = step.init(init)
+    step, state = compiled_step(problem, settings, kind, cc.CompileOptions(loop=loop))
     wall, cpu = first_call(lambda: step.advance(state, 1))
     print(json.dumps({"setup_s": ready - t0, "first_call_s": wall, "first_call_cpu_s": cpu}))
 
@@ -306,7 +253,7 @@ def main() -> None:
                            f"{1e3 * per['compiled']:.2f}", f"{cold[0]:.1f} / {cold[1]:.1f}")
     main_table.notes += [
         "both through the same entry point: optimise_mosse / optimise_plain (the eager Solver) "
-        "and optimise_*_compiled (the compiled step, record by the engine's loss)",
+        "and compiled.minimise (the compiled step, record by the engine's loss)",
         "first call s: the first compiled solve of the shape in this process (trace, compile, "
         "or load from the inductor cache of earlier runs on this machine)",
     ]
@@ -320,7 +267,7 @@ def main() -> None:
     report.add(main_table)
 
     # ---- 2. formulations and options --------------------------------------------------------
-    options_table = Table("2. MO-SS-E step: formulations and compile options (raw calls)",
+    options_table = Table("2. MO-SS-E step: compile options (CompiledStep.run)",
                           ["batch", "variant", "us/setup-iter", "vs default", "vs eager",
                            "compile s (wall)", "graphs"])
     settings = SolverSettings()
@@ -339,11 +286,6 @@ def main() -> None:
         if S == max(cfg["option_batches"]):
             variants.append(("mode=max-autotune-no-cudagraphs", {"options": cc.CompileOptions(
                 mode="max-autotune-no-cudagraphs")}))
-        variants += [("plain-tensor metric, torch.func.vjp",
-                      {"objective": autodiff_metric_objective}),
-                     ("engine autograd.Functions + autograd.grad (loop=False)",
-                      {"objective": engine_kernels_objective(problem, settings),
-                       "trace_autograd": True, "options": per_call})]
         if args.quick:
             variants = [variants[0], variants[1], variants[-1]]
         base = None
@@ -361,13 +303,6 @@ def main() -> None:
         "raw calls of the compiled function for n iterations (no record); vs default > 1: "
         "slower than the default step; vs eager: the engine's time from table 1; compile s: "
         "the first call (a compile, or a load from the inductor cache of earlier runs)",
-        "engine autograd.Functions: the step's loss through ergosense.core.objective."
-        "mosse_objective (dynamo traces both fused Functions, keeping their hand-made "
-        "backward) and torch.autograd.grad inside the graph (trace_autograd_ops=True); it "
-        "cannot go inside a while_loop body (fake-tensor tracing fails), so one call per "
-        "iteration: compare it with that row",
-        "plain-tensor metric: the metric too differentiated by torch.func.vjp (autograd's "
-        "backward of the contraction) instead of the hand-derived backward",
     ]
     report.add(options_table)
 
@@ -402,9 +337,9 @@ def main() -> None:
             g0 = graphs()
             for S, M, options, iters in seq:
                 problem = problem_of(S, M)
-                step = cc.CompiledStep(problem, settings, "mosse", options=options,
-                                       rows=cc.bucket_size(S) if options.bucket else None)
-                step.run(step.init(cc.initial_parameters(problem, settings)), iters)
+                step, state = compiled_step(problem, settings, "mosse", options,
+                                            rows=cc.bucket_size(S) if options.bucket else None)
+                step.run(state, iters)
             return graphs() - g0
 
         static, bucket = cc.CompileOptions(), cc.CompileOptions(bucket=True)
@@ -468,16 +403,14 @@ def main() -> None:
             S = 25
             problem = problem_of(S, dtype=dtype)
             st = SolverSettings(iterations=iters)
-            init = cc.initial_parameters(problem, st)
+            got = compiled_solve(problem, st, kind)
             if kind == "mosse":
                 eng = optimise_mosse(problem, st)
-                got = cc.optimise_mosse_compiled(problem, st, init["v"], init["z"])
                 d_par = max(float((got.params["v"] - eng.parameters).abs().max()),
                             float((got.params["z"].permute(0, 2, 3, 1) - eng.logits)
                                   .abs().max()))
             else:
                 eng = optimise_plain(problem, st)
-                got = cc.optimise_plain_compiled(problem, st, init["v"])
                 d_par = float((got.params["v"] - eng.parameters).abs().max())
             x = problem.dynamics.rollout(problem.start_states, got.params["v"],
                                          problem.dt)[..., :2]
