@@ -127,6 +127,11 @@ def _chunk_fn(objective: Objective, config: StepConfig, spec, chunk: int):
         for _ in range(chunk):
             st = pytree.tree_unflatten(list(leaves), spec)
             active = (st.iteration < limit) & ~st.frozen.all()
+            if not torch.compiler.is_compiling():  # eagerly the step updates in place: stop
+                if not bool(active):
+                    break
+                leaves = pytree.tree_leaves(step(st, obj, config))
+                continue
             out = pytree.tree_leaves(step(st, obj, config))
             leaves = [torch.where(active, a, b) for a, b in zip(out, leaves, strict=True)]
         return leaves
@@ -229,7 +234,7 @@ class CompiledStep:
         """The state of a fresh run from ``params`` (``"v"`` ``(S, M, T-1, C)``, and for
         MO-SS-E ``"z"`` the channels-first logits ``(S, N + 1, M, T)``)."""
         return init_state({k: _pad_rows(p.detach(), self.rows) for k, p in params.items()},
-                          self.config, compiling=True)
+                          self.config, compiling=self.compiled, tensor_iteration=True)
 
     def advance(self, state: StepState, upto: int) -> StepState:
         """Step until ``iteration == upto`` or every setup is held (then ``iteration`` is the

@@ -157,12 +157,15 @@ def _fused_supported(dtype: torch.dtype, device: torch.device) -> bool:
         return False
 
 
-def init_state(params: dict, config: StepConfig, compiling: bool = False) -> StepState:
+def init_state(params: dict, config: StepConfig, compiling: bool = False,
+               tensor_iteration: bool | None = None) -> StepState:
     """A fresh state from ``params`` (tensors ``(S, ...)``, copied).
 
     ``compiling``: the Adam step counts as float64 0-d tensors (the compiled driver's); eagerly
-    as torch's ``Adam`` keeps them (float32 for the fused kernel).
+    as torch's ``Adam`` keeps them (float32 for the fused kernel). ``tensor_iteration``
+    (default ``compiling``): the iteration count a 0-d int64 tensor rather than an ``int``.
     """
+    tensor_iteration = compiling if tensor_iteration is None else tensor_iteration
     if not params:
         raise ValueError("params is empty; expected at least one tensor")
     missing = sorted(set(params) - set(config.learning_rates))
@@ -192,7 +195,7 @@ def init_state(params: dict, config: StepConfig, compiling: bool = False) -> Ste
         diverged_at=torch.full((S,), -1, dtype=torch.long, device=device),
         stopped_at=torch.full((S,), -1, dtype=torch.long, device=device),
         rules=tuple(r.init(loss) for r in config.rules),
-        iteration=torch.zeros((), dtype=torch.long, device=device) if compiling else 0,
+        iteration=torch.zeros((), dtype=torch.long, device=device) if tensor_iteration else 0,
         loss=loss)
 
 
@@ -291,7 +294,7 @@ def adam_update(params: dict, grads: dict, exp_avg: dict, exp_avg_sq: dict, step
             m, v, t = exp_avg[k], exp_avg_sq[k], steps[k]
             if compiling:
                 p, m, v, t = p.clone(), m.clone(), v.clone(), t.clone()
-            if not compiling and _fused_supported(p.dtype, p.device):
+            if not compiling and t.dtype == torch.float32 and _fused_supported(p.dtype, p.device):
                 torch._foreach_add_([t], 1)
                 torch._fused_adam_([p], [grads[k]], [m], [v], [], [t], amsgrad=False,
                                    lr=lr[k], beta1=BETA1, beta2=BETA2, weight_decay=0.0,
