@@ -185,7 +185,7 @@ def test_pooled_ergodic_metric_equals_coefficients_then_metric_float64():
         if fused:
             phi = pooled_ergodic_metric(fb, pos, w, xi)
         else:  # plain autograd: einsum contraction, normalisation, metric
-            phi = _reference_metric([])(fb, pos, w, xi)
+            phi = _reference_metric([], fb)(pos, w, xi, None, None)
         probe = torch.linspace(0.5, 2.0, phi.numel(), dtype=phi.dtype).reshape(phi.shape)
         out.append((phi.detach(), *torch.autograd.grad((phi * probe).sum(), (pos, w))))
     for a, b in zip(*out, strict=True):
@@ -212,7 +212,7 @@ def test_pooled_ergodic_metric_promotes_dtypes_and_differentiates_the_targets():
     assert phi.dtype == torch.float64
     gp, gw, gxi = torch.autograd.grad(phi.sum(), (pos, w, xi))
     assert gp.dtype == torch.float32 and gw.dtype == torch.float32
-    ref = _reference_metric([])(fb, pos.double(), w.double(), xi)
+    ref = _reference_metric([], fb)(pos.double(), w.double(), xi, None, None)
     rp, rw, rxi = torch.autograd.grad(ref.sum(), (pos, w, xi))
     torch.testing.assert_close(phi, ref, rtol=1e-5, atol=1e-7)
     torch.testing.assert_close(gxi, rxi, rtol=1e-5, atol=1e-7)
