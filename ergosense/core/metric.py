@@ -16,18 +16,18 @@ from .basis import (
 )
 
 
-def ergodic_metric(c: torch.Tensor, xi: torch.Tensor, Lambda: torch.Tensor) -> torch.Tensor:
+def ergodic_metric(c: torch.Tensor, xi: torch.Tensor, metric_weights: torch.Tensor) -> torch.Tensor:
     """``Phi(c, xi) = sum_k Lambda_k (c_k - xi_k)^2`` (paper eq. 2). Lower is better.
 
     Args:
         c: trajectory coefficients ``(..., K, K)``.
         xi: map coefficients, broadcastable to ``c``.
-        Lambda: ``Lambda_k`` of shape ``(K, K)`` (SPEC 1).
+        metric_weights: ``Lambda_k`` of shape ``(K, K)`` (SPEC 1).
     Returns:
         tensor of shape ``(...)``.
     """
     diff = c - xi
-    return (diff * diff * Lambda).sum(dim=(-2, -1))
+    return (diff * diff * metric_weights).sum(dim=(-2, -1))
 
 
 def pooled_ergodic_metric(basis: FourierBasis, positions: torch.Tensor, weights: torch.Tensor,
@@ -62,69 +62,139 @@ def pooled_ergodic_metric(basis: FourierBasis, positions: torch.Tensor, weights:
         ``(S, C)``, in the promoted dtype of the three inputs (as autograd's type promotion
         would give).
     """
+    dtype = torch.promote_types(torch.promote_types(positions.dtype, weights.dtype), xi.dtype)
+    tables = axis_tables(basis.K, basis.domain.lengths, dtype, positions.device)
+    weights_k = metric_weights_tensor(basis.K, dtype, positions.device)
+    pool = None if groups is None else group_pool(groups, weights.shape[1], dtype,
+                                                  positions.device)
+    past_raw, past_totals = (None, None) if past is None else (past.raw, past.totals)
+    return pooled_metric(positions, weights, xi, weights_k, tables, pool, past_raw, past_totals)
+
+
+def group_pool(groups, C: int, dtype, device) -> torch.Tensor:
+    """``(C, C)`` ``pool[c, c'] = 1`` where channels ``c`` and ``c'`` share a normaliser."""
+    g = torch.as_tensor(groups, device=device)
+    if g.shape != (C,):
+        raise ValueError(f"groups must have shape ({C},), got {tuple(g.shape)}")
+    return (g[:, None] == g[None, :]).to(dtype)
+
+
+def pooled_metric(positions: torch.Tensor, weights: torch.Tensor, xi: torch.Tensor,
+                  metric_weights: torch.Tensor, tables: tuple, pool: torch.Tensor | None = None,
+                  past_raw: torch.Tensor | None = None,
+                  past_totals: torch.Tensor | None = None) -> torch.Tensor:
+    """:func:`pooled_ergodic_metric` on explicit tensors (what the solver's objectives call).
+
+    Args:
+        positions: ``(S, M, T, 2)``; weights: ``(S, C, M, T)``; xi: ``(S, C, K, K)``.
+        metric_weights: ``(K, K)`` ``Lambda_k``; tables: :func:`~ergosense.core.basis.axis_tables`.
+        pool: ``(C, C)`` shared normalisers (:func:`group_pool`) or ``None``.
+        past_raw, past_totals: ``(S, C, K, K)`` / ``(S, C)`` executed sums, or ``None``.
+    Returns:
+        ``(S, C)``.
+    """
     S, M, T, _ = positions.shape
     C = weights.shape[1]
+    K = metric_weights.shape[-1]
     if weights.shape != (S, C, M, T):
         raise ValueError(f"weights must have shape {(S, C, M, T)}, got {tuple(weights.shape)}")
     dtype = torch.promote_types(torch.promote_types(positions.dtype, weights.dtype), xi.dtype)
     positions, weights, xi = positions.to(dtype), weights.to(dtype), xi.to(dtype)
-    tables = axis_tables(basis.K, basis.domain.lengths, dtype, positions.device)
-    Lambda = metric_weights_tensor(basis.K, dtype, positions.device)
-    pool = None
-    if groups is not None:
-        g = torch.as_tensor(groups, device=positions.device)
-        if g.shape != (C,):
-            raise ValueError(f"groups must have shape ({C},), got {tuple(g.shape)}")
-        pool = (g[:, None] == g[None, :]).to(dtype)  # (C, C): channels sharing a normaliser
-    past_raw = past_totals = None
-    if past is not None:
-        past_raw, past_totals = past.raw.to(dtype), past.totals.to(dtype)
-        if past_raw.shape != (S, C, basis.K, basis.K) or past_totals.shape != (S, C):
-            raise ValueError(f"past statistics must have shapes {(S, C, basis.K, basis.K)} and "
+    if past_raw is not None:
+        past_raw, past_totals = past_raw.to(dtype), past_totals.to(dtype)
+        if past_raw.shape != (S, C, K, K) or past_totals.shape != (S, C):
+            raise ValueError(f"past statistics must have shapes {(S, C, K, K)} and "
                              f"{(S, C)}, got {tuple(past_raw.shape)} and "
                              f"{tuple(past_totals.shape)}")
-    return _PooledMetric.apply(positions[..., 0].reshape(S, M * T),
-                               positions[..., 1].reshape(S, M * T),
-                               weights.reshape(S, C, M * T), xi, Lambda, pool, past_raw,
-                               past_totals, *tables)
+    args = (positions[..., 0].reshape(S, M * T), positions[..., 1].reshape(S, M * T),
+            weights.reshape(S, C, M * T), xi, metric_weights.to(dtype), pool, past_raw, past_totals,
+            *tables)
+    return _TraceablePooledMetric.apply(*args)[0] if traced() else _PooledMetric.apply(*args)
+
+
+def _metric_forward(x1, x2, w, xi, weights_k, pool, past_raw, past_totals, tables):
+    """``phi (S, C)`` and what the backward reads: ``(c, Lambda (c - xi), 1 / Z, outer-sum
+    intermediates)`` (:func:`pooled_ergodic_metric`'s formulas)."""
+    raw, saved = outer_sum_forward(x1, x2, w, tables)
+    if past_raw is None and pool is None:
+        inv = inverse_totals(w)
+    else:
+        totals = w.sum(-1)
+        if past_raw is not None:  # the executed part of a mission
+            raw = raw + past_raw
+            totals = totals + past_totals
+        if pool is not None:  # shared normalisers: Z_c = sum over the channels of c's group
+            totals = totals @ pool
+        inv = inverse_totals(totals.unsqueeze(-1))
+    c = raw * inv[..., None, None]
+    weighted = (c - xi).mul_(weights_k)  # Lambda (c - xi)
+    phi = (weighted * (c - xi)).sum(dim=(-2, -1))
+    return phi, (c, weighted, inv, *saved)
+
+
+def _metric_backward(saved, pool, grad, needs):
+    """``(dx1, dx2, dw, dxi)`` of :func:`_metric_forward` for ``grad = dL/dphi`` ``(S, C)``;
+    ``needs``: which of ``(x1, x2, w, xi)`` need one (``None`` elsewhere)."""
+    c, weighted, inv, *outer = saved
+    dc = weighted * (2.0 * grad)[..., None, None]  # dL/dc
+    gx1, gx2, gw = outer_sum_backward(outer, dc * inv[..., None, None], needs[:3])
+    if needs[2]:
+        through_norm = (dc * c).sum(dim=(-2, -1)) * inv  # (S, C)
+        if pool is not None:
+            through_norm = through_norm @ pool
+        gw = gw - through_norm.unsqueeze(-1)
+    return gx1, gx2, gw, (-dc if needs[3] else None)
 
 
 class _PooledMetric(torch.autograd.Function):
+    """The fused metric with its hand-made backward (:func:`_metric_forward`,
+    :func:`_metric_backward`), for eager autograd."""
+
     @staticmethod
-    def forward(ctx, x1, x2, w, xi, Lambda, pool, past_raw, past_totals, *tables):
-        raw, saved = outer_sum_forward(x1, x2, w, tables)
-        if past_raw is None and pool is None:
-            inv = inverse_totals(w)
-        else:
-            totals = w.sum(-1)
-            if past_raw is not None:  # the executed part of a mission
-                raw = raw + past_raw
-                totals = totals + past_totals
-            if pool is not None:  # shared normalisers: Z_c = sum over the channels of c's group
-                totals = totals @ pool
-            inv = inverse_totals(totals.unsqueeze(-1))
-        c = raw * inv[..., None, None]
-        weighted = (c - xi).mul_(Lambda)  # Lambda (c - xi)
-        phi = (weighted * (c - xi)).sum(dim=(-2, -1))
+    def forward(ctx, x1, x2, w, xi, weights_k, pool, past_raw, past_totals, *tables):
+        phi, saved = _metric_forward(x1, x2, w, xi, weights_k, pool, past_raw, past_totals, tables)
         ctx.pool = pool
-        ctx.save_for_backward(c, weighted, inv, *saved)
+        ctx.save_for_backward(*saved)
         return phi
 
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, grad):
-        c, weighted, inv, *saved = ctx.saved_tensors
-        dc = weighted * (2.0 * grad)[..., None, None]  # dL/dc
-        need_x1, need_x2, need_w = ctx.needs_input_grad[:3]
-        gx1, gx2, gw = outer_sum_backward(saved, dc * inv[..., None, None],
-                                          (need_x1, need_x2, need_w))
-        if need_w:
-            through_norm = (dc * c).sum(dim=(-2, -1)) * inv  # (S, C)
-            if ctx.pool is not None:
-                through_norm = through_norm @ ctx.pool
-            gw = gw - through_norm.unsqueeze(-1)
-        gxi = -dc if ctx.needs_input_grad[3] else None
-        return (gx1, gx2, gw, gxi) + (None,) * 8  # Lambda, pool, past and the 4 axis tables
+        grads = _metric_backward(ctx.saved_tensors, ctx.pool, grad, ctx.needs_input_grad[:4])
+        return grads + (None,) * 8  # Lambda, pool, past and the 4 axis tables
+
+
+class _TraceablePooledMetric(torch.autograd.Function):
+    """The same metric and backward in ``setup_context`` style, which ``torch.func``
+    transforms and ``torch.compile`` trace (the backward's inputs are extra, non-differentiable
+    outputs; the eager class avoids their per-call cost)."""
+
+    @staticmethod
+    def forward(x1, x2, w, xi, weights_k, pool, past_raw, past_totals, *tables):
+        phi, (c, weighted, inv, _, *outer) = _metric_forward(x1, x2, w, xi, weights_k, pool,
+                                                             past_raw, past_totals, tables)
+        # the weights themselves are an input (the saved[3] is ``w`` or its contiguous copy)
+        return (phi, c, weighted, inv, *outer)
+
+    @staticmethod
+    def setup_context(ctx, inputs, output):
+        _, c, weighted, inv, *outer = output
+        ctx.has_pool = inputs[5] is not None
+        ctx.save_for_backward(inputs[5], c, weighted, inv, inputs[2], *outer)
+        ctx.mark_non_differentiable(c, weighted, inv, *outer)
+
+    @staticmethod
+    def backward(ctx, grad, *unused):
+        pool, *saved = ctx.saved_tensors
+        grads = _metric_backward(saved, pool if ctx.has_pool else None, grad,
+                                 ctx.needs_input_grad[:4])
+        return grads + (None,) * 8
+
+
+def traced() -> bool:
+    """Whether the caller is being compiled or runs under a ``torch.func`` transform (then the
+    ``setup_context`` form of a hand-made backward is needed)."""
+    return torch.compiler.is_compiling() or torch._C._are_functorch_transforms_active()
 
 
 def score_trajectory(

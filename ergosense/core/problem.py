@@ -10,6 +10,7 @@ import torch
 
 from .basis import Domain, FourierBasis, to_density
 from .dynamics import Dynamics, make_dynamics
+from .sensing import onboard_mask
 from .validation import check_budget, check_maps, check_positive, check_positive_int
 
 
@@ -111,6 +112,11 @@ class Problem:
     @property
     def team_sizes(self) -> torch.Tensor:
         return self.agent_mask.sum(-1)
+
+    @property
+    def onboard(self) -> torch.Tensor:
+        """``(S, M, N)`` bool: agent ``m`` is real and carries sensor ``i``."""
+        return onboard_mask(self.sensor_mask, self.agent_mask)
 
     @property
     def dtype(self) -> torch.dtype:
