@@ -114,7 +114,7 @@ def _capacity(problem: Problem, steps: int) -> torch.Tensor:
     """How many samples ``steps`` time steps can hold, ``(E,)``."""
     if problem.one_sensor_at_a_time:
         return problem.team_sizes * steps
-    onboard = problem.sensor_mask & problem.agent_mask.unsqueeze(-1)
+    onboard = problem.onboard
     return onboard.sum(dim=(1, 2)) * steps
 
 
@@ -124,7 +124,7 @@ def _top_up(samples: torch.Tensor, need: torch.Tensor, scores, problem: Problem)
     projection's own slot rule (:func:`~ergosense.sampling.projection.project_one`, or
     ``project_one_shared`` without one sensor at a time) on the free slots."""
     E, M, t, N = samples.shape
-    onboard = (problem.sensor_mask & problem.agent_mask.unsqueeze(-1))[:, :, None, :]
+    onboard = problem.onboard[:, :, None, :]
     free = onboard.expand(E, M, t, N) & ~samples
     if problem.one_sensor_at_a_time:
         free = free & ~samples.any(-1, keepdim=True)

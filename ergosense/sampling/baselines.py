@@ -119,7 +119,7 @@ def heuristic_samples(problem: Problem, positions: torch.Tensor, seed: int = 0) 
     """Probabilistic heuristic samples (module docstring), seeded by ``seed`` and setup seeds."""
     S, M, T, _ = positions.shape
     p = density_at(problem, positions.detach()).double().cpu()
-    onboard = (problem.sensor_mask & problem.agent_mask.unsqueeze(-1)).cpu()[:, :, None, :]
+    onboard = problem.onboard.cpu()[:, :, None, :]
     gumbel = torch.stack([
         -torch.log(-torch.log(torch.rand(
             M, T, problem.n_objectives, dtype=torch.float64,

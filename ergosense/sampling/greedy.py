@@ -48,7 +48,7 @@ def greedy_samples(problem: Problem, positions: torch.Tensor, allocation: str = 
     Lambda = problem.basis.metric_weights(dtype=dtype, device=x.device).reshape(K * K)
     xi = problem.xi.to(dtype).reshape(S, N, K * K)
     h2 = (H * H) @ Lambda  # (S, P)
-    onboard = (problem.sensor_mask & problem.agent_mask.unsqueeze(-1))  # (S, M, N)
+    onboard = problem.onboard  # (S, M, N)
     valid = onboard.unsqueeze(2).expand(S, M, T, N).reshape(S, P, N)
     n = problem.n_samples.to(x.device)
     q = sensor_quotas(n.cpu().numpy(), onboard.cpu().numpy(), problem.agent_mask.cpu().numpy(),

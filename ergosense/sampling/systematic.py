@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from ..core.sensing import onboard_mask
 from .projection import project_one, project_one_shared
 from .quotas import quotas
 
@@ -28,7 +29,7 @@ def systematic(
     """
     S, M, T, N = lam.shape
     score = lam.detach().double().clamp_min(0).cpu().numpy()
-    onboard = (sensor_mask & agent_mask.unsqueeze(-1)).cpu().numpy()  # (S, M, N)
+    onboard = onboard_mask(sensor_mask, agent_mask).cpu().numpy()  # (S, M, N)
     real = agent_mask.cpu().numpy()
     counts = n.cpu().numpy()
     out = np.zeros((S, M, T, N), dtype=bool)
