@@ -8,8 +8,8 @@ import time
 import pytest
 from _config import resolved
 
-from ergosense.experiment.memory import available_bytes, estimate_bytes
-from ergosense.experiment.runner import memory_estimate, run_cell
+from ergosense.experiment.memory import available_bytes, estimate_bytes, memory_estimate
+from ergosense.experiment.runner import run_cell
 
 
 def test_a_huge_request_fails_at_once_with_the_estimate():

@@ -25,6 +25,13 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
+
+from ..combine import candidate_weights
+from ..maps.files import derived_layers
+from .config import budgets_of
+from .setups import setup_plan
+
 BASE = 400e6
 PER_AGENT_STEP = 100.0
 PER_SENSOR_STEP = 20.0
@@ -71,3 +78,27 @@ def check_memory(estimate: float, limit_gb: float | None) -> None:
         f"this job needs about {estimate / 1e9:.1f} GB (estimate), more than the "
         f"{limit / 1e9:.1f} GB {source}; reduce setups, budgets, team sizes or problem.T, or "
         "split the sweep (set memory_limit_gb to override)")
+
+
+def memory_estimate(cfg: dict) -> float:
+    """The job's estimated peak memory in bytes (:func:`estimate_bytes`), from its config alone."""
+    data, p = cfg["dataset"], cfg["problem"]
+    ids, sizes = setup_plan(cfg["setups"], cfg["scenario"]["team_sizes"],
+                            bool(cfg["scenario"].get("per_size", False)))
+    if data["name"] == "files":  # the user maps and the derived layers (the datasets' rule)
+        N = len(data.get("paths") or []) + len(derived_layers(
+            data.get("derived"), elevation=bool(data.get("elevation_path"))))
+    else:
+        N = int(data.get("n_maps", 3)) if data["name"] == "synthetic" else 3
+    c = cfg["combine"]
+    candidates = 0
+    if c["strategy"] == "topsis":
+        candidates = (c["pop_size"] * (c["generations"] + 1) if c["candidates"] == "nsga2"
+                      else c["count"] if c["candidates"] == "dirichlet"
+                      else len(candidate_weights(max(N, 1), step=c["step"])))
+    mission = cfg["closed_loop"]
+    return estimate_bytes(
+        setups=len(ids), budgets=len(budgets_of(cfg)), max_team=int(max(sizes)),
+        mean_team=float(np.mean(sizes)), T=int(p["T"]), N=max(N, 1),
+        grid_cells=int(data["grid"]) ** 2, chunk_points=int(cfg["solver"]["chunk_points"]),
+        candidates=candidates, rounds=int(mission["rounds"]) if mission["enabled"] else 0)
