@@ -7,7 +7,7 @@ import math
 
 import torch
 
-from .exact import _hyper
+from .exact import hyperparameter
 
 #: Kernels with a spectral density here (and in :func:`ergosense.belief.exact_posterior`).
 KERNELS: tuple[str, ...] = ("se", "matern52")
@@ -18,25 +18,7 @@ INTERPOLATIONS: tuple[str, ...] = ("nearest", "bilinear")
 
 
 
-def _check_choice(value, choices: tuple[str, ...], name: str) -> str:
-    if not isinstance(value, str) or value not in choices:
-        raise ValueError(f"unknown {name} {value!r}; expected one of {list(choices)}")
-    return value
-
-
-def _check_lengths(lengths) -> tuple[float, float]:
-    try:
-        out = tuple(float(v) for v in lengths)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"lengths must be a pair (L1, L2) of positive numbers, got {lengths!r}"
-        ) from None
-    if len(out) != 2 or not all(math.isfinite(v) and v > 0 for v in out):
-        raise ValueError(f"lengths must be a pair (L1, L2) of positive numbers, got {lengths!r}")
-    return out
-
-
-def _check_margin(margin) -> tuple[float, float]:
+def check_margin(margin) -> tuple[float, float]:
     try:
         out = (float(margin),) * 2 if isinstance(margin, int | float) else tuple(
             float(v) for v in margin)
@@ -49,24 +31,18 @@ def _check_margin(margin) -> tuple[float, float]:
     return out
 
 
-def _check_n_basis(n_basis) -> int:
-    if isinstance(n_basis, bool) or not isinstance(n_basis, int) or n_basis < 1:
-        raise ValueError(f"n_basis must be an integer >= 1 (basis size per axis), got {n_basis!r}")
-    return n_basis
-
-
-def _check_dtype(dtype) -> torch.dtype:
+def check_dtype(dtype) -> torch.dtype:
     if dtype not in (torch.float32, torch.float64):
         raise ValueError(f"dtype must be torch.float32 or torch.float64, got {dtype!r}")
     return dtype
 
 
-def _per_element(value, B: int, name: str, *, dtype, device, zero_ok: bool = False):
+def per_element(value, B: int, name: str, *, dtype, device, zero_ok: bool = False):
     """A scalar or ``(B,)`` hyperparameter as a ``(B,)`` tensor, checked positive and finite."""
-    return _hyper(value, B, name, zero_ok=zero_ok).to(dtype=dtype, device=device)
+    return hyperparameter(value, B, name, zero_ok=zero_ok).to(dtype=dtype, device=device)
 
 
-def _check_prior_map(prior_map, dtype) -> torch.Tensor:
+def check_prior_map(prior_map, dtype) -> torch.Tensor:
     m = torch.as_tensor(prior_map)
     if m.ndim != 3 or m.shape[1] < 2 or m.shape[2] < 2:
         raise ValueError(
@@ -82,7 +58,7 @@ def _check_prior_map(prior_map, dtype) -> torch.Tensor:
     return m
 
 
-def _check_points(x, B: int | None, name: str, lengths=None, valid=None) -> torch.Tensor:
+def check_points(x, B: int | None, name: str, lengths=None, valid=None) -> torch.Tensor:
     """``(B, P, 2)`` points, finite and inside the box where ``valid`` ``(B, P)``."""
     t = torch.as_tensor(x)
     if t.ndim != 3 or t.shape[2] != 2 or (B is not None and t.shape[0] != B):
@@ -107,7 +83,7 @@ def _check_points(x, B: int | None, name: str, lengths=None, valid=None) -> torc
     return t
 
 
-def _check_observations(x, y, mask, B: int, lengths, dtype, device):
+def check_observations(x, y, mask, B: int, lengths, dtype, device):
     """Validated ``x (B, n, 2)``, ``y (B, n)``, ``mask (B, n)``; padded entries set to 0."""
     xt = torch.as_tensor(x)
     if xt.ndim != 3 or xt.shape[0] != B or xt.shape[2] != 2:
@@ -125,7 +101,7 @@ def _check_observations(x, y, mask, B: int, lengths, dtype, device):
         if tuple(mt.shape) != (B, n):
             raise ValueError(f"mask must have shape ({B}, {n}) to match x, got {tuple(mt.shape)}")
     mt = mt.to(xt.device)
-    xt = _check_points(xt, B, "x", lengths, mt)
+    xt = check_points(xt, B, "x", lengths, mt)
     yt = yt.to(device=xt.device, dtype=xt.dtype if yt.is_floating_point() else torch.float64)
     if not bool(torch.isfinite(yt[mt]).all()):
         raise ValueError("y contains NaN/inf at unmasked observations; expected finite values")

@@ -47,7 +47,7 @@ def _as_f64(value, name: str, shape_hint: str) -> torch.Tensor:
     return t.to(torch.float64)
 
 
-def _hyper(value, B: int, name: str, *, zero_ok: bool = False) -> torch.Tensor:
+def hyperparameter(value, B: int, name: str, *, zero_ok: bool = False) -> torch.Tensor:
     """A scalar or ``(B,)`` variance as ``(B,)`` float64, checked finite and positive."""
     t = torch.as_tensor(value, dtype=torch.float64).detach().cpu()
     if t.ndim > 1 or (t.ndim == 1 and t.shape[0] not in (1, B)):
@@ -89,7 +89,7 @@ def _point_noise(value, B: int, n: int) -> torch.Tensor:
         if not bool((torch.isfinite(t) & (t >= 0)).all()):
             raise ValueError("noise_var must be finite numbers >= 0")
         return t.clone()
-    return _hyper(value, B, "noise_var", zero_ok=True)[:, None].expand(B, n).clone()
+    return hyperparameter(value, B, "noise_var", zero_ok=True)[:, None].expand(B, n).clone()
 
 
 def scaled_sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -155,7 +155,7 @@ def kernel_matrix(a, b, *, length_scale, signal_var, kernel: str = "se") -> torc
         )
     B, _, F = a.shape
     ell = _length_scale(length_scale, B, F).to(a.device)
-    sf2 = _hyper(signal_var, B, "signal_var").to(a.device)
+    sf2 = hyperparameter(signal_var, B, "signal_var").to(a.device)
     return _kernel(a, b, ell, sf2, kernel)
 
 
@@ -221,8 +221,8 @@ def exact_posterior(train_x, train_y, train_mask, query_x, *, length_scale, sign
         if not bool(torch.isfinite(mq).all()):
             raise ValueError("mean_query contains NaN/inf; expected finite values")
     ell = _length_scale(length_scale, B, F).to(device)
-    sf2 = _hyper(signal_var, B, "signal_var").to(device)
-    sn2 = _hyper(noise_var, B, "noise_var", zero_ok=True).to(device)
+    sf2 = hyperparameter(signal_var, B, "signal_var").to(device)
+    sn2 = hyperparameter(noise_var, B, "noise_var", zero_ok=True).to(device)
     if not (isinstance(jitter, int | float) and math.isfinite(jitter) and jitter >= 0):
         raise ValueError(f"jitter must be a finite number >= 0, got {jitter!r}")
     if not bool(torch.isfinite(qx).all()):
@@ -324,8 +324,8 @@ def log_marginal_likelihood(train_x, train_y, train_mask, *, length_scale, signa
     if n == 0:
         return torch.zeros(B, dtype=torch.float64)
     ell = _length_scale(length_scale, B, F)
-    sf2 = _hyper(signal_var, B, "signal_var")
-    sn2 = _hyper(noise_var, B, "noise_var", zero_ok=True)
+    sf2 = hyperparameter(signal_var, B, "signal_var")
+    sn2 = hyperparameter(noise_var, B, "noise_var", zero_ok=True)
     zero = torch.zeros((), dtype=torch.float64)
     tx = torch.where(mask[..., None], tx, zero)
     mt = zero if mean_train is None else _as_f64(mean_train, "mean_train", "(B, n)")
@@ -365,7 +365,7 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
     prior = _as_f64(prior_map, "prior_map", "(B, G1, G2)")
     G1, G2 = c1.shape[0], c2.shape[0]
     ell = torch.as_tensor(length_scale, dtype=torch.float64).reshape(-1).expand(B)
-    sf2 = _hyper(signal_var, B, "signal_var")
+    sf2 = hyperparameter(signal_var, B, "signal_var")
     sn2 = _point_noise(noise_var, B, n)
     mask = torch.as_tensor(train_mask).to(torch.bool)
     var = sf2[:, None, None].expand(B, G1, G2).clone()

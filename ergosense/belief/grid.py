@@ -6,13 +6,14 @@ from __future__ import annotations
 import torch
 
 from ..core.basis import Domain
-from .checks import INTERPOLATIONS, _check_choice, _check_lengths, _check_points
+from ..core.validation import check_choice, check_lengths
+from .checks import INTERPOLATIONS, check_points
 
 
 def grid_centres(grid, lengths=(1.0, 1.0), *, dtype=torch.float64, device="cpu"):
     """Cell centres ``(x1 (G1,), x2 (G2,))``, ``x_d[i] = (i + 0.5) L_d / G_d``."""
     g1, g2 = (int(g) for g in grid)
-    L1, L2 = _check_lengths(lengths)
+    L1, L2 = check_lengths(lengths)
     return (
         (torch.arange(g1, dtype=dtype, device=device) + 0.5) * (L1 / g1),
         (torch.arange(g2, dtype=dtype, device=device) + 0.5) * (L2 / g2),
@@ -38,12 +39,12 @@ def lookup_map(maps: torch.Tensor, x: torch.Tensor, lengths=(1.0, 1.0),
     Returns:
         ``(B, P)``, the dtype of ``maps``.
     """
-    _check_choice(interpolation, INTERPOLATIONS, "interpolation")
-    lengths = _check_lengths(lengths)
+    check_choice(interpolation, INTERPOLATIONS, name="interpolation")
+    lengths = check_lengths(lengths)
     if maps.ndim != 3:
         raise ValueError(f"maps must have shape (B, G1, G2), got {tuple(maps.shape)}")
     B, G1, G2 = maps.shape
-    x = _check_points(x, B, "x")
+    x = check_points(x, B, "x")
     flat = maps.reshape(B, G1 * G2)
     if interpolation == "nearest":  # the cell rule of the whole engine
         return torch.gather(flat, 1, Domain(*lengths).cell_index(x.to(maps.dtype), (G1, G2)))

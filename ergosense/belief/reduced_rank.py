@@ -110,18 +110,16 @@ from dataclasses import dataclass
 import torch
 
 from ..core.basis import cosine_table
+from ..core.validation import check_choice, check_integer, check_lengths
 from .checks import (
     INTERPOLATIONS,
     KERNELS,
-    _check_choice,
-    _check_dtype,
-    _check_lengths,
-    _check_margin,
-    _check_n_basis,
-    _check_observations,
-    _check_points,
-    _check_prior_map,
-    _per_element,
+    check_dtype,
+    check_margin,
+    check_observations,
+    check_points,
+    check_prior_map,
+    per_element,
 )
 from .grid import grid_centres, lookup_map
 
@@ -174,7 +172,7 @@ def spectral_density(omega_sq: torch.Tensor, *, length_scale, signal_var, kernel
     Returns:
         ``(...)`` (broadcast shape), the dtype of ``omega_sq``.
     """
-    _check_choice(kernel, KERNELS, "kernel")
+    check_choice(kernel, KERNELS, name="kernel")
     ell = torch.as_tensor(length_scale, dtype=omega_sq.dtype, device=omega_sq.device)
     sf2 = torch.as_tensor(signal_var, dtype=omega_sq.dtype, device=omega_sq.device)
     if kernel == "se":
@@ -211,17 +209,17 @@ def truncated_kernel(a: torch.Tensor, b: torch.Tensor, *, n_basis: int, length_s
     Returns:
         ``(B, P, Q)``, the dtype of ``a`` (float64 for integer input).
     """
-    n_basis = _check_n_basis(n_basis)
-    lengths = _check_lengths(lengths)
-    margin = _check_margin(margin)
+    n_basis = check_integer(n_basis, name="n_basis", minimum=1, wrong_type=ValueError)
+    lengths = check_lengths(lengths)
+    margin = check_margin(margin)
     box = tuple(L + 2.0 * m for L, m in zip(lengths, margin, strict=True))
-    _check_choice(kernel, KERNELS, "kernel")
-    a = _check_points(a, None, "a")
+    check_choice(kernel, KERNELS, name="kernel")
+    a = check_points(a, None, "a")
     B = a.shape[0]
-    b = _check_points(b, B, "b").to(a.dtype)
+    b = check_points(b, B, "b").to(a.dtype)
     kw = dict(dtype=a.dtype, device=a.device)
-    S = _spectrum(n_basis, box, _per_element(length_scale, B, "length_scale", **kw),
-                  _per_element(signal_var, B, "signal_var", **kw), kernel)
+    S = _spectrum(n_basis, box, per_element(length_scale, B, "length_scale", **kw),
+                  per_element(signal_var, B, "signal_var", **kw), kernel)
     fa, fb = _features(a, n_basis, lengths, margin), _features(b, n_basis, lengths, margin)
     return torch.matmul(fa * S.flatten(1)[:, None, :], fb.transpose(1, 2))
 
@@ -305,7 +303,7 @@ class ReducedRankPosterior:
             A new :class:`ReducedRankPosterior` (this one is unchanged).
         """
         B = self.batch_size
-        x, y, mask = _check_observations(x, y, mask, B, self.lengths, self.dtype,
+        x, y, mask = check_observations(x, y, mask, B, self.lengths, self.dtype,
                                          self.prior_map.device)
         if x.shape[1] == 0:
             return self
@@ -389,7 +387,7 @@ class ReducedRankPosterior:
             ``(mean (B, Q), sd (B, Q))``.
         """
         B, M = self.batch_size, self.n_basis**2
-        x = _check_points(x, B, "x", self.lengths).to(self.dtype).to(self.prior_map.device)
+        x = check_points(x, B, "x", self.lengths).to(self.dtype).to(self.prior_map.device)
         mean_w = self.scale * self._whitened_mean
         Q = x.shape[1]
         if Q == 0:
@@ -476,19 +474,19 @@ def reduced_rank_prior(prior_map, *, n_basis: int, length_scale, signal_var, noi
     Returns:
         :class:`ReducedRankPosterior` on the device of ``prior_map``.
     """
-    n_basis = _check_n_basis(n_basis)
-    lengths = _check_lengths(lengths)
-    margin = _check_margin(margin)
+    n_basis = check_integer(n_basis, name="n_basis", minimum=1, wrong_type=ValueError)
+    lengths = check_lengths(lengths)
+    margin = check_margin(margin)
     box = tuple(L + 2.0 * m for L, m in zip(lengths, margin, strict=True))
-    _check_choice(kernel, KERNELS, "kernel")
-    _check_choice(interpolation, INTERPOLATIONS, "interpolation")
-    dtype = _check_dtype(dtype)
-    m = _check_prior_map(prior_map, dtype)
+    check_choice(kernel, KERNELS, name="kernel")
+    check_choice(interpolation, INTERPOLATIONS, name="interpolation")
+    dtype = check_dtype(dtype)
+    m = check_prior_map(prior_map, dtype)
     B, device = m.shape[0], m.device
     kw = dict(dtype=dtype, device=device)
-    ell = _per_element(length_scale, B, "length_scale", **kw)
-    sf2 = _per_element(signal_var, B, "signal_var", **kw)
-    sn2 = _per_element(noise_var, B, "noise_var", **kw)
+    ell = per_element(length_scale, B, "length_scale", **kw)
+    sf2 = per_element(signal_var, B, "signal_var", **kw)
+    sn2 = per_element(noise_var, B, "noise_var", **kw)
     M = n_basis**2
     # S_k in float64 (no spurious underflow), then the working dtype
     S = _spectrum(n_basis, box, ell.double(), sf2.double(), kernel).flatten(1)

@@ -36,6 +36,7 @@ from pymoo.operators.mutation.pm import PM
 from pymoo.problems.static import StaticProblem
 from pymoo.termination.max_gen import MaximumGenerationTermination
 
+from ..core.validation import check_integer
 from .pareto import pareto_mask
 
 __all__ = [
@@ -54,12 +55,6 @@ Evaluate = Callable[[np.ndarray], np.ndarray]
 # --------------------------------------------------------------------------------------------
 # Argument checks
 # --------------------------------------------------------------------------------------------
-
-
-def _check_int(value, name: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
 
 
 def _check_cost_array(costs, name: str) -> np.ndarray:
@@ -136,8 +131,8 @@ def setup_seed_sequence(seed: int, setup: int) -> np.random.SeedSequence:
     ``(seed, setup)`` and not on the number of setups in the batch. Pass it in ``setup_seeds`` to
     reproduce one setup of a batch on its own.
     """
-    seed = _check_int(seed, "seed", 0)
-    setup = _check_int(setup, "setup", 0)
+    seed = check_integer(seed, name="seed", minimum=0, wrong_type=ValueError)
+    setup = check_integer(setup, name="setup", minimum=0, wrong_type=ValueError)
     return np.random.SeedSequence(seed, spawn_key=(setup,))
 
 
@@ -149,7 +144,7 @@ def _child(ss: np.random.SeedSequence, key: int) -> np.random.SeedSequence:
 
 
 def _setup_sequences(seed, n_setups: int, setup_seeds) -> list[np.random.SeedSequence]:
-    seed = _check_int(seed, "seed", 0)
+    seed = check_integer(seed, name="seed", minimum=0, wrong_type=ValueError)
     if setup_seeds is None:
         return [setup_seed_sequence(seed, s) for s in range(n_setups)]
     if isinstance(setup_seeds, (str, bytes)) or not isinstance(setup_seeds, Sequence):
@@ -323,15 +318,15 @@ def nsga2_candidates(
     """
     if not callable(evaluate):
         raise ValueError(f"evaluate must be callable (weights -> costs), got {evaluate!r}")
-    n_setups = _check_int(n_setups, "n_setups", 1)
-    n = _check_int(n_objectives, "n_objectives", 2)
+    n_setups = check_integer(n_setups, name="n_setups", minimum=1, wrong_type=ValueError)
+    n = check_integer(n_objectives, name="n_objectives", minimum=2, wrong_type=ValueError)
     if isinstance(pop_size, bool) or not isinstance(pop_size, (int, np.integer)) or pop_size <= n:
         raise ValueError(
             f"pop_size must be an integer >= n_objectives + 1 = {n + 1} (the {n} vertices and "
             f"the centroid), got {pop_size!r}"
         )
     pop_size = int(pop_size)
-    generations = _check_int(generations, "generations", 0)
+    generations = check_integer(generations, name="generations", minimum=0, wrong_type=ValueError)
     sequences = _setup_sequences(seed, n_setups, setup_seeds)
 
     problem = Problem(n_var=n, n_obj=n, xl=np.zeros(n), xu=np.ones(n))

@@ -134,7 +134,7 @@ def dirichlet_weights(
     return out.astype(np.float64, copy=False)
 
 
-def _check_costs_valid(costs, valid, *, name: str = "costs") -> tuple[np.ndarray, np.ndarray]:
+def check_costs_valid(costs, valid, *, name: str = "costs") -> tuple[np.ndarray, np.ndarray]:
     """Shared argument check: ``costs`` ``(..., P, N)`` float64 and ``valid`` ``(..., P)`` bool."""
     arr = np.asarray(costs)
     if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
@@ -198,7 +198,7 @@ def pareto_mask(costs, valid=None) -> np.ndarray:
         ValueError: ``costs`` not ``(..., P, N)`` numeric, ``valid`` of the wrong shape/dtype, or a
             NaN in a valid candidate.
     """
-    arr, mask = _check_costs_valid(costs, valid)
+    arr, mask = check_costs_valid(costs, valid)
     # a[..., j, i, k] compares dominator j against candidate i.
     cj = arr[..., :, None, :]
     ci = arr[..., None, :, :]

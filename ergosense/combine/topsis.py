@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .pareto import _check_costs_valid, pareto_mask
+from .pareto import check_costs_valid, pareto_mask
 
 __all__ = ["TIE_RTOL", "select_weights", "topsis_closeness", "topsis_select"]
 
@@ -78,7 +78,7 @@ def topsis_closeness(costs, criteria_weights=None, valid=None) -> np.ndarray:
     Raises:
         ValueError: bad shapes/dtypes, non-finite costs on a valid row, or bad criteria weights.
     """
-    arr, mask = _check_costs_valid(costs, valid)
+    arr, mask = check_costs_valid(costs, valid)
     n = arr.shape[-1]
     w = _check_criteria_weights(criteria_weights, n)
     bad = ~np.isfinite(arr).all(axis=-1) & mask
@@ -165,7 +165,7 @@ def select_weights(weights, costs, criteria_weights=None, valid=None) -> dict:
         ValueError: shape mismatches, NaN costs on valid rows, bad criteria weights, or a setup
             without valid rows.
     """
-    arr, mask = _check_costs_valid(costs, valid)
+    arr, mask = check_costs_valid(costs, valid)
     wts = np.asarray(weights)
     if wts.dtype == object or not np.issubdtype(wts.dtype, np.number):
         raise ValueError(f"weights must be a numeric array of shape (..., P, N), got {wts.dtype}")

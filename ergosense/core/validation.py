@@ -93,10 +93,13 @@ def check_positive_int(value, *, name: str, minimum: int = 1) -> int:
     return int(v)
 
 
-def check_positive(value, *, name: str) -> float:
-    v = _real(value, name, "a positive number")
+def check_positive(value, *, name: str, what: str = "") -> float:
+    """A finite number ``> 0``; ``what`` says what it is in the messages (e.g. "a positive cell
+    size in metres"; default "a positive number", or "... finite number" once it is one)."""
+    v = _real(value, name, what or "a positive number")
     if not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a positive finite number, got {_shown(value, v)!r}")
+        raise ValueError(f"{name} must be {what or 'a positive finite number'}, got "
+                         f"{_shown(value, v)!r}")
     return v
 
 
@@ -113,3 +116,73 @@ def check_choice(value: str, choices: Iterable[str], *, name: str) -> str:
     if value not in choices:
         raise ValueError(f"unknown {name} {value!r}; expected one of {choices}")
     return value
+
+
+def check_integer(value, *, name: str, minimum: int = 0,
+                  wrong_type: type[Exception] = TypeError) -> int:
+    """An integer (a Python or numpy integer; not a bool, nor a float even if whole) ``>=
+    minimum``; a value of another type raises ``wrong_type``, one below ``minimum``
+    ``ValueError``. (:func:`check_positive_int` is the lenient twin that takes ``3.0``.)"""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise wrong_type(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if int(value) < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {int(value)}")
+    return int(value)
+
+
+def check_interval(value, *, name: str, low: float, high: float, closed: str = "left",
+                   unit: str = "") -> float:
+    """A finite number in the interval from ``low`` to ``high``; ``closed`` = ``left`` (``[low,
+    high)``), ``right``, ``both`` or ``neither``."""
+    v = _real(value, name, f"a number between {low:g} and {high:g}")
+    lo_ok = v >= low if closed in ("left", "both") else v > low
+    hi_ok = v <= high if closed in ("right", "both") else v < high
+    if not (math.isfinite(v) and lo_ok and hi_ok):
+        left = "[" if closed in ("left", "both") else "("
+        right = "]" if closed in ("right", "both") else ")"
+        unit = f" {unit}" if unit else ""
+        raise ValueError(f"{name} must be in {left}{low:g}, {high:g}{right}{unit}, got {value!r}")
+    return v
+
+
+def check_lengths(lengths, *, name: str = "lengths") -> tuple[float, float]:
+    """The domain's side lengths: a pair ``(L1, L2)`` of positive finite numbers."""
+    message = f"{name} must be a pair (L1, L2) of positive numbers, got {lengths!r}"
+    try:
+        pair = tuple(lengths)
+        out = tuple(float(v) for v in pair)
+    except (TypeError, ValueError):
+        raise ValueError(message) from None
+    if len(out) != 2 or any(isinstance(v, bool | str | bytes) for v in pair) or not all(
+            math.isfinite(v) and v > 0 for v in out):
+        raise ValueError(message)
+    return out
+
+
+def check_agent_mask(agent_mask, S: int, M: int) -> np.ndarray:
+    """A bool ``(S, M)`` agent mask (tensor or array) as a numpy array."""
+    mask = np.asarray(agent_mask.detach().cpu() if hasattr(agent_mask, "detach") else agent_mask)
+    if mask.dtype != np.bool_:
+        raise ValueError(f"agent_mask must be a bool tensor, got dtype {mask.dtype}")
+    if mask.shape != (S, M):
+        raise ValueError(f"agent_mask must have shape ({S}, {M}), got {tuple(mask.shape)}")
+    return mask
+
+
+def check_counts(values, S: int, name: str) -> np.ndarray:
+    """``(S,)`` non-negative integers (a tensor or array-like) as an int64 array."""
+    if hasattr(values, "detach"):
+        values = values.detach().cpu().numpy()
+    arr = np.asarray(values)
+    if arr.shape != (S,):
+        raise ValueError(f"{name} must have shape ({S},), got {tuple(arr.shape)}")
+    if not np.issubdtype(arr.dtype, np.integer):
+        raise ValueError(f"{name} must be integers, got dtype {arr.dtype}")
+    if np.any(arr < 0):
+        raise ValueError(f"{name} must be non-negative integers, got min {int(arr.min())}")
+    return arr.astype(np.int64)
+
+
+def check_seeds(seeds, S: int) -> list[int]:
+    """One non-negative integer seed per setup, ``(S,)``."""
+    return [int(s) for s in check_counts(seeds, S, "seeds").tolist()]

@@ -37,7 +37,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ergosense.maps.synthetic import _grid_shape
+from ergosense.core.validation import check_interval, check_positive
+from ergosense.maps.synthetic import grid_shape
 
 #: Order of the maps returned by :func:`terrain_maps` (axis 1 of the result).
 TERRAIN_OBJECTIVES: tuple[str, ...] = ("entropy", "shade", "slope")
@@ -75,7 +76,17 @@ class DEM:
         return self.elevation.shape[0] * self.dx_m, self.elevation.shape[1] * self.dy_m
 
 
-def _check_elevation(elevation, *, name: str = "elevation") -> np.ndarray:
+def check_cell(value, name: str) -> float:
+    """A DEM cell size: a positive finite number of metres."""
+    return check_positive(value, name=name, what="a positive cell size in metres")
+
+
+def check_floor(value, name: str) -> float:
+    """A map's floor value, a fraction in ``[0, 1)``."""
+    return check_interval(value, name=name, low=0.0, high=1.0, closed="left")
+
+
+def check_elevation(elevation, *, name: str = "elevation") -> np.ndarray:
     """A finite 2-D float64 elevation grid of at least 2 x 2 cells (values may be any sign)."""
     arr = np.asarray(elevation)
     if arr.dtype == object or not np.issubdtype(arr.dtype, np.number):
@@ -91,30 +102,13 @@ def _check_elevation(elevation, *, name: str = "elevation") -> np.ndarray:
     return arr
 
 
-def _check_cell(value, name: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a positive cell size in metres, got {value!r}") from None
-    if not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a positive cell size in metres, got {value!r}")
-    return v
-
-
-def _check_sun(sun_azimuth, sun_elevation) -> tuple[float, float]:
+def check_sun(sun_azimuth, sun_elevation) -> tuple[float, float]:
     az, el = float(sun_azimuth), float(sun_elevation)
     if not math.isfinite(az):
         raise ValueError(f"sun_azimuth must be a finite angle in degrees, got {sun_azimuth!r}")
     if not (math.isfinite(el) and 0.0 < el < 90.0):
         raise ValueError(f"sun_elevation must be in (0, 90) degrees, got {sun_elevation!r}")
     return az, el
-
-
-def _check_floor(value, name: str) -> float:
-    v = float(value)
-    if not (math.isfinite(v) and 0.0 <= v < 1.0):
-        raise ValueError(f"{name} must be in [0, 1), got {value!r}")
-    return v
 
 
 @functools.lru_cache(maxsize=1)
@@ -276,6 +270,6 @@ def resample(arr, shape) -> np.ndarray:
     a = np.asarray(arr, dtype=np.float64)
     if a.ndim < 2:
         raise ValueError(f"resample needs an array (..., H1, H2), got shape {a.shape}")
-    G1, G2 = _grid_shape(shape)
+    G1, G2 = grid_shape(shape)
     out = _resample_axis(_resample_axis(a, G2, a.ndim - 1), G1, a.ndim - 2)
     return a.copy() if out is a else out

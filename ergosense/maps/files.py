@@ -44,15 +44,15 @@ from ergosense.maps.dem import (
     DEM,
     METRES_PER_DEGREE,
     TERRAIN_OBJECTIVES,
-    _check_cell,
-    _check_elevation,
+    check_cell,
+    check_elevation,
     dem_window,
     draw_window_offset,
     resample,
     window_cells,
     window_fraction,
 )
-from ergosense.maps.synthetic import _grid_shape, _setup_ids, setup_rng
+from ergosense.maps.synthetic import grid_shape, setup_id_list, setup_rng
 from ergosense.maps.terrain import TerrainInfo, terrain_maps
 
 __all__ = [
@@ -321,7 +321,7 @@ def load_elevation(
         )
     if dx is None or dy is None:
         raise ValueError(f"dx and dy (cell sizes in metres) are required to read {path}")
-    dx, dy = _check_cell(dx, "dx"), _check_cell(dy, "dy")
+    dx, dy = check_cell(dx, "dx"), check_cell(dy, "dy")
     z = np.asarray(z)
     if z.dtype == object or not np.issubdtype(z.dtype, np.number):
         raise ValueError(f"{path} has dtype {z.dtype}; expected numeric elevations")
@@ -333,7 +333,7 @@ def load_elevation(
     z = _fill_nan_nearest(z, str(path))
     if layout == "raster":
         z = _raster_to_ij(z)
-    return DEM(_check_elevation(z, name=str(path)), dx, dy, str(path))
+    return DEM(check_elevation(z, name=str(path)), dx, dy, str(path))
 
 
 # ------------------------------------------------------------------------------------------
@@ -504,7 +504,7 @@ def file_maps(
         ValueError: no layers at all, a bad ``window``/``derived``/``names``, user maps whose shape
             differs from the DEM's, or a user map that is zero everywhere in a setup's window.
     """
-    ids = _setup_ids(setups)
+    ids = setup_id_list(setups)
     frac = window_fraction(window)
     if elevation is not None and not isinstance(elevation, DEM):
         raise TypeError(
@@ -535,7 +535,7 @@ def file_maps(
         source = tuple(user.shape[1:])
     names = _objective_names(names, user_names, derived)
     whole = elevation is None and bool(np.all(frac == 1.0))
-    out_grid = source if whole else _grid_shape(grid)
+    out_grid = source if whole else grid_shape(grid)
     n_user = 0 if user is None else user.shape[0]
 
     terrain_infos: list = [None] * len(ids)

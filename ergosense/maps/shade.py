@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from ergosense.maps.dem import _check_cell, _check_elevation, _check_floor, _check_sun
+from ergosense.maps.dem import check_cell, check_elevation, check_floor, check_sun
 
 
 def _shifted(z: np.ndarray, di: int, dj: int) -> np.ndarray:
@@ -73,9 +73,9 @@ def cast_shadow(elevation, dx: float, dy: float, sun_azimuth: float, sun_elevati
     Returns:
         ``(G1, G2)`` bool array, ``True`` in shadow.
     """
-    z = _check_elevation(elevation)
-    dx, dy = _check_cell(dx, "dx"), _check_cell(dy, "dy")
-    az, el = _check_sun(sun_azimuth, sun_elevation)
+    z = check_elevation(elevation)
+    dx, dy = check_cell(dx, "dx"), check_cell(dy, "dy")
+    az, el = check_sun(sun_azimuth, sun_elevation)
     G1, G2 = z.shape
     relief = float(z.max() - z.min())
     if relief <= 0.0:
@@ -115,5 +115,5 @@ def shade_map(
     Returns:
         ``(G1, G2)`` float64 with values in ``{floor, 1}``.
     """
-    floor = _check_floor(floor, "floor")
+    floor = check_floor(floor, "floor")
     return np.where(cast_shadow(elevation, dx, dy, sun_azimuth, sun_elevation), floor, 1.0)

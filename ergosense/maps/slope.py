@@ -7,7 +7,7 @@ import math
 import numpy as np
 from scipy import ndimage
 
-from ergosense.maps.dem import _check_cell, _check_elevation, _check_floor
+from ergosense.maps.dem import check_cell, check_elevation, check_floor
 
 
 def terrain_gradient(elevation, dx: float, dy: float) -> tuple[np.ndarray, np.ndarray]:
@@ -27,8 +27,8 @@ def terrain_gradient(elevation, dx: float, dy: float) -> tuple[np.ndarray, np.nd
     Returns:
         ``(gx, gy)``, each ``(G1, G2)`` (metres per metre).
     """
-    z = _check_elevation(elevation)
-    dx, dy = _check_cell(dx, "dx"), _check_cell(dy, "dy")
+    z = check_elevation(elevation)
+    dx, dy = check_cell(dx, "dx"), check_cell(dy, "dy")
     zp = np.pad(z, 1, mode="reflect", reflect_type="odd")
     gx = ndimage.sobel(zp, axis=0)[1:-1, 1:-1] / (8.0 * dx)
     gy = ndimage.sobel(zp, axis=1)[1:-1, 1:-1] / (8.0 * dy)
@@ -42,7 +42,7 @@ def slope_angle(elevation, dx: float, dy: float) -> np.ndarray:
     return np.arctan(np.hypot(gx, gy))
 
 
-def _slope_objective(theta: np.ndarray, floor: float, critical_slope) -> np.ndarray:
+def slope_objective(theta: np.ndarray, floor: float, critical_slope) -> np.ndarray:
     if critical_slope is None:
         ref = float(theta.max())
     else:
@@ -73,5 +73,5 @@ def slope_map(
     Returns:
         ``(G1, G2)`` float64 in ``[floor, 1]``.
     """
-    floor = _check_floor(floor, "floor")
-    return _slope_objective(slope_angle(elevation, dx, dy), floor, critical_slope)
+    floor = check_floor(floor, "floor")
+    return slope_objective(slope_angle(elevation, dx, dy), floor, critical_slope)

@@ -26,7 +26,7 @@ from ergosense.core.validation import check_maps
 __all__ = ["SyntheticInfo", "cell_centres", "gaussian_peaks", "setup_rng", "synthetic_maps"]
 
 
-def _grid_shape(grid) -> tuple[int, int]:
+def grid_shape(grid) -> tuple[int, int]:
     """``grid`` as ``(G1, G2)``: an int ``G`` means ``(G, G)``."""
     if isinstance(grid, (int, np.integer)) and not isinstance(grid, bool):
         shape = (int(grid), int(grid))
@@ -54,7 +54,7 @@ def _domain(domain) -> tuple[float, float]:
     return L1, L2
 
 
-def _setup_ids(setups) -> list[int]:
+def setup_id_list(setups) -> list[int]:
     """Setup ids from a count ``S`` (ids ``0 .. S-1``) or an iterable of non-negative ints."""
     if isinstance(setups, bool):
         raise TypeError(f"setups must be a count or an iterable of setup ids, got {setups!r}")
@@ -106,7 +106,7 @@ def cell_centres(grid=64, domain=(1.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
 
     ``x1[i] = (i + 0.5) L1 / G1`` and ``x2[j] = (j + 0.5) L2 / G2`` (SPEC 1, "ij" indexing).
     """
-    G1, G2 = _grid_shape(grid)
+    G1, G2 = grid_shape(grid)
     L1, L2 = _domain(domain)
     return (np.arange(G1) + 0.5) * (L1 / G1), (np.arange(G2) + 0.5) * (L2 / G2)
 
@@ -191,10 +191,10 @@ def synthetic_maps(
     Returns:
         ``(S, N, G1, G2)`` float64 array; with ``return_info`` the pair ``(maps, infos)``.
     """
-    ids = _setup_ids(setups)
+    ids = setup_id_list(setups)
     if isinstance(n_maps, bool) or int(n_maps) != n_maps or n_maps < 1:
         raise ValueError(f"n_maps must be an integer >= 1, got {n_maps!r}")
-    G1, G2 = _grid_shape(grid)
+    G1, G2 = grid_shape(grid)
     L = np.asarray(_domain(domain))
     p_lo, p_hi = _int_range(n_peaks, name="n_peaks", minimum=1)
     w_lo, w_hi = _float_range(width, name="width")

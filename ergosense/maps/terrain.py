@@ -12,10 +12,10 @@ from ergosense.core.validation import check_maps
 from ergosense.maps.dem import (
     DEM,
     TERRAIN_OBJECTIVES,
-    _check_cell,
-    _check_elevation,
-    _check_floor,
-    _check_sun,
+    check_cell,
+    check_elevation,
+    check_floor,
+    check_sun,
     dem_window,
     draw_window_offset,
     load_dem,
@@ -24,8 +24,8 @@ from ergosense.maps.dem import (
 )
 from ergosense.maps.entropy import entropy_map
 from ergosense.maps.shade import cast_shadow
-from ergosense.maps.slope import _slope_objective, slope_angle
-from ergosense.maps.synthetic import _grid_shape, _setup_ids, setup_rng
+from ergosense.maps.slope import slope_angle, slope_objective
+from ergosense.maps.synthetic import grid_shape, setup_id_list, setup_rng
 
 
 @dataclass(frozen=True)
@@ -124,8 +124,8 @@ def terrain_maps(
     if unknown or not layers or len(set(layers)) != len(layers):
         raise ValueError(f"bad terrain layers {list(layers)}; expected distinct names among "
                          f"{list(TERRAIN_OBJECTIVES)}")
-    ids = _setup_ids(setups)
-    G1, G2 = _grid_shape(grid)
+    ids = setup_id_list(setups)
+    G1, G2 = grid_shape(grid)
     if elevation is None:
         dem = load_dem()
     elif isinstance(elevation, DEM):
@@ -134,16 +134,16 @@ def terrain_maps(
         if dx is None or dy is None:
             raise ValueError("dx and dy (cell sizes in metres) are required with elevation=array")
         dem = DEM(
-            _check_elevation(elevation), _check_cell(dx, "dx"), _check_cell(dy, "dy"), "user array"
+            check_elevation(elevation), check_cell(dx, "dx"), check_cell(dy, "dy"), "user array"
         )
-    z, cdx, cdy = _check_elevation(dem.elevation), float(dem.dx_m), float(dem.dy_m)
+    z, cdx, cdy = check_elevation(dem.elevation), float(dem.dx_m), float(dem.dy_m)
     w1, w2 = window_cells(z.shape, window)
     az_lo, az_hi = _angle_range(sun_azimuth, "sun_azimuth")
     el_lo, el_hi = _angle_range(sun_elevation, "sun_elevation")
-    _check_sun(az_lo, el_lo)
-    _check_sun(az_hi, el_hi)
-    shade_floor = _check_floor(shade_floor, "shade_floor")
-    slope_floor = _check_floor(slope_floor, "slope_floor")
+    check_sun(az_lo, el_lo)
+    check_sun(az_hi, el_hi)
+    shade_floor = check_floor(shade_floor, "shade_floor")
+    slope_floor = check_floor(slope_floor, "slope_floor")
     n_samp = int(n_entropy_samples)
     if n_samp != n_entropy_samples or not 0 <= n_samp <= G1 * G2:
         raise ValueError(
@@ -163,7 +163,7 @@ def terrain_maps(
         shadow = cast_shadow(zw, cdx, cdy, az, el)
         shade = np.where(shadow, shade_floor, 1.0)
         theta = slope_angle(zw, cdx, cdy)
-        slope = _slope_objective(theta, slope_floor, critical_slope)
+        slope = slope_objective(theta, slope_floor, critical_slope)
         coarse = resample(np.stack([shade, slope, zw, theta]), (G1, G2))
         # averages of values in [floor, 1]; clip the last-bit rounding of the matrix products
         if "shade" in channel:

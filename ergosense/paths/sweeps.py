@@ -53,7 +53,13 @@ import numbers
 import numpy as np
 import torch
 
-from ..core.validation import check_positive
+from ..core.validation import (
+    check_agent_mask,
+    check_integer,
+    check_lengths,
+    check_positive,
+    check_seeds,
+)
 
 WAYPOINT_STREAM = 0
 """The stream index of :func:`random_waypoint_paths` in an agent's seed ``[seed, stream, k]``."""
@@ -65,61 +71,13 @@ _WAYPOINT_CHUNK = 64  # waypoints drawn per call of the generator (the stream is
 # argument checks (shared with :mod:`ergosense.sampling.random`)
 
 
-def _check_int(value, *, name: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise TypeError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    if int(value) < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {int(value)}")
-    return int(value)
-
-
-def _check_lengths(lengths) -> tuple[float, float]:
-    try:
-        pair = tuple(lengths)
-    except TypeError:
-        raise ValueError(
-            f"lengths must be a pair (L1, L2) of positive numbers, got {lengths!r}"
-        ) from None
-    if len(pair) != 2:
-        raise ValueError(f"lengths must be a pair (L1, L2) of positive numbers, got {lengths!r}")
-    return (check_positive(pair[0], name="lengths[0] (L1)"),
-            check_positive(pair[1], name="lengths[1] (L2)"))
-
-
-def _check_agent_mask(agent_mask, S: int, M: int) -> np.ndarray:
-    mask = torch.as_tensor(agent_mask).detach().cpu().numpy()
-    if mask.dtype != np.bool_:
-        raise ValueError(f"agent_mask must be a bool tensor, got dtype {mask.dtype}")
-    if mask.shape != (S, M):
-        raise ValueError(f"agent_mask must have shape ({S}, {M}), got {tuple(mask.shape)}")
-    return mask
-
-
-def _check_counts(values, S: int, name: str) -> np.ndarray:
-    """``(S,)`` non-negative integers (a tensor or array-like) as an int64 array."""
-    if isinstance(values, torch.Tensor):
-        values = values.detach().cpu().numpy()
-    arr = np.asarray(values)
-    if arr.shape != (S,):
-        raise ValueError(f"{name} must have shape ({S},), got {tuple(arr.shape)}")
-    if not np.issubdtype(arr.dtype, np.integer):
-        raise ValueError(f"{name} must be integers, got dtype {arr.dtype}")
-    if np.any(arr < 0):
-        raise ValueError(f"{name} must be non-negative integers, got min {int(arr.min())}")
-    return arr.astype(np.int64)
-
-
-def _check_seeds(seeds, S: int) -> list[int]:
-    return [int(s) for s in _check_counts(seeds, S, "seeds").tolist()]
-
-
-def _check_starts(starts, agent_mask, lengths) -> tuple[np.ndarray, np.ndarray]:
+def check_starts(starts, agent_mask, lengths) -> tuple[np.ndarray, np.ndarray]:
     if not isinstance(starts, torch.Tensor) or not starts.is_floating_point():
         raise TypeError(f"starts must be a floating-point torch tensor (S, M, 2), got {starts!r}")
     if starts.ndim != 3 or starts.shape[-1] != 2:
         raise ValueError(f"starts must have shape (S, M, 2), got {tuple(starts.shape)}")
     S, M, _ = starts.shape
-    mask = _check_agent_mask(agent_mask, S, M)
+    mask = check_agent_mask(agent_mask, S, M)
     x0 = starts.detach().cpu().double().numpy()
     real = x0[mask]
     hi = np.array(lengths)
@@ -133,10 +91,10 @@ def _check_starts(starts, agent_mask, lengths) -> tuple[np.ndarray, np.ndarray]:
     return x0, mask
 
 
-def _check_common(T, dt, u_max, lengths) -> tuple[int, float, tuple[float, float]]:
-    T = _check_int(T, name="T (time steps)", minimum=1)
+def check_path_arguments(T, dt, u_max, lengths) -> tuple[int, float, tuple[float, float]]:
+    T = check_integer(T, name="T (time steps)", minimum=1)
     step = check_positive(u_max, name="u_max") * check_positive(dt, name="dt")
-    return T, step, _check_lengths(lengths)
+    return T, step, check_lengths(lengths)
 
 
 # --------------------------------------------------------------------------------------------
@@ -179,8 +137,8 @@ def strip_bounds(starts: torch.Tensor, agent_mask: torch.Tensor, *,
         ``r`` in a team of ``M_r`` gets ``[r L1 / M_r, (r + 1) L1 / M_r]``; padded agents get
         NaN.
     """
-    lengths = _check_lengths(lengths)
-    x0, mask = _check_starts(starts, agent_mask, lengths)
+    lengths = check_lengths(lengths)
+    x0, mask = check_starts(starts, agent_mask, lengths)
     return torch.as_tensor(_strips(x0, mask, lengths[0]), dtype=starts.dtype,
                            device=starts.device)
 
@@ -291,10 +249,10 @@ def lawnmower_paths(starts: torch.Tensor, agent_mask: torch.Tensor, *, T: int, d
         ValueError: a bad ``T``, ``dt``, ``u_max``, ``lengths`` or ``max_lanes``, a mask of the
             wrong shape, or a real start outside the domain.
     """
-    T, step, lengths = _check_common(T, dt, u_max, lengths)
+    T, step, lengths = check_path_arguments(T, dt, u_max, lengths)
     if max_lanes is not None:
-        max_lanes = _check_int(max_lanes, name="max_lanes", minimum=1)
-    x0, mask = _check_starts(starts, agent_mask, lengths)
+        max_lanes = check_integer(max_lanes, name="max_lanes", minimum=1)
+    x0, mask = check_starts(starts, agent_mask, lengths)
     S, M, _ = x0.shape
     L1, L2 = lengths
     strips = _strips(x0, mask, L1)
@@ -362,13 +320,13 @@ def random_waypoint_paths(starts: torch.Tensor, agent_mask: torch.Tensor, seeds,
         ValueError: a bad ``T``, ``dt``, ``u_max``, ``lengths``, ``margin`` or ``seeds``, a mask
             of the wrong shape, or a real start outside the domain.
     """
-    T, step, lengths = _check_common(T, dt, u_max, lengths)
+    T, step, lengths = check_path_arguments(T, dt, u_max, lengths)
     if isinstance(margin, bool) or not isinstance(margin, numbers.Real) \
             or not 0.0 <= float(margin) < 0.5:
         raise ValueError(f"margin must be a number in [0, 0.5), got {margin!r}")
-    x0, mask = _check_starts(starts, agent_mask, lengths)
+    x0, mask = check_starts(starts, agent_mask, lengths)
     S, M, _ = x0.shape
-    seed_list = _check_seeds(seeds, S)
+    seed_list = check_seeds(seeds, S)
     size = np.array(lengths)
     lo, hi = size * float(margin), size * (1.0 - float(margin))
     s_t = np.arange(T) * step

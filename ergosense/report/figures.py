@@ -18,7 +18,7 @@ from ..experiment.setups import SCENARIOS
 SENSOR_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 
 
-def _save(fig: Figure, path) -> Figure:
+def save_figure(fig: Figure, path) -> Figure:
     if path is not None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path, dpi=120, bbox_inches="tight")
@@ -73,7 +73,7 @@ def plot_plans(plans: dict[str, dict], budget: float, setup_index: int = 0, path
         if hits.size == 0:
             raise ValueError(f"plan {label!r} has no element for setup {setup_index} at {budget}")
         plot_plan(plan, int(hits[0]), ax=ax, title=f"{label} (budget {budget:.0%})")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _ordered(values, order) -> list:
@@ -113,7 +113,7 @@ def plot_metric_vs_budget(df: pd.DataFrame, path=None):
                       label=m) for m in methods]
     fig.legend(handles=handles, loc="center right", fontsize=7, frameon=False)
     fig.tight_layout(rect=(0, 0, 1 - legend_inches / fig.get_figwidth(), 1))
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_pareto(moes: dict, setup_index: int = 0, names=None, path=None):
@@ -138,4 +138,4 @@ def plot_pareto(moes: dict, setup_index: int = 0, names=None, path=None):
     fig.suptitle(f"MO-ES candidates, setup {setup_index}: w* = "
                  + ", ".join(f"{x:.2f}" for x in w), fontsize=9)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -9,7 +9,7 @@ import numpy as np
 from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.figure import Figure
 
-from .figures import SENSOR_COLOURS, _save
+from .figures import SENSOR_COLOURS, save_figure
 
 
 def _element(plan: dict, element: int):
@@ -57,7 +57,7 @@ def plot_mission_rounds(plan: dict, element: int = 0, path=None):
     fig.suptitle(f"closed-loop mission, setup {int(plan['setup_ids'][s])}, budget "
                  f"{float(plan['element_budget'][element]):.0%}", fontsize=9)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def animate_mission(plan: dict, element: int = 0, path=None, *, step: int = 2, fps: int = 8):

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..paths.sweeps import _check_agent_mask, _check_counts, _check_int, _check_seeds
+from ..core.validation import check_agent_mask, check_counts, check_integer, check_seeds
 
 SAMPLE_STREAM = 1
 """The stream index of :func:`random_samples` in an agent's seed ``[seed, stream, k]``."""
@@ -59,10 +59,10 @@ def random_samples(sensor_mask: torch.Tensor, agent_mask: torch.Tensor, n_sample
             f"sensor_mask must have shape (S, M, N), got {tuple(sensor_mask.shape)}"
         )
     S, M, N = sensor_mask.shape
-    T = _check_int(T, name="T (time steps)", minimum=1)
-    mask = _check_agent_mask(agent_mask, S, M)
-    counts = _check_counts(n_samples, S, "n_samples")
-    seed_list = _check_seeds(seeds, S)
+    T = check_integer(T, name="T (time steps)", minimum=1)
+    mask = check_agent_mask(agent_mask, S, M)
+    counts = check_counts(n_samples, S, "n_samples")
+    seed_list = check_seeds(seeds, S)
     onboard = sensor_mask.detach().cpu().numpy() & mask[:, :, None]
     out = np.zeros((S, M, T, N), dtype=bool)
     for s in range(S):
