@@ -68,7 +68,7 @@ STR_NUMBER = ("validation.check_budget/check_positive use float(value), which ac
               "numeric string ('0.5') and a bool (True == 1.0) as numbers")
 COMPLEX = ("validation.check_maps accepts complex dtypes (np.issubdtype(complex, np.number)) and "
            "astype(float64) silently drops the imaginary part (only a ComplexWarning)")
-COMPLEX_FILE = ("maps/files.py load_maps accepts complex arrays (np.issubdtype(complex, "
+COMPLEX_FILE = ("maps/readers.py load_maps accepts complex arrays (np.issubdtype(complex, "
                 "np.number)) and arr.astype(np.float64) silently drops the imaginary part")
 NUMPY_REPR = ("validation.check_maps formats the index of an all-zero map as "
               "list(np.unravel_index(...)), and check_budget/check_positive[_int] format with "

@@ -20,8 +20,8 @@ from ergosense.maps.entropy import (
     threshold_entropy,
 )
 from ergosense.maps.figure import plot_maps
-from ergosense.maps.files import load_elevation, load_maps
 from ergosense.maps.perturb import perturb_maps
+from ergosense.maps.readers import load_elevation, load_maps
 from ergosense.maps.shade import cast_shadow, shade_map
 from ergosense.maps.slope import slope_angle, slope_map, terrain_gradient
 from ergosense.maps.synthetic import (
