@@ -203,7 +203,7 @@ def test_modes():
 
 def test_auto_compiles_a_solve_whose_eager_time_pays_for_the_compile():
     tiny, big = _problem(S=1, teams=[np.ones((1, 3), bool)]), _problem(S=3)
-    short, long = _settings(iterations=300), _settings(iterations=60000)
+    short, long = _settings(iterations=300), _settings(iterations=200000)
     assert cc.estimated_eager_seconds(tiny, short) < cc.AUTO_COMPILE_SECONDS
     assert cc.estimated_eager_seconds(big, short) > cc.estimated_eager_seconds(tiny, short)
     assert not cc.wanted(tiny, short, "auto")

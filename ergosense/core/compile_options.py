@@ -12,10 +12,12 @@ from dataclasses import dataclass
 
 # ``auto``: compile a solve whose estimated eager time would pay for the compile within it. With
 # a compile of ``C`` seconds and a compiled step ``s`` times faster, a solve of ``E`` eager seconds
-# gains once ``E > C s / (s - 1)``; the constants below are measured (``benchmarks/README.md``,
-# ``benchmarks/compile_step.py``: cold compile ~25 s, large-batch speed-up ~2.4x, eager cost per
-# iteration = fixed + per agent-step), and 40 s covers the cold compile at the large-batch speed.
-AUTO_COMPILE_SECONDS = 40.0
+# gains once ``E > C s / (s - 1)``. Measured on the one step (``benchmarks/README.md``,
+# ``benchmarks/RESULTS-versus-806d594.txt``): at large batches the compiled step is ~1.75x the
+# eager one for plain solves and ~1.25x for MO-SS-E, and a cold compile costs ~15-30 s per graph,
+# so MO-SS-E breaks even near ``30 * 1.25 / 0.25 = 150`` s (plain near 60 s); 150 s covers both.
+# Eager cost per iteration = fixed + per agent-step (``benchmarks/engine.py``).
+AUTO_COMPILE_SECONDS = 150.0
 EAGER_FIXED_SECONDS = 1.2e-3
 EAGER_POINT_SECONDS = 0.3e-6
 # ``solver.compile``: whether a solve runs through this driver (:func:`wanted`)
