@@ -3,7 +3,11 @@
 Both drive the same step (``ergosense.core.step.step``) on the same objective
 (``ergosense.core.losses``); compiled and eager agree to float64 round-off. A compile costs
 ~5-30 s per graph (one per objective kind, settings and shape, shared by every test of this
-process through the driver's cache), so the broad parity sweeps are marked ``slow``.
+process through the driver's cache), so the broad parity sweeps are marked ``slow``. Every
+built-in method, float32 and the shape tests go through inductor (the default backend); the
+dynamics, user-dynamics and feature sweeps trace the same driver through dynamo and AOT autograd
+without inductor's code generation (``aot_eager``, fixture ``traced_only``): the graph they check
+is the one the driver builds, at about half the compile time.
 """
 
 from __future__ import annotations
@@ -49,6 +53,20 @@ def _problem(S=3, teams=None, dtype=torch.float64, seed=1, **kw):
 def _settings(iterations=ITERATIONS, compile="false", **objective):
     return SolverSettings(iterations=iterations, compile=compile, grouped=False,
                           objective=ObjectiveSettings(**objective))
+
+
+@pytest.fixture
+def traced_only(monkeypatch):
+    """``torch.compile`` through dynamo and AOT autograd, without inductor (module docstring)."""
+    real = torch.compile
+
+    def compile_(fn, *, fullgraph=True, dynamic=None, options=None):
+        return real(fn, fullgraph=fullgraph, dynamic=dynamic, backend="aot_eager")
+
+    monkeypatch.setattr(torch, "compile", compile_)
+    cc.reset_caches()
+    yield
+    cc.reset_caches()
 
 
 def _graphs() -> int:
@@ -275,7 +293,7 @@ def test_every_built_in_method_compiled_equals_eager_float64():
 @pytest.mark.slow
 @pytest.mark.parametrize("build", [{"dynamics": "double_integrator"},
                                    {"dynamics": "unicycle"}], ids=["double", "unicycle"])
-def test_dynamics_compiled_equal_eager_float64(build):
+def test_dynamics_compiled_equal_eager_float64(build, traced_only):
     problem = _problem(**build)
     settings = _settings(control_weight=0.1)
     for method in ("mosse_systematic_polish", "uniform"):
@@ -305,7 +323,7 @@ es.register_dynamics("lab_skid_compiled", Skid)
 
 
 @pytest.mark.slow
-def test_a_registered_user_dynamics_compiles_and_equals_eager(tmp_path, monkeypatch):
+def test_a_registered_user_dynamics_compiles_and_equals_eager(tmp_path, monkeypatch, traced_only):
     """The registered user dynamics of ``tests/test_registry.py`` compiles (no fallback)."""
     (tmp_path / "lab_skid_plugin.py").write_text(textwrap.dedent(SKID))
     monkeypatch.syspath_prepend(str(tmp_path))
@@ -319,7 +337,7 @@ def test_a_registered_user_dynamics_compiles_and_equals_eager(tmp_path, monkeypa
 
 @pytest.mark.slow
 @pytest.mark.parametrize("feature", ["pooled", "several sensors at once", "past", "plateau"])
-def test_compiled_features_equal_eager_float64(feature):
+def test_compiled_features_equal_eager_float64(feature, traced_only):
     problem, settings = _problem(), _settings()
     if feature == "pooled":
         settings = _settings(normalisation="pooled")
