@@ -21,6 +21,7 @@ import warnings
 import numpy as np
 import pytest
 import torch
+from _plugins import skid_plugin
 
 import ergosense as es
 import ergosense.core.compiled as cc
@@ -301,25 +302,7 @@ def test_dynamics_compiled_equal_eager_float64(build, traced_only):
         _plans_close(eager, compiled)
 
 
-SKID = '''
-import torch
-
-import ergosense as es
-
-
-class Skid(es.Dynamics):
-    """Single integrator whose speed bound is a box (each axis at most u_max)."""
-
-    def controls(self, v):
-        return self.u_max * torch.tanh(v)
-
-    def rollout(self, start, v, dt):
-        steps = self.controls(v) * dt / 2 ** 0.5   # |step| <= u_max dt
-        return torch.cat([start.unsqueeze(2), start.unsqueeze(2) + steps.cumsum(2)], dim=2)
-
-
-es.register_dynamics("lab_skid_compiled", Skid)
-'''
+SKID = skid_plugin("lab_skid_compiled")
 
 
 @pytest.mark.slow

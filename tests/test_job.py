@@ -120,6 +120,21 @@ def _recompute(plan: dict, element: int) -> tuple[list[float], float, float]:
     return metrics, combined, float(out.max())
 
 
+def assert_rows_recompute(rows: pd.DataFrame, plan: dict) -> pd.DataFrame:
+    """Every row's metric and combined metric equal their recomputation from ``plan``'s arrays
+    (against its saved TRUE maps); returns the rows indexed by (setup, budget, objective)."""
+    rows = rows.set_index(["setup", "budget", "objective_index"]).sort_index()
+    for e in range(len(plan["element_setup"])):
+        setup = int(plan["setup_ids"][plan["element_setup"][e]])
+        budget = round(float(plan["element_budget"][e]), 6)
+        metrics, combined, _ = _recompute(plan, e)
+        for i, value in enumerate(metrics):
+            np.testing.assert_allclose(rows.loc[(setup, budget, i), "metric"], value, rtol=1e-6)
+            np.testing.assert_allclose(rows.loc[(setup, budget, i), "combined_metric"], combined,
+                                       rtol=1e-6)
+    return rows
+
+
 @pytest.mark.parametrize("method", ["mosse_free", "uniform"])
 def test_every_metric_recomputes_from_plan_npz(jobs, method):
     plan = io.read_npz(jobs[method]["dir"] / "plan.npz")
@@ -153,15 +168,7 @@ def test_inaccurate_prior_metrics_recompute_from_true_maps(tmp_path):
     assert "prior_maps" in plan and not np.allclose(plan["prior_maps"], plan["maps"])
     rows = pd.read_parquet(d / "results.parquet")
     assert len(rows) == ROWS and (rows["prior_noise"] == 0.5).all()
-    rows = rows.set_index(["setup", "budget", "objective_index"]).sort_index()
-    for e in range(len(plan["element_setup"])):
-        setup = int(plan["setup_ids"][plan["element_setup"][e]])
-        budget = round(float(plan["element_budget"][e]), 6)
-        metrics, combined, _ = _recompute(plan, e)
-        for i, value in enumerate(metrics):
-            np.testing.assert_allclose(rows.loc[(setup, budget, i), "metric"], value, rtol=1e-6)
-            np.testing.assert_allclose(rows.loc[(setup, budget, i), "combined_metric"], combined,
-                                       rtol=1e-6)
+    rows = assert_rows_recompute(rows, plan)
     for (_, b), g in rows.groupby(level=["setup", "budget"]):
         assert int(g["n_samples"].sum()) == round(b * int(g["team_size"].iloc[0]) * 10)
 

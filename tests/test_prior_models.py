@@ -194,7 +194,7 @@ def test_config_keys_and_planning_prior():
                                        ["prior.model=additive", "prior.noise=0.5"]])
 def test_job_scores_a_perturbed_prior_against_the_truth(tmp_path, overrides):
     """Any model's prior is saved in plan.npz and the rows are the metrics on the true maps."""
-    from test_job import _recompute
+    from test_job import assert_rows_recompute
 
     cfg = job_cfg("scenario=heterogeneous", "method=uniform", *overrides)
     d = tmp_path / "job"
@@ -203,10 +203,4 @@ def test_job_scores_a_perturbed_prior_against_the_truth(tmp_path, overrides):
     assert "prior_maps" in plan and not np.allclose(plan["prior_maps"], plan["maps"])
     rows = pd.read_parquet(d / "results.parquet")
     assert len(rows) == ROWS and set(rows["prior_model"]) == {cfg["prior"]["model"]}
-    rows = rows.set_index(["setup", "budget", "objective_index"]).sort_index()
-    for e in range(len(plan["element_setup"])):
-        setup = int(plan["setup_ids"][plan["element_setup"][e]])
-        budget = round(float(plan["element_budget"][e]), 6)
-        metrics, _, _ = _recompute(plan, e)
-        for i, value in enumerate(metrics):
-            np.testing.assert_allclose(rows.loc[(setup, budget, i), "metric"], value, rtol=1e-6)
+    assert_rows_recompute(rows, plan)

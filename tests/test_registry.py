@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
+from _plugins import skid_plugin
 
 import ergosense as es
 from ergosense.methods import registry
@@ -89,29 +90,12 @@ def test_function_method_must_return_a_plan(scratch_registry):
         es.solve(small_problem(), "nothing", es.SolverSettings(iterations=1))
 
 
-PLUGIN = '''
-"""A lab's own method and robot, registered from outside ergosense."""
-import torch
-
-import ergosense as es
-
-
-class Skid(es.Dynamics):
-    """Single integrator whose speed bound is a box (each axis at most u_max)."""
-
-    def controls(self, v):
-        return self.u_max * torch.tanh(v)
-
-    def rollout(self, start, v, dt):
-        steps = self.controls(v) * dt / 2 ** 0.5   # |step| <= u_max dt
-        return torch.cat([start.unsqueeze(2), start.unsqueeze(2) + steps.cumsum(2)], dim=2)
-
-
-es.register_dynamics("lab_skid", Skid)
+PLUGIN = ('"""A lab\'s own method and robot, registered from outside ergosense."""\n'
+          + skid_plugin("lab_skid") + '''
 es.register_method("lab_weighted_systematic", es.MethodSpec(
     trajectory="mosse", samples="systematic", targets="weights", polish=True,
     description="MO-SS-E, targets by w*, systematic rounding, polished"))
-'''
+''')
 
 
 @pytest.fixture()

@@ -93,10 +93,10 @@ def wanted(problem, settings, mode: str | None = None) -> bool:
     compile pays for itself within the solve. The choice depends on the solve alone (never on
     what the process solved before), so the same config always gives the same numbers."""
     points = problem.n_setups * problem.max_agents * problem.T
-    return _decide(points, settings, mode)
+    return wanted_for_points(points, settings, mode)
 
 
-def _decide(points: int, settings, mode) -> bool:
+def wanted_for_points(points: int, settings, mode) -> bool:
     mode = compile_mode(mode or settings.compile)
     if mode != "auto":
         return mode == "true"

@@ -37,11 +37,11 @@ from .compile_options import (  # noqa: F401 - the driver's settings, importable
     EAGER_FIXED_SECONDS,
     EAGER_POINT_SECONDS,
     CompileOptions,
-    _decide,
     bucket_size,
     compile_mode,
     estimated_eager_seconds,
     wanted,
+    wanted_for_points,
 )
 from .initial import initial_controls, seeded_logits
 from .losses import KINDS, Objective
@@ -323,7 +323,7 @@ def minimise(solver, params: dict, lr: dict, *, mode: str | None = None,
     settings = solver.settings
     v = params["v"]
     points = int(v.shape[0]) * int(v.shape[1]) * (int(v.shape[2]) + 1)
-    if not _decide(points, settings, mode):
+    if not wanted_for_points(points, settings, mode):
         return solver.solve(params, lr)
     reason = unsupported(solver, params)
     options = options or CompileOptions()
