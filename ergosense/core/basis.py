@@ -220,18 +220,16 @@ class _PooledOuterSum(torch.autograd.Function):
     ``fy = cos(theta2) / h2`` ``(S, K, P)`` with ``theta_d[s, k, p] = omega_{d,k} x_d[s, p]``,
     the outer product ``A = w (x) fx`` ``(S, C K, P)``, then one batched product ``R = A fy^T``.
 
-    Backward, for ``G = dL/dR`` ``(S, C, K, L)``, two batched products against the two cosine
-    tables:
+    Backward, for ``G = dL/dR`` viewed as ``(S, C K, L)``:
 
-        Z1[s,c,k,p] = sum_l G[s,c,k,l] fy[s,l,p]        (S, C, K, P),
-        Z2[s,c,l,p] = sum_k G[s,c,k,l] fx[s,k,p]        (S, C, L, P),
-        dL/dw[s,c,p]  = sum_k Z1[s,c,k,p] fx[s,k,p],
-        dL/dfx[s,k,p] = sum_c w[s,c,p] Z1[s,c,k,p],   dL/dfy[s,l,p] = sum_c w[s,c,p] Z2[s,c,l,p],
-        dL/dx_d[s,p]  = -sum_k dL/dfx_d[s,k,p] sin(theta_d[s,k,p]) omega_{d,k} / h_{d,k}.
+        dL/dfy = G^T A                      (S, L, P),   one batched product,
+        Z      = G fy                       (S, C, K, P), one batched product,
+        dL/dw[s,c,p]  = sum_k Z[s,c,k,p] fx[s,k,p]      (K fused multiply-adds over (S, C, P)),
+        dL/dfx[s,k,p] = sum_c w[s,c,p] Z[s,c,k,p]       (C fused multiply-adds over (S, K, P)),
+        dL/dx_d[s,p]  = -sum_k dL/dfx_d[s,k,p] sin(theta_d[s,k,p]) omega_{d,k} / h_{d,k},
 
-    Both tables enter a matrix product, so a compiler keeps them as buffers instead of
-    recomputing the cosines inside the fused ``(S, C, K, P)`` loops; the sums over ``k`` and
-    ``c`` are plain reductions that it fuses with the products around them.
+    the last as a matrix-vector product over ``k``. The short loops over ``k`` and ``c`` avoid
+    the ``(S, C, K, P)`` temporaries of a broadcast multiply-and-sum (``benchmarks/README.md``).
     """
 
     @staticmethod
@@ -275,19 +273,22 @@ def outer_sum_backward(saved, grad, needs):
     S, C, P = w.shape
     K, L = fx.shape[1], fy.shape[1]
     need_x1, need_x2, need_w = needs
+    g = grad.reshape(S, C * K, L)
     gx1 = gx2 = gw = None
     if need_x2:
-        # z2[s, c, l, p] = sum_k G[s, c, k, l] f_k(x1[s, p])
-        z2 = torch.bmm(grad.transpose(2, 3).reshape(S, C * L, K), fx).view(S, C, L, P)
-        gfy = (z2 * w[:, :, None]).sum(1)
-        gx2 = -(torch.sin(theta2) * gfy * scale2[:, None]).sum(1)
+        gfy = torch.bmm(g.transpose(1, 2), a)  # (S, L, P)
+        gx2 = -torch.matmul(scale2, torch.sin(theta2).mul_(gfy))
     if need_x1 or need_w:
-        z = torch.bmm(grad.reshape(S, C * K, L), fy).view(S, C, K, P)
+        z = torch.bmm(g, fy).view(S, C, K, P)
         if need_w:
-            gw = (z * fx[:, None]).sum(2)
+            gw = z[:, :, 0] * fx[:, None, 0]
+            for k in range(1, K):
+                gw.addcmul_(z[:, :, k], fx[:, None, k])
         if need_x1:
-            gfx = (z * w[:, :, None]).sum(1)
-            gx1 = -(torch.sin(theta1) * gfx * scale1[:, None]).sum(1)
+            gfx = z[:, 0] * w[:, 0, None]
+            for c in range(1, C):
+                gfx.addcmul_(z[:, c], w[:, c, None])
+            gx1 = -torch.matmul(scale1, torch.sin(theta1).mul_(gfx))
     return gx1, gx2, gw
 
 

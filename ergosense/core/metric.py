@@ -106,8 +106,7 @@ def pooled_metric(positions: torch.Tensor, weights: torch.Tensor, xi: torch.Tens
             raise ValueError(f"past statistics must have shapes {(S, C, K, K)} and "
                              f"{(S, C)}, got {tuple(past_raw.shape)} and "
                              f"{tuple(past_totals.shape)}")
-    args = (positions[..., 0].reshape(S, M * T).contiguous(),
-            positions[..., 1].reshape(S, M * T).contiguous(),
+    args = (positions[..., 0].reshape(S, M * T), positions[..., 1].reshape(S, M * T),
             weights.reshape(S, C, M * T), xi, metric_weights.to(dtype), pool, past_raw, past_totals,
             *tables)
     return _TraceablePooledMetric.apply(*args)[0] if traced() else _PooledMetric.apply(*args)
