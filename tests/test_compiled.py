@@ -116,7 +116,8 @@ def _eager_and_compiled(problem, method, settings):
 def test_compiled_solve_equals_eager_float64_and_one_graph_serves_every_problem_of_a_shape():
     """MO-SS-E with per-sensor targets, the decision-entropy ramp, padded agents and the polish
     pass, and a plain trajectory: compiled equals eager to float64 round-off. Another problem of
-    the same shapes compiles nothing new, and no process-wide dynamo setting changes."""
+    the same shapes, and another iteration count (so another entropy ramp), compile nothing
+    new, and no process-wide dynamo setting changes."""
     cfg = torch._dynamo.config
     limit = cfg.recompile_limit
     problem = _problem()
@@ -129,6 +130,11 @@ def test_compiled_solve_equals_eager_float64_and_one_graph_serves_every_problem_
     other = _problem(seed=7)
     eager, compiled = _eager_and_compiled(other, "mosse_systematic_polish", settings)
     _plans_close(eager, compiled)
+    steps = compiled.record.iterations
+    longer = dataclasses.replace(settings, iterations=settings.iterations + 5)
+    eager, compiled = _eager_and_compiled(other, "mosse_systematic_polish", longer)
+    _plans_close(eager, compiled)
+    assert compiled.record.iterations > steps
     assert _graphs() == before
 
 

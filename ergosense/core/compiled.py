@@ -8,8 +8,9 @@ torch's Adam) to ``torch.compile`` and runs all the iterations of a solve inside
 ``while_loop``: no host work between iterations (``benchmarks/compile_step.py``,
 ``benchmarks/README.md``). The objective's tensors (:class:`~ergosense.core.objective.
 ObjectiveData`) are graph inputs, so one graph serves every problem of its shape; what the
-graph bakes in is the objective's :class:`~ergosense.core.losses.LossSpec`, the dynamics model,
-the learning rates and stopping rules, and the shapes.
+graph bakes in is the objective's :class:`~ergosense.core.losses.LossSpec` (less the entropy
+ramp's length, an input too, so one graph serves every iteration count), the dynamics model, the
+learning rates and stopping rules, and the shapes.
 
 Entry point: :func:`minimise` (what every optimiser calls) solves through the compiled step
 when ``settings.compile`` asks for it (:func:`wanted`) and it applies (:func:`unsupported`: one
@@ -97,12 +98,12 @@ def reset_caches(torch_caches: bool = False) -> None:
 
 # ------------------------------------------------------------------------------ the graph
 def _loop_fn(objective: Objective, config: StepConfig, spec):
-    """``(leaves, data, limit) -> leaves``: steps until ``iteration == limit`` or every setup is
-    held, as one ``while_loop`` whose body is one :func:`step`."""
+    """``(leaves, data, limit, ramp_steps) -> leaves``: steps until ``iteration == limit`` or
+    every setup is held, as one ``while_loop`` whose body is one :func:`step`."""
     from torch._higher_order_ops.while_loop import while_loop
 
-    def run(leaves, data: ObjectiveData, limit):
-        obj = objective.with_data(data)
+    def run(leaves, data: ObjectiveData, limit, ramp_steps):
+        obj = objective.with_data(data, ramp_steps)
 
         def cond(*carry):
             st = pytree.tree_unflatten(list(carry), spec)
@@ -119,11 +120,11 @@ def _loop_fn(objective: Objective, config: StepConfig, spec):
 
 
 def _chunk_fn(objective: Objective, config: StepConfig, spec, chunk: int):
-    """``(leaves, data, limit) -> leaves``: ``chunk`` steps unrolled, each masked out once
-    ``iteration >= limit`` or every setup is held (where the eager solver stops)."""
+    """``(leaves, data, limit, ramp_steps) -> leaves``: ``chunk`` steps unrolled, each masked
+    out once ``iteration >= limit`` or every setup is held (where the eager solver stops)."""
 
-    def run(leaves, data: ObjectiveData, limit):
-        obj = objective.with_data(data)
+    def run(leaves, data: ObjectiveData, limit, ramp_steps):
+        obj = objective.with_data(data, ramp_steps)
         for _ in range(chunk):
             st = pytree.tree_unflatten(list(leaves), spec)
             active = (st.iteration < limit) & ~st.frozen.all()
@@ -221,8 +222,8 @@ class CompiledStep:
               else _chunk_fn(self.objective, self.config, spec, self.options.chunk))
         if self.compiled:
             shapes = tuple((tuple(t.shape), t.dtype) for t in leaves)
-            key = (self.objective.spec, _dynamics_key(self.objective.dynamics), self.config,
-                   self.options, shapes, tuple((None if t is None else tuple(t.shape))
+            key = (self.objective.spec.graph_key, _dynamics_key(self.objective.dynamics),
+                   self.config, self.options, shapes, tuple((None if t is None else tuple(t.shape))
                                                for t in pytree.tree_leaves(self.data)))
             fn = _COMPILED.get_recent(key) or _COMPILED.put(key, torch.compile(
                 fn, fullgraph=True, dynamic=self.options.dynamic,
@@ -242,10 +243,11 @@ class CompiledStep:
         fn = self._function(state)
         leaves, spec = pytree.tree_flatten(state)
         limit = torch.tensor(int(upto), dtype=torch.long)
+        ramp_steps = torch.tensor(int(self.objective.ramp_steps), dtype=torch.long)
         while True:
             before = int(state.iteration)
             with _recompile_limit():
-                leaves = fn(leaves, self.data, limit)
+                leaves = fn(leaves, self.data, limit, ramp_steps)
             state = pytree.tree_unflatten(list(leaves), spec)
             after = int(state.iteration)
             if self.loop or after >= upto or after < before + self.options.chunk:
@@ -329,7 +331,7 @@ def minimise(solver, params: dict, lr: dict, *, mode: str | None = None,
     options = options or CompileOptions()
     tries = [options] + ([dataclasses.replace(options, loop=False)] if options.loop else [])
     for opts in tries if reason is None else ():
-        key = (solver.loss_fn.spec, tuple(tuple(p.shape) for p in params.values()),
+        key = (solver.loss_fn.spec.graph_key, tuple(tuple(p.shape) for p in params.values()),
                v.dtype, opts)
         if key in _FAILED:
             reason = _FAILED[key]

@@ -20,6 +20,7 @@ Parameters: ``v`` ``(S, M, T-1, C)`` the free control parameters (every kind) an
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import torch
@@ -48,7 +49,9 @@ class LossSpec:
         settings: the objective's weights.
         dt: the step length; temperature: of the relaxed decisions.
         exclusive: one sensor at a time; all_open: every sensing option of every agent open.
-        ramp_steps: iterations over which the decision-entropy weight ramps up.
+        ramp_steps: iterations over which the decision-entropy weight ramps up (the default
+            of :attr:`Objective.ramp_steps`; a compiled graph takes it as an input instead, so
+            one graph serves every iteration count: :attr:`graph_key`).
     """
 
     kind: str
@@ -63,6 +66,11 @@ class LossSpec:
         if self.kind not in KINDS:
             raise ValueError(f"kind must be one of {KINDS}, got {self.kind!r}")
 
+    @property
+    def graph_key(self) -> LossSpec:
+        """What a compiled graph of this objective bakes in: the spec less ``ramp_steps``."""
+        return dataclasses.replace(self, ramp_steps=1)
+
 
 class Objective:
     """``objective(params, iteration) -> (loss (S,), terms)`` (module docstring).
@@ -71,15 +79,19 @@ class Objective:
         spec: the :class:`LossSpec`.
         dynamics: the agents' dynamics model (its ``rollout`` and ``controls``).
         data: the problem's tensors.
+        ramp_steps: the entropy ramp's length, an ``int`` or a 0-d integer tensor (a compiled
+            graph's input); default ``spec.ramp_steps``.
     """
 
-    def __init__(self, spec: LossSpec, dynamics, data: ObjectiveData):
+    def __init__(self, spec: LossSpec, dynamics, data: ObjectiveData, ramp_steps=None):
         self.spec, self.dynamics, self.data = spec, dynamics, data
+        self.ramp_steps = spec.ramp_steps if ramp_steps is None else ramp_steps
 
-    def with_data(self, data: ObjectiveData) -> Objective:
-        """The same objective on other tensors of the same shapes (the compiled graph's
-        inputs)."""
-        return Objective(self.spec, self.dynamics, data)
+    def with_data(self, data: ObjectiveData, ramp_steps=None) -> Objective:
+        """The same objective on other tensors of the same shapes, and optionally another ramp
+        length (the compiled graph's inputs)."""
+        return Objective(self.spec, self.dynamics, data,
+                         self.ramp_steps if ramp_steps is None else ramp_steps)
 
     def positions(self, v: torch.Tensor) -> torch.Tensor:
         """Positions ``(S, M, T, 2)`` of parameters ``v`` from the start states."""
@@ -101,7 +113,7 @@ class Objective:
             return plain_terms(d, w, self.dynamics, x, controls)
         if sp.kind == "mosse":
             return mosse_terms(d, w, self.dynamics, x, controls, self.decisions(params["z"]),
-                               ramp(w.binarise, iteration, sp.ramp_steps),
+                               ramp(w.binarise, iteration, self.ramp_steps),
                                exclusive=sp.exclusive)
         lam = d.samples
         per_sensor, combined = coverage(d, x, lam)
@@ -111,10 +123,11 @@ class Objective:
                       "boundary": boundary}
 
 
-def ramp(weight: float, iteration, steps: int):
-    """``weight * min(1, iteration / steps)``: a float for an ``int`` iteration, a 0-d tensor
-    for a tensor one (the compiled step's)."""
-    if isinstance(iteration, torch.Tensor):
+def ramp(weight: float, iteration, steps):
+    """``weight * min(1, iteration / steps)``: a float for ``int`` arguments, a 0-d tensor
+    where either is a tensor (the compiled step's)."""
+    if isinstance(iteration, torch.Tensor) or isinstance(steps, torch.Tensor):
+        iteration = torch.as_tensor(iteration)
         return weight * torch.clamp(iteration.to(torch.float64) / steps, max=1.0)
     return weight * min(1.0, iteration / steps)
 
