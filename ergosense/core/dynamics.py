@@ -11,8 +11,9 @@ state components. Shapes (batch-major): start states ``(S, M, D)``, parameters a
 ``(S, M, T-1, C)``, states ``(S, M, T, D)``, positions ``(S, M, T, 2)``.
 
 To add a robot, subclass :class:`Dynamics` (``state_dim``, ``control_dim``, ``controls``,
-``rollout``, optionally ``initial_states`` and ``effort``) and :func:`register_dynamics` it; a
-problem built with ``make_problem(..., dynamics="<name>")`` then uses it everywhere. Its
+``rollout``, optionally ``initial_states``, ``effort`` and the polish pass's scales
+``polish_lr_scale`` and ``polish_boundary_scale``) and :func:`register_dynamics` it; a problem
+built with ``make_problem(..., dynamics="<name>")`` then uses it everywhere. Its
 constructor receives the limits it names among :data:`LIMITS` (``u_max``, ``omega_max``).
 
 Built in:
@@ -23,7 +24,8 @@ Built in:
 - ``unicycle`` (differential drive): state ``(x1, x2, theta)``, controls ``(s, omega)`` with
   ``s = u_max tanh(v_1)`` and ``omega = omega_max tanh(v_2)`` (``|s| <= u_max``, ``|omega| <=
   omega_max`` exactly), ``x1 += s cos(theta) dt``, ``x2 += s sin(theta) dt``, ``theta += omega
-  dt``; the start heading is drawn per setup and agent from the setup's seed.
+  dt``; the start heading is drawn per setup and agent from the setup's seed. Its polish pass
+  takes smaller steps and a stronger boundary penalty (:class:`Unicycle`).
 """
 
 from __future__ import annotations
@@ -62,10 +64,14 @@ class Dynamics:
         state_dim: ``D``, the length of a state; positions are ``state[..., :2]``.
         control_dim: ``C``, the length of a control (and of its free parameter).
         u_max: the speed (or acceleration) bound the model enforces.
+        polish_boundary_scale: the polish pass's boundary weight as a multiple of
+            ``objective.boundary_weight`` (:func:`ergosense.core.optimise.polish`;
+            ``ObjectiveSettings.polish_boundary_scale`` overrides it). 1 for the integrators.
     """
 
     state_dim: int = 2
     control_dim: int = 2
+    polish_boundary_scale: float = 1.0
 
     def __init__(self, u_max: float = 0.5):
         self.u_max = check_positive(u_max, name="u_max")
@@ -90,6 +96,12 @@ class Dynamics:
     def effort(self, u: torch.Tensor) -> torch.Tensor:
         """Normalised control effort per step ``(S, M, T-1)``: ``|u|^2 / u_max^2``."""
         return (u * u).sum(-1) / self.u_max**2
+
+    def polish_lr_scale(self, T: int, dt: float) -> float:
+        """The polish pass's learning rate as a multiple of the solver's ``lr`` on a horizon of
+        ``T`` steps of length ``dt`` (:func:`ergosense.core.optimise.polish`;
+        ``SolverSettings.polish_lr_scale`` overrides it). 1 for the integrators."""
+        return 1.0
 
     def __repr__(self) -> str:
         limits = ", ".join(f"{k}={getattr(self, k)}" for k in LIMITS if hasattr(self, k))
@@ -133,9 +145,30 @@ class Unicycle(Dynamics):
     ``omega_max dt``. Start headings: uniform in ``[-pi, pi)`` from
     ``numpy.random.default_rng([*seed, 4])``, one per agent in order (padding a team does not
     change its agents' headings).
+
+    The polish pass (:func:`ergosense.core.optimise.polish`) starts from a converged plan with
+    fresh Adam moments, and Adam's first steps move every parameter by about the learning rate
+    whatever its gradient. Through the heading, the running sum of the turn rates, a change
+    ``delta`` of every turn parameter turns the heading at step ``t`` by up to ``delta omega_max
+    dt t`` and moves the position there by up to about ``u_max omega_max delta dt^2 t^2 / 2``,
+    against an integrator's ``u_max delta dt t``: at the solver's ``lr`` the polish steps throw
+    the plan around and out of the domain. So the polish pass of a unicycle
+
+    - steps at ``lr * min(1, polish_turn / (omega_max dt (T - 1)))`` (:meth:`polish_lr_scale`):
+      ``omega_max dt (T - 1)`` is the largest heading change over the horizon per unit change
+      of every turn parameter, so a polish step then turns the last heading by at most
+      ``polish_turn lr`` (``2 pi lr``, 0.31 rad at ``lr = 0.05``; the scale is 0.21 at the
+      defaults ``T = 100``, ``dt = 0.1``, ``omega_max = 3``, and 0.36 at ``T = 60``);
+    - weights the boundary penalty ``polish_boundary_scale = 3`` times ``boundary_weight``: the
+      polish is short and starts from the joint solve's plan, whose excursion it has to pull in
+      with those smaller steps.
+
+    Both measured on the default problem (README, controls and dynamics).
     """
 
     state_dim = 3
+    polish_turn: float = 2 * math.pi
+    polish_boundary_scale: float = 3.0
 
     def __init__(self, u_max: float = 0.5, omega_max: float = 3.0):
         super().__init__(u_max)
@@ -165,6 +198,10 @@ class Unicycle(Dynamics):
 
     def effort(self, u):
         return (u[..., 0] / self.u_max) ** 2 + (u[..., 1] / self.omega_max) ** 2
+
+    def polish_lr_scale(self, T, dt):
+        """``min(1, polish_turn / (omega_max dt (T - 1)))`` (class docstring)."""
+        return min(1.0, self.polish_turn / (self.omega_max * dt * (T - 1)))
 
 
 _REGISTRY: dict[str, Callable[..., Dynamics]] = {}

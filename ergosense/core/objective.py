@@ -64,6 +64,10 @@ class ObjectiveSettings:
         binarise: final weight of the decision-entropy term (ramped from 0; 0 = off).
         normalisation: how each sensor's statistic is normalised (:func:`coverage_terms`):
             ``per_sensor`` (eq. 7's ``c(gamma, lambda_i)``, the default) or ``pooled`` (eq. 8).
+        polish_boundary_scale: the polish pass's boundary weight as a multiple of
+            ``boundary_weight`` (:func:`ergosense.core.optimise.polish`); ``None`` (default):
+            the dynamics model's own (``Dynamics.polish_boundary_scale``: 1 for the
+            integrators, 3 for the unicycle).
     """
 
     beta: float = 1e-3
@@ -72,10 +76,13 @@ class ObjectiveSettings:
     control_weight: float = 0.0
     binarise: float = 0.0
     normalisation: str = "per_sensor"
+    polish_boundary_scale: float | None = None
 
     def __post_init__(self):
         for name in ("beta", "budget_weight", "boundary_weight", "control_weight", "binarise"):
             check_non_negative(getattr(self, name), name=f"objective.{name}")
+        if self.polish_boundary_scale is not None:
+            check_non_negative(self.polish_boundary_scale, name="objective.polish_boundary_scale")
         check_choice(self.normalisation, NORMALISATIONS, name="objective.normalisation")
 
 

@@ -25,7 +25,7 @@ it, else the eager :class:`~ergosense.core.solver.Solver`; both run the same
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -235,7 +235,9 @@ def polish(problem: Problem, init, samples: torch.Tensor,
 
     Loss per setup: ``sum_i Phi(c(samples_i), xi_i) + Phi(c(1), xi') + boundary_weight *
     boundary`` — the sensors' coverage of the samples actually taken, plus the combined-map term
-    (:mod:`ergosense.core.losses`).
+    (:mod:`ergosense.core.losses`). The learning rate and the boundary weight are the
+    solver's scaled by :func:`polish_scales` (the unicycle's are smaller and larger; the
+    integrators' unscaled).
     """
     init = _warm_start(init, problem)
     grouped = _grouped(problem, settings, lambda sub, idx, flat: polish(
@@ -246,15 +248,38 @@ def polish(problem: Problem, init, samples: torch.Tensor,
         return grouped
     if init["parameters"] is None:
         raise ValueError("polish needs the control parameters to start from (init)")
+    lr_scale, boundary_scale = polish_scales(problem, settings)
+    if boundary_scale != 1:
+        w = settings.objective
+        settings = replace(settings, objective=replace(
+            w, boundary_weight=w.boundary_weight * boundary_scale))
     objective = make_objective(problem, settings, "polish", samples=samples)
     solver = _solver(objective, settings, callbacks, stopping, "polish")
-    record = compiled.minimise(solver, {"v": init["parameters"]}, {"v": settings.lr})
+    record = compiled.minimise(solver, {"v": init["parameters"]},
+                               {"v": settings.lr * lr_scale})
     v = record.params["v"]
     with torch.no_grad():
         x = objective.positions(v)
     return Trajectory(x, v, record)
 
 
+def polish_scales(problem: Problem, settings: SolverSettings) -> tuple[float, float]:
+    """``(lr scale, boundary-weight scale)`` of :func:`polish`: ``settings.polish_lr_scale`` and
+    ``settings.objective.polish_boundary_scale``, each, where ``None``, the dynamics model's own
+    (``Dynamics.polish_lr_scale(T, dt)`` and ``Dynamics.polish_boundary_scale``; both 1 for the
+    integrators, whose polish runs at ``lr`` and ``boundary_weight`` exactly; the unicycle's:
+    :class:`~ergosense.core.dynamics.Unicycle`). A dynamics model without them: 1."""
+    dyn = problem.dynamics
+    lr_scale = settings.polish_lr_scale
+    if lr_scale is None:
+        own = getattr(dyn, "polish_lr_scale", None)
+        lr_scale = 1.0 if own is None else float(own(problem.T, float(problem.dt)))
+    boundary_scale = settings.objective.polish_boundary_scale
+    if boundary_scale is None:
+        boundary_scale = float(getattr(dyn, "polish_boundary_scale", 1.0))
+    return float(lr_scale), float(boundary_scale)
+
+
 __all__ = ["Trajectory", "channels_first_parameter", "initial_controls", "logits_view",
            "mosse_decisions", "mosse_loss", "optimise_mosse", "optimise_plain", "plain_loss",
-           "polish", "seeded_logits", "select_warm_start"]
+           "polish", "polish_scales", "seeded_logits", "select_warm_start"]

@@ -51,6 +51,10 @@ class SolverSettings:
     Attributes:
         iterations: Adam steps.
         lr: learning rate of the control parameters ``v``.
+        polish_lr_scale: the polish pass's learning rate of ``v`` as a multiple of ``lr``
+            (:func:`ergosense.core.optimise.polish`); ``None`` (default): the dynamics model's
+            own (``Dynamics.polish_lr_scale``: 1 for the integrators, ``min(1, 2 pi / (omega_max
+            dt (T - 1)))`` for the unicycle, 0.21 at the defaults).
         lr_sensing: learning rate of the sensing logits.
         init_scale: std of the initial control parameters.
         logit_noise: std of the noise on the initial sensing logits.
@@ -78,6 +82,7 @@ class SolverSettings:
 
     iterations: int = 300
     lr: float = 0.05
+    polish_lr_scale: float | None = None
     lr_sensing: float = 0.1
     init_scale: float = 0.5
     logit_noise: float = 0.1
@@ -95,6 +100,8 @@ class SolverSettings:
     def __post_init__(self):
         check_positive_int(self.iterations, name="iterations", minimum=0)
         check_positive(self.lr, name="lr")
+        if self.polish_lr_scale is not None:
+            check_positive(self.polish_lr_scale, name="polish_lr_scale")
         check_positive(self.lr_sensing, name="lr_sensing")
         check_positive(self.temperature, name="temperature")
         check_non_negative(self.init_scale, name="init_scale")
