@@ -2,7 +2,7 @@
 
 Run from the repository root::
 
-    python benchmarks/compile_cache.py             # both solve kinds, ~12 minutes (many compiles)
+    python benchmarks/compile_cache.py             # both solve kinds, ~15 minutes (many compiles)
     python benchmarks/compile_cache.py --quick     # the plain kind, fewer candidates, ~3 minutes
     python benchmarks/compile_cache.py --out benchmarks/RESULTS-compile-cache.md
     python benchmarks/compile_cache.py --chunk10   # also 10 unrolled steps per call (MO-SS-E's
@@ -14,6 +14,7 @@ agent carrying all three sensors, T = 100, K = 10, float32, budget 0.25, batch 2
 (``plain``), each built as ``compile_step.py`` builds it (:class:`~ergosense.core.compiled.
 CompiledStep` of the optimiser's solver).
 
+The MO-SS-E kind runs every candidate below, the plain kind the main ones (1, 2b, 4b, 5, 6).
 Every measurement is one fresh process (``subprocess``), timed by the wall clock from just before
 the parent spawns it to the first result of a 300-iteration solve, split into: python start and
 imports (torch, ergosense); setup (the problem, the step, its initial state); compile or load
@@ -517,9 +518,9 @@ def jobs(kind: str, root: Path, quick: bool, chunk10: bool) -> list[tuple[str, d
     if chunk10:
         out += [("5. loop=False, chunk=10: cold", job(c["c10"], loop=False, chunk=10)),
                 ("5. loop=False, chunk=10: warm", job(c["c10"], loop=False, chunk=10))]
-    if quick:
+    if quick or kind != "mosse":  # the plain kind: the main candidates only
         keep = ("1. ", "2b. ", "6. aot", "6. load_compiled_function, the", "4b. AOT",
-                "4b. C++")
+                "4b. C++") + (() if quick else ("5. ",))
         out = [(label, j) for label, j in out if label.startswith(keep)]
     return out
 
@@ -585,7 +586,7 @@ def main() -> None:
                 loads = job.get("precompile") == "load" or job.get("aoti", "").startswith("load")
                 needs = job.get("load_artifacts") or (loads and job["package"])
                 if needs and not Path(needs).exists():
-                    table.add(label, "not run", *["-"] * 8,
+                    table.add(label, "not run", *["-"] * 7,
                               "nothing to load (the build saved no file)", "-")
                     continue
                 r, wall = spawn(job)
@@ -640,7 +641,7 @@ def main() -> None:
                         f"{r['aoti_compile_s']:.1f} s, package {r['package_bytes']:,} bytes; "
                         f"the same export with a symbolic batch (torch.export.Dim): "
                         f"{r['dynamic_batch']}")
-                if "load_s" in r:
+                if "load_s" in r and r.get("aoti_compile_s") is None:
                     what = ("load_compiled_function" if "aoti" not in label.lower()
                             else "the package load")
                     table.notes.append(
