@@ -2,8 +2,8 @@
 
 Run from the repository root::
 
-    python benchmarks/compile_cache.py             # both solve kinds, ~15 minutes (many compiles)
-    python benchmarks/compile_cache.py --quick     # the plain kind, fewer candidates, ~3 minutes
+    python benchmarks/compile_cache.py             # both solve kinds, ~18 minutes (many compiles)
+    python benchmarks/compile_cache.py --quick     # the plain kind, fewer candidates, ~5-6 minutes
     python benchmarks/compile_cache.py --out benchmarks/RESULTS-compile-cache.md
     python benchmarks/compile_cache.py --chunk10   # also 10 unrolled steps per call (MO-SS-E's
                                                    # cold compile alone took ~4.5 minutes)
@@ -43,9 +43,10 @@ torch thread. Candidates, per kind:
 5. a smaller graph: one step per compiled call, looped in Python
    (``CompileOptions(loop=False)``), cold and warm, with torch's defaults and with 2's marks;
    with ``--chunk10`` also 10 unrolled steps per call (``chunk=10``);
-6. dynamo's ahead-of-time compile (``torch.compile(...).aot_compile``, saved with
-   ``save_compiled_function`` and loaded by ``torch.compiler.load_compiled_function`` in a
-   fresh process with an empty cache folder): it skips dynamo's trace as well.
+6. dynamo's ahead-of-time compile (``torch.compile(...).aot_compile`` with 2b's marks and the
+   portable guards only, saved with ``save_compiled_function`` and loaded by
+   ``torch.compiler.load_compiled_function`` in a fresh process, with an empty cache folder and
+   with the build's): it skips dynamo's trace as well.
 
 Every result of a loaded graph is compared bitwise with the fresh compile of the same graph (the
 final state's leaves after 300 iterations). The cache counters (FX graph cache and AOTAutograd
