@@ -234,6 +234,7 @@ class CompiledStep:
     def init(self, params: dict) -> StepState:
         """The state of a fresh run from ``params`` (``"v"`` ``(S, M, T-1, C)``, and for
         MO-SS-E ``"z"`` the channels-first logits ``(S, N + 1, M, T)``)."""
+        params = self.objective.laid_out(params)
         return init_state({k: _pad_rows(p.detach(), self.rows) for k, p in params.items()},
                           self.config, compiling=self.compiled, tensor_iteration=True)
 

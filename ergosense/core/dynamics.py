@@ -9,6 +9,8 @@ A dynamics model maps free control *parameters* ``v`` (what the optimiser update
 with ``q_0`` the agent's start state. The ergodic statistics see the positions, the first two
 state components. Shapes (batch-major): start states ``(S, M, D)``, parameters and controls
 ``(S, M, T-1, C)``, states ``(S, M, T, D)``, positions ``(S, M, T, 2)``.
+The built-in rollouts return their states stored time-innermost (the strides of a contiguous
+``(S, M, D, T)``, :func:`_prepend`); only the memory order differs, never the shapes or values.
 
 To add a robot, subclass :class:`Dynamics` (``state_dim``, ``control_dim``, ``controls``,
 ``rollout``, optionally ``initial_states``, ``effort`` and the polish pass's scales
@@ -53,8 +55,13 @@ def bounded_controls(v: torch.Tensor, u_max: float) -> torch.Tensor:
 
 
 def _prepend(start: torch.Tensor, steps: torch.Tensor) -> torch.Tensor:
-    """``[q_0, q_0 + cumsum(steps)]`` along time: start ``(S, M, D)``, steps ``(S, M, T-1, D)``."""
-    return torch.cat([start.unsqueeze(2), start.unsqueeze(2) + steps.cumsum(2)], dim=2)
+    """``[q_0, q_0 + cumsum(steps)]`` along time: start ``(S, M, D)``, steps ``(S, M, T-1, D)``.
+
+    The result ``(S, M, T, D)`` is stored time-innermost (the strides of a contiguous ``(S, M,
+    D, T)``), like the solver's control parameters (``Objective.laid_out``): what reads the
+    positions then runs along time (``benchmarks/README.md``)."""
+    q0 = start.unsqueeze(-1)  # (S, M, D, 1)
+    return torch.cat([q0, q0 + steps.transpose(2, 3).cumsum(-1)], dim=-1).transpose(2, 3)
 
 
 class Dynamics:

@@ -93,6 +93,17 @@ class Objective:
         return Objective(self.spec, self.dynamics, data,
                          self.ramp_steps if ramp_steps is None else ramp_steps)
 
+    def laid_out(self, params: dict) -> dict:
+        """``params`` with the control parameters ``v`` ``(S, M, T-1, C)`` stored time-innermost
+        (the strides of a contiguous ``(S, M, C, T-1)``): the same shapes and values, in the
+        memory layout whose loops (the rollout's prefix sums, the boundary, the metric) run
+        along time rather than along the length-``C`` control axis (``benchmarks/README.md``).
+        Both drivers start from it."""
+        v = params.get("v")
+        if v is None or v.dim() != 4:
+            return params
+        return {**params, "v": v.transpose(2, 3).contiguous().transpose(2, 3)}
+
     def positions(self, v: torch.Tensor) -> torch.Tensor:
         """Positions ``(S, M, T, 2)`` of parameters ``v`` from the start states."""
         return self.dynamics.rollout(self.data.start_states, v, self.spec.dt)[..., :2]

@@ -267,7 +267,9 @@ class Solver:
         requires grad: that one receives the final parameters in place (:meth:`result`).
         """
         config = self.config(lr)
-        return SolverState(step=init_state(params, config), config=config, name=self.name,
+        laid_out = getattr(self.loss_fn, "laid_out", None)
+        start = laid_out(params) if laid_out is not None else params
+        return SolverState(step=init_state(start, config), config=config, name=self.name,
                            leaves={k: p for k, p in params.items()
                                    if p.requires_grad and p.is_leaf})
 
