@@ -9,8 +9,10 @@ A dynamics model maps free control *parameters* ``v`` (what the optimiser update
 with ``q_0`` the agent's start state. The ergodic statistics see the positions, the first two
 state components. Shapes (batch-major): start states ``(S, M, D)``, parameters and controls
 ``(S, M, T-1, C)``, states ``(S, M, T, D)``, positions ``(S, M, T, 2)``.
-The built-in rollouts return their states stored time-innermost (the strides of a contiguous
-``(S, M, D, T)``, :func:`_prepend`); only the memory order differs, never the shapes or values.
+The single integrator's states are stored time-innermost (the strides of a contiguous ``(S, M,
+D, T)``, :func:`_prepend`; the other built-ins join such positions with their other state
+components along the last axis, a batch-major copy); only the memory order differs, never the
+shapes or values.
 
 To add a robot, subclass :class:`Dynamics` (``state_dim``, ``control_dim``, ``controls``,
 ``rollout``, optionally ``initial_states``, ``effort`` and the polish pass's scales
