@@ -1,11 +1,17 @@
-"""Shared pytest configuration: keep torch on one thread (the test machines are shared), and
-the finished jobs several experiment-layer test modules read."""
+"""Shared pytest configuration: keep torch on one thread (the test machines are shared), keep
+compiled packages out of the user's cache folder, and the finished jobs several
+experiment-layer test modules read."""
+
+import os
+import tempfile
 
 import pandas as pd
 import pytest
 import torch
 
 torch.set_num_threads(1)
+# a persisted compiled solve (CompileOptions.persist) never lands in ~/.cache from the tests
+os.environ.setdefault("ERGOSENSE_CACHE_DIR", tempfile.mkdtemp(prefix="ergosense-cache-"))
 
 
 @pytest.fixture(scope="session")

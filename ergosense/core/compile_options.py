@@ -53,6 +53,9 @@ class CompileOptions:
             overhead; slower first compile).
         bucket: pad the batch up to :func:`bucket_size` so that nearby batch sizes share one
             compiled graph (padded rows are copies of the first setup, dropped at the end).
+        persist: keep the compiled loop on disk as an AOTInductor package and load it in any
+            later process (:mod:`ergosense.core.artifacts`; with ``loop``, on the CPU, for the
+            built-in dynamics; otherwise ``torch.compile`` as without it).
     """
 
     loop: bool = True
@@ -61,6 +64,7 @@ class CompileOptions:
     dynamic: bool | None = False
     cpp_wrapper: bool = True
     bucket: bool = False
+    persist: bool = False
 
     def __post_init__(self):
         if not isinstance(self.chunk, int) or self.chunk < 1:

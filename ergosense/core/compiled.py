@@ -25,6 +25,7 @@ recompile limit is raised only inside each compiled call (a scoped ``config.patc
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import warnings
 from collections import OrderedDict
@@ -32,6 +33,7 @@ from collections import OrderedDict
 import torch
 from torch.utils import _pytree as pytree
 
+from . import artifacts
 from .compile_options import (  # noqa: F401 - the driver's settings, importable from here
     AUTO_COMPILE_SECONDS,
     COMPILE_MODES,
@@ -212,6 +214,8 @@ class CompiledStep:
         self.compiled = compile
         # dynamic shapes inside a while_loop body fail to lower in torch 2.13
         self.loop = compile and options.loop and not options.dynamic and _loop_available()
+        self.persisted = False  # whether the loop runs from a package (.artifacts)
+        self.artifact = None  # the package's build / load record
         self._fn = None
 
     def _function(self, state: StepState):
@@ -225,11 +229,39 @@ class CompiledStep:
             key = (self.objective.spec.graph_key, _dynamics_key(self.objective.dynamics),
                    self.config, self.options, shapes, tuple((None if t is None else tuple(t.shape))
                                                for t in pytree.tree_leaves(self.data)))
-            fn = _COMPILED.get_recent(key) or _COMPILED.put(key, torch.compile(
+            self.persisted = self.loop and self.options.persist and artifacts.persistable(
+                self.objective.dynamics, leaves[0].device) is None
+            fn = _COMPILED.get_recent(key) or _COMPILED.put(key, self._persisted(
+                fn, leaves) if self.persisted else torch.compile(
                 fn, fullgraph=True, dynamic=self.options.dynamic,
                 options=_inductor_options(self.options)))
         self._fn = fn
         return fn
+
+    def _persisted(self, fn, leaves):
+        """The loop ``fn`` as an AOTInductor package (:mod:`.artifacts`): loaded from the
+        cache folder, or built there on first use."""
+        limit, ramp = torch.tensor(0), torch.tensor(int(self.objective.ramp_steps))
+        scope = {"leaves": leaves, "data": self.data, "limit": limit, "ramp_steps": ramp}
+        rules = [(type(r).__name__, sorted((k, v) for k, v in vars(r).items()
+                                           if isinstance(v, int | float)))
+                 for r in self.config.rules]
+        graph = {"spec": repr(self.objective.spec.graph_key),
+                 "dynamics": _dynamics_key(self.objective.dynamics),
+                 "lr": self.config.lr, "rules": rules,
+                 "options": repr(dataclasses.replace(self.options, persist=False)),
+                 "leaves": [(tuple(t.shape), str(t.dtype)) for t in leaves],
+                 "data": [None if t is None else (tuple(t.shape), str(t.dtype))
+                          for t in pytree.tree_leaves(self.data)]}
+        with _recompile_limit():
+            package, self.artifact = artifacts.load_or_build(
+                artifacts.artifact_key(graph), fn, (leaves, self.data, limit, ramp), scope)
+
+        def run(leaves, data, limit, ramp_steps):
+            return package({"leaves": leaves, "data": data, "limit": limit,
+                            "ramp_steps": ramp_steps})
+
+        return run
 
     def init(self, params: dict) -> StepState:
         """The state of a fresh run from ``params`` (``"v"`` ``(S, M, T-1, C)``, and for
@@ -247,7 +279,7 @@ class CompiledStep:
         ramp_steps = torch.tensor(int(self.objective.ramp_steps), dtype=torch.long)
         while True:
             before = int(state.iteration)
-            with _recompile_limit():
+            with contextlib.nullcontext() if self.persisted else _recompile_limit():
                 leaves = fn(leaves, self.data, limit, ramp_steps)
             state = pytree.tree_unflatten(list(leaves), spec)
             after = int(state.iteration)
@@ -329,7 +361,7 @@ def minimise(solver, params: dict, lr: dict, *, mode: str | None = None,
     if not wanted_for_points(points, settings, mode):
         return solver.solve(params, lr)
     reason = unsupported(solver, params)
-    options = options or CompileOptions()
+    options = options or CompileOptions(persist=settings.compile_cache)
     tries = [options] + ([dataclasses.replace(options, loop=False)] if options.loop else [])
     for opts in tries if reason is None else ():
         key = (solver.loss_fn.spec.graph_key, tuple(tuple(p.shape) for p in params.values()),

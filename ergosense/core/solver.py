@@ -77,6 +77,10 @@ class SolverSettings:
             whose estimated eager time, from the batch size, team, horizon and iterations, is
             long enough to pay for the compile; short solves stay eager). Compiled and eager
             agree to float32 rounding; where compiling is unavailable or fails, eager runs.
+        compile_cache: keep each compiled solve on disk, an AOTInductor package in the user
+            cache folder (:mod:`ergosense.core.artifacts`), and load it in any later process
+            instead of compiling. Off by default: a package's first build takes about as long
+            as a compile, and ``auto`` does not yet count packages already built.
         objective: the weights of the objective's terms.
     """
 
@@ -95,6 +99,7 @@ class SolverSettings:
     stop_patience: int = 0
     stop_tolerance: float = 1e-4
     compile: str = "auto"
+    compile_cache: bool = False
     objective: ObjectiveSettings = field(default_factory=ObjectiveSettings)
 
     def __post_init__(self):
@@ -112,6 +117,8 @@ class SolverSettings:
         check_positive_int(self.stop_patience, name="stop_patience", minimum=0)
         check_non_negative(self.stop_tolerance, name="stop_tolerance")
         object.__setattr__(self, "compile", compile_mode(self.compile))
+        if not isinstance(self.compile_cache, bool):
+            raise TypeError(f"compile_cache must be a bool, got {self.compile_cache!r}")
         if not isinstance(self.objective, ObjectiveSettings):
             raise TypeError(f"objective must be an ObjectiveSettings, got {self.objective!r}")
 

@@ -1,0 +1,231 @@
+"""Compiled solves kept on disk: the compiled step built once per machine, loaded by any process.
+
+A ``torch.compile`` of the step's loop (:mod:`ergosense.core.compiled`) costs tens of seconds in
+every process, and torch's own caches do not skip most of it (``benchmarks/README.md``,
+persisting compiled solves). This module keeps the compiled loop as an AOTInductor package
+instead:
+
+1. **build** (once per key): the graph AOT autograd hands inductor when compiling the loop (the
+   ``while_loop`` with the step's gradient already traced into aten operations) is exported
+   (``torch.export``, non-strict) and compiled into a package
+   (``torch._inductor.aoti_compile_and_package``); beside it, the dynamo source of each graph
+   input (``L['leaves'][3]``, ``L['data'].xi``...), which maps the loop's arguments to the
+   package's inputs. The same numbers as the ``torch.compile``\\ d loop.
+2. **load** (every later process): torch's C++ package loader
+   (``torch._C._aoti.AOTIModelPackageLoader``), which imports neither dynamo nor inductor:
+   milliseconds.
+
+Where: :func:`cache_root` (``$ERGOSENSE_CACHE_DIR``, else ``$XDG_CACHE_HOME/ergosense``, else
+``~/.cache/ergosense``), ``compiled/<key>.pt2`` and ``<key>.json``. The key hashes everything
+the package depends on (:func:`artifact_key`): this package's source code, torch's version, the
+device and the CPU's vector instruction set, and the step's graph key (objective spec, dynamics,
+learning rates and stopping rules, compile options, every input's shape and dtype).
+
+Safety: files are written to a temporary name and renamed into place (a reader never sees half
+a file; the sources file first, the package last, so a package implies its sources); a build
+holds an exclusive ``flock`` on ``<key>.lock``, so concurrent processes build a key once and the
+others wait and load it (on file systems without ``flock`` the rename still keeps every reader
+safe; two builders then both build); a package that fails to load is deleted and rebuilt once.
+
+The exported graph is reached through torch internals (``aot_module_simplified``'s compiler
+hook): :func:`persistable` names what is supported, anything else compiles as before.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import hashlib
+import json
+import os
+import re
+import time
+from pathlib import Path
+
+import torch
+
+PACKAGE_SUFFIX, SOURCES_SUFFIX = ".pt2", ".json"
+_SOURCE = re.compile(r"L\['(\w+)'\]((?:\[\d+\]|\.\w+)*)$")
+_PART = re.compile(r"\[(\d+)\]|\.(\w+)")
+
+
+def cache_root() -> Path:
+    """``$ERGOSENSE_CACHE_DIR``, else ``$XDG_CACHE_HOME/ergosense``, else
+    ``~/.cache/ergosense``."""
+    if os.environ.get("ERGOSENSE_CACHE_DIR"):
+        return Path(os.environ["ERGOSENSE_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "ergosense"
+
+
+def compiled_dir() -> Path:
+    """Where the packages live: ``cache_root() / "compiled"``."""
+    return cache_root() / "compiled"
+
+
+@functools.lru_cache(maxsize=1)
+def code_version() -> str:
+    """A hash of this package's Python sources (every ``ergosense/**/*.py``): any change to
+    the engine's code makes every key new."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def machine() -> dict:
+    """What a package is built for besides the graph: torch's version and the CPU's vector
+    instruction set (a package compiled for AVX-512 does not run on an AVX2 machine)."""
+    return {"torch": torch.__version__,
+            "cpu_capability": torch.backends.cpu.get_cpu_capability()}
+
+
+def artifact_key(graph: dict) -> str:
+    """The key of a package: a hash of ``graph`` (a JSON-able description of what the compiled
+    loop bakes in), :func:`code_version` and :func:`machine`."""
+    text = json.dumps({"graph": graph, "code": code_version(), "machine": machine()},
+                      sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+def persistable(dynamics, device: torch.device) -> str | None:
+    """Why a loop with ``dynamics`` on ``device`` cannot be persisted (``None``: it can): the
+    key must name the dynamics by code this package holds, and packages are built for the CPU
+    here."""
+    if device.type != "cpu":
+        return f"packages are built for the CPU only, not {device.type}"
+    if not type(dynamics).__module__.startswith("ergosense."):
+        return (f"dynamics {type(dynamics).__qualname__} is defined outside ergosense (its "
+                "code is not part of the key)")
+    return None
+
+
+def resolve(source: str, scope: dict):
+    """The object a dynamo ``source`` names in ``scope`` (``L['data'].tables[2]`` ->
+    ``scope['data'].tables[2]``)."""
+    m = _SOURCE.match(source)
+    if m is None:
+        raise ValueError(f"unexpected graph input source {source!r}")
+    obj = scope[m.group(1)]
+    for index, attr in _PART.findall(m.group(2)):
+        obj = obj[int(index)] if index else getattr(obj, attr)
+    return obj
+
+
+def capture(fn, args: tuple) -> tuple:
+    """``(graph, sources)``: the graph AOT autograd hands inductor for ``torch.compile(fn)``
+    on ``args`` and dynamo's source of each of its inputs (see the module docstring)."""
+    from torch._functorch.aot_autograd import aot_module_simplified
+
+    got = {}
+
+    def backend(gm, example_inputs):
+        got["sources"] = [n.meta["grapharg"].source.name for n in gm.graph.nodes
+                          if n.op == "placeholder"]
+
+        def keep(graph, inputs):
+            got["graph"] = graph
+            return graph
+
+        return aot_module_simplified(gm, example_inputs, fw_compiler=keep)
+
+    torch.compile(fn, backend=backend, fullgraph=True, dynamic=False)(*args)
+    return got["graph"], got["sources"]
+
+
+def _write_atomic(path: Path, write) -> None:
+    """``write(tmp_path)`` then rename ``tmp_path`` to ``path`` (same folder: atomic)."""
+    tmp = path.with_name(f".tmp-{os.getpid()}-{path.name}")  # the same suffix (.pt2 / .json)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+
+
+@contextlib.contextmanager
+def _locked(path: Path):
+    """An exclusive ``flock`` on ``path`` (created), where the file system has one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as f:
+        try:
+            import fcntl
+
+            fcntl.flock(f, fcntl.LOCK_EX)
+        except (ImportError, OSError):  # no flock here: the atomic renames still hold
+            pass
+        yield
+
+
+def build(fn, args: tuple, scope: dict, package: Path) -> dict:
+    """Build the package of ``fn`` on ``args`` at ``package`` (and its sources file);
+    ``scope`` names the arguments for :func:`resolve`. Returns the build's timings."""
+    import torch._inductor
+
+    t0 = time.perf_counter()
+    graph, sources = capture(fn, args)
+    inputs = tuple(resolve(s, scope) for s in sources)
+    t1 = time.perf_counter()
+    program = torch.export.export(graph, inputs, strict=False)
+    t2 = time.perf_counter()
+    _write_atomic(package.with_suffix(SOURCES_SUFFIX),
+                  lambda p: p.write_text(json.dumps({"sources": sources})))
+    _write_atomic(package, lambda p: torch._inductor.aoti_compile_and_package(
+        program, package_path=str(p)))
+    t3 = time.perf_counter()
+    return {"capture_s": t1 - t0, "export_s": t2 - t1, "compile_s": t3 - t2}
+
+
+class Package:
+    """A loaded package: ``package(scope) -> outputs`` runs it on the inputs its sources name
+    in ``scope`` (the loop's arguments by name)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.sources = json.loads(path.with_suffix(SOURCES_SUFFIX).read_text())["sources"]
+        self.loader = torch._C._aoti.AOTIModelPackageLoader(str(path), "model", False, 1, -1)
+
+    def __call__(self, scope: dict) -> list:
+        return list(self.loader.run([resolve(s, scope) for s in self.sources]))
+
+
+def load_or_build(key: str, fn, args: tuple, scope: dict) -> tuple[Package, dict]:
+    """The package of ``key``: loaded if it exists (a broken one is deleted and rebuilt), else
+    built from ``fn`` on ``args`` under the key's lock (another process's build is waited for
+    and loaded). Returns ``(package, info)``; ``info["built"]`` says whether this call built
+    it, with the build's and the load's timings."""
+    folder = compiled_dir()
+    package = folder / f"{key}{PACKAGE_SUFFIX}"
+    info = {"built": False, "path": str(package)}
+    if package.exists():
+        loaded = _try_load(package, info)
+        if loaded is not None:
+            return loaded, info
+    with _locked(folder / f"{key}.lock"):
+        if package.exists():  # built by another process meanwhile (or broken: rebuilt below)
+            loaded = _try_load(package, info)
+            if loaded is not None:
+                return loaded, info
+        info.update(build(fn, args, scope, package), built=True)
+    t0 = time.perf_counter()
+    loaded = Package(package)
+    info["load_s"] = time.perf_counter() - t0
+    return loaded, info
+
+
+def _try_load(package: Path, info: dict) -> Package | None:
+    """``Package(package)``, or ``None`` after deleting a package that does not load."""
+    t0 = time.perf_counter()
+    try:
+        loaded = Package(package)
+    except Exception as e:  # noqa: BLE001 - a corrupt or stale file is rebuilt
+        info["rebuilt_because"] = f"{type(e).__name__}: {str(e)[:200]}"
+        for p in (package, package.with_suffix(SOURCES_SUFFIX)):
+            with contextlib.suppress(FileNotFoundError):
+                p.unlink()
+        return None
+    info["load_s"] = time.perf_counter() - t0
+    return loaded

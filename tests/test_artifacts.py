@@ -1,0 +1,147 @@
+"""Compiled solves kept on disk (``ergosense.core.artifacts``): keys, sources, build and load."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from ergosense.core import artifacts
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# one persisted solve in a fresh process: prints the build/load record and the final iterate
+CHILD = r"""
+import json, sys, numpy as np, torch
+torch.set_num_threads(1)
+import ergosense as es
+from ergosense.core import compiled as cc
+from ergosense.core.losses import make_objective
+from ergosense.core.solver import Solver
+from ergosense.maps import synthetic_maps
+persist = sys.argv[1] == "persist"
+p = es.make_problem(synthetic_maps(2, seed=0), np.ones((1, 3), bool), 0.25, K=4, T=12,
+                    dtype=torch.float64)
+st = es.SolverSettings(iterations=15)
+solver = Solver(make_objective(p, st, "plain"), st)
+step = cc.CompiledStep(solver.loss_fn, solver.config({"v": st.lr}),
+                       options=cc.CompileOptions(persist=persist))
+out = step.run(step.init({"v": cc.initial_parameters(p, st)["v"]}), 15)
+print(json.dumps({"artifact": step.artifact, "persisted": step.persisted,
+                  "v": out.params["v"].tolist(), "loss": out.loss.tolist(),
+                  "iteration": int(out.iteration)}))
+"""
+
+
+def _child(mode: str, cache: Path) -> dict:
+    env = {**os.environ, "ERGOSENSE_CACHE_DIR": str(cache), "OMP_NUM_THREADS": "1",
+           "PYTHONPATH": str(ROOT)}
+    out = subprocess.run([sys.executable, "-c", CHILD, mode], env=env, cwd=ROOT,
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_cache_root_follows_the_environment(monkeypatch, tmp_path):
+    monkeypatch.setenv("ERGOSENSE_CACHE_DIR", str(tmp_path / "mine"))
+    assert artifacts.compiled_dir() == tmp_path / "mine" / "compiled"
+    monkeypatch.delenv("ERGOSENSE_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert artifacts.cache_root() == tmp_path / "xdg" / "ergosense"
+
+
+def test_sources_resolve_to_the_loop_arguments():
+    class Data:
+        tables = ("a", "b", "c")
+        xi = "xi"
+
+    scope = {"leaves": [10, 11, 12], "data": Data(), "limit": 7}
+    assert artifacts.resolve("L['leaves'][2]", scope) == 12
+    assert artifacts.resolve("L['data'].tables[1]", scope) == "b"
+    assert artifacts.resolve("L['data'].xi", scope) == "xi"
+    assert artifacts.resolve("L['limit']", scope) == 7
+    with pytest.raises(ValueError, match="unexpected graph input source"):
+        artifacts.resolve("G['x']", scope)
+
+
+def test_keys_change_with_the_graph_and_only_with_it():
+    a = {"spec": "plain", "leaves": [((2, 3), "torch.float32")]}
+    assert artifacts.artifact_key(a) == artifacts.artifact_key(dict(a))
+    assert artifacts.artifact_key(a) != artifacts.artifact_key({**a, "spec": "mosse"})
+    assert artifacts.artifact_key(a) != artifacts.artifact_key(
+        {**a, "leaves": [((3, 3), "torch.float32")]})
+
+
+def test_user_dynamics_and_other_devices_are_not_persisted():
+    from ergosense.core.dynamics import Dynamics, SingleIntegrator
+
+    class Mine(Dynamics):
+        pass
+
+    assert artifacts.persistable(SingleIntegrator(), torch.device("cpu")) is None
+    assert "outside ergosense" in artifacts.persistable(Mine(), torch.device("cpu"))
+    assert "CPU only" in artifacts.persistable(SingleIntegrator(), torch.device("meta"))
+
+
+def test_an_interrupted_write_leaves_no_file(tmp_path):
+    target = tmp_path / "x.pt2"
+
+    def fail(path):
+        path.write_text("half")
+        raise RuntimeError("killed")
+
+    with pytest.raises(RuntimeError):
+        artifacts._write_atomic(target, fail)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_corrupt_package_is_deleted_for_a_rebuild(tmp_path):
+    package = tmp_path / "k.pt2"
+    package.write_bytes(b"not a package")
+    package.with_suffix(".json").write_text(json.dumps({"sources": []}))
+    info = {}
+    assert artifacts._try_load(package, info) is None
+    assert "rebuilt_because" in info and not package.exists()
+    assert not package.with_suffix(".json").exists()
+
+
+@pytest.mark.slow
+def test_a_package_is_built_once_and_loaded_by_a_fresh_process(tmp_path):
+    compiled = _child("compile", tmp_path)  # torch.compile, nothing persisted
+    assert not compiled["persisted"] and not (tmp_path / "compiled").exists()
+    built = _child("persist", tmp_path)
+    assert built["persisted"] and built["artifact"]["built"]
+    loaded = _child("persist", tmp_path)
+    assert loaded["persisted"] and not loaded["artifact"]["built"]
+    assert loaded["artifact"]["load_s"] < 1.0
+    # the package computes what torch.compile computes, in every process
+    for run in (built, loaded):
+        assert run["iteration"] == compiled["iteration"] == 15
+        torch.testing.assert_close(torch.tensor(run["v"]), torch.tensor(compiled["v"]),
+                                   rtol=0, atol=1e-12)
+        torch.testing.assert_close(torch.tensor(run["loss"]), torch.tensor(compiled["loss"]),
+                                   rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("cache", [False, True])
+def test_the_compile_cache_setting_reaches_the_compiled_driver(cache, monkeypatch):
+    import numpy as np
+
+    import ergosense as es
+    from ergosense.core import compiled as cc
+
+    seen = {}
+
+    def fake_run(solver, params, lr, options):
+        seen["persist"] = options.persist
+        return solver.solve(params, lr)
+
+    monkeypatch.setattr(cc, "_run_compiled", fake_run)
+    p = es.make_problem(np.ones((1, 2, 8, 8)), np.ones((1, 2), bool), 0.25, K=3, T=6)
+    es.optimise_plain(p, es.SolverSettings(iterations=2, compile="true", compile_cache=cache))
+    assert seen["persist"] is cache
