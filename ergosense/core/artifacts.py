@@ -192,11 +192,13 @@ class Package:
         return list(self.loader.run([resolve(s, scope) for s in self.sources]))
 
 
-def load_or_build(key: str, fn, args: tuple, scope: dict) -> tuple[Package, dict]:
+def load_or_build(key: str, fn, args: tuple, scope: dict,
+                  context=contextlib.nullcontext) -> tuple[Package, dict]:
     """The package of ``key``: loaded if it exists (a broken one is deleted and rebuilt), else
-    built from ``fn`` on ``args`` under the key's lock (another process's build is waited for
-    and loaded). Returns ``(package, info)``; ``info["built"]`` says whether this call built
-    it, with the build's and the load's timings."""
+    built from ``fn`` on ``args`` under the key's lock and inside ``context()`` (another
+    process's build is waited for and loaded). Returns ``(package, info)``; ``info["built"]``
+    says whether this call built it, with the build's and the load's timings. Loading imports
+    neither dynamo nor inductor."""
     folder = compiled_dir()
     package = folder / f"{key}{PACKAGE_SUFFIX}"
     info = {"built": False, "path": str(package)}
@@ -209,7 +211,8 @@ def load_or_build(key: str, fn, args: tuple, scope: dict) -> tuple[Package, dict
             loaded = _try_load(package, info)
             if loaded is not None:
                 return loaded, info
-        info.update(build(fn, args, scope, package), built=True)
+        with context():
+            info.update(build(fn, args, scope, package), built=True)
     t0 = time.perf_counter()
     loaded = Package(package)
     info["load_s"] = time.perf_counter() - t0

@@ -253,9 +253,9 @@ class CompiledStep:
                  "leaves": [(tuple(t.shape), str(t.dtype)) for t in leaves],
                  "data": [None if t is None else (tuple(t.shape), str(t.dtype))
                           for t in pytree.tree_leaves(self.data)]}
-        with _recompile_limit():
-            package, self.artifact = artifacts.load_or_build(
-                artifacts.artifact_key(graph), fn, (leaves, self.data, limit, ramp), scope)
+        package, self.artifact = artifacts.load_or_build(
+            artifacts.artifact_key(graph), fn, (leaves, self.data, limit, ramp), scope,
+            context=_recompile_limit)
 
         def run(leaves, data, limit, ramp_steps):
             return package({"leaves": leaves, "data": data, "limit": limit,
@@ -311,7 +311,9 @@ def unsupported(solver, params: dict | None = None) -> str | None:
         return "the loss is not an ergosense Objective (a user loss_fn runs eagerly)"
     if objective.spec.kind not in KINDS:
         return f"unknown kind {objective.spec.kind!r}"
-    if not _compile_available():
+    # a compile cache loads its packages without dynamo (importing it takes seconds); where
+    # dynamo is missing, building one fails and the solve runs eagerly with that reason
+    if not solver.settings.compile_cache and not _compile_available():
         return "torch.compile is not available on this platform"
     first = objective.data.start_states
     if first.device.type != "cpu":
