@@ -1,8 +1,10 @@
-"""The engine's memory layout: time-innermost control parameters and positions change no number.
+"""The engine's memory layout: time-innermost control parameters and positions.
 
 ``Objective.laid_out`` stores the control parameters ``(S, M, T-1, C)`` time-innermost and the
 rollouts return positions time-innermost (``dynamics._prepend``); the shapes, the indexing and
-every formula stay those of the batch-major layout.
+every formula stay those of the batch-major layout. A reduction over a time-innermost tensor may
+sum in another order (float rounding, e.g. the boundary penalty of a plan outside the domain);
+the solves below stay inside it and are bitwise equal.
 """
 
 from __future__ import annotations
