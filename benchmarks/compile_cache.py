@@ -71,6 +71,7 @@ from _bench import REPO, Report, Table, configure_torch, parse_args
 
 configure_torch()
 
+import ergosense.core.artifacts as artifacts  # noqa: E402
 import ergosense.core.compiled as cc  # noqa: E402
 from ergosense import SolverSettings  # noqa: E402
 
@@ -182,33 +183,17 @@ def _aot_compile(fn, args: tuple, out: dict):
 
 
 def _capture_aot_graph(fn, args: tuple) -> tuple:
-    """``(graph, input sources)``: the inference graph AOT autograd hands inductor for
-    ``torch.compile(fn)`` (the while_loop with the step's gradient already traced into aten
-    ops), and dynamo's source of each of its inputs (``L['leaves'][3]``, ``L['data'].xi``...)."""
-    from torch._functorch.aot_autograd import aot_module_simplified
-
-    got = {}
-
-    def backend(gm, example_inputs):
-        got["sources"] = [n.meta["grapharg"].source.name for n in gm.graph.nodes
-                          if n.op == "placeholder"]
-
-        def keep(graph, inputs):
-            got["graph"] = graph
-            return graph
-
-        return aot_module_simplified(gm, example_inputs, fw_compiler=keep)
-
+    """``(graph, input sources)`` of ``torch.compile(fn)`` (:func:`ergosense.core.artifacts.
+    capture`), with the driver's recompile limit."""
     with cc._recompile_limit():
-        torch.compile(fn, backend=backend, fullgraph=True, dynamic=False)(*args)
-    return got["graph"], got["sources"]
+        return artifacts.capture(fn, args)
 
 
 def _inputs_of(sources: list[str], leaves, data, limit) -> list:
     """The captured graph's inputs from its dynamo sources (names of ``leaves``, ``data``,
-    ``limit``, the loop function's arguments)."""
-    scope = {"L": {"leaves": leaves, "data": data, "limit": limit}}
-    return [eval(name, {"__builtins__": {}}, scope) for name in sources]  # noqa: S307
+    ``limit``, the loop function's arguments; :func:`ergosense.core.artifacts.resolve`)."""
+    scope = {"leaves": leaves, "data": data, "limit": limit}
+    return [artifacts.resolve(name, scope) for name in sources]
 
 
 def _dynamic_batch_export(graph, inputs: list, rows: int) -> str:

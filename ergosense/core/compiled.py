@@ -231,14 +231,14 @@ class CompiledStep:
                                                for t in pytree.tree_leaves(self.data)))
             self.persisted = self.loop and self.options.persist and artifacts.persistable(
                 self.objective.dynamics, leaves[0].device) is None
-            fn = _COMPILED.get_recent(key) or _COMPILED.put(key, self._persisted(
+            fn = _COMPILED.get_recent(key) or _COMPILED.put(key, self._from_package(
                 fn, leaves) if self.persisted else torch.compile(
                 fn, fullgraph=True, dynamic=self.options.dynamic,
                 options=_inductor_options(self.options)))
         self._fn = fn
         return fn
 
-    def _persisted(self, fn, leaves):
+    def _from_package(self, fn, leaves):
         """The loop ``fn`` as an AOTInductor package (:mod:`.artifacts`): loaded from the
         cache folder, or built there on first use."""
         limit, ramp = torch.tensor(0), torch.tensor(int(self.objective.ramp_steps))
