@@ -39,23 +39,63 @@ def _observations(truth, count, noise, seed=0):
     return Observations(x, y, torch.ones(E * N, count, dtype=torch.bool))
 
 
-def test_the_log_belief_learns_a_multiplicative_error_better_than_the_additive_one():
-    """Under ``phi * exp(a z)`` priors (a = 1), 120 samples per map: the log-ratio GP's RMSE is
-    below the additive GP's and below half the prior's, on average over 4 setups x 3 maps."""
+def _prior_weighted_observations(truth, prior, count, noise, seed=0):
+    """``count`` noisy samples of each map ``truth`` ``(E, N, G, G)`` at cells drawn with
+    probability proportional to ``prior`` (where a planner on the prior puts them)."""
+    E, N, G, _ = truth.shape
+    g = np.random.default_rng(seed)
+    pf = prior.reshape(E * N, -1)
+    idx = np.stack([g.choice(G * G, count, p=row / row.sum()) for row in pf])
+    x = torch.as_tensor(np.stack([idx // G + g.uniform(size=idx.shape),
+                                  idx % G + g.uniform(size=idx.shape)], -1) / G)
+    t = torch.as_tensor(truth, dtype=torch.float64).reshape(E * N, G, G)
+    y = map_values(t, x, (1.0, 1.0)) + noise * t.amax(dim=(-2, -1))[:, None] * torch.as_tensor(
+        g.standard_normal((E * N, count)))
+    return Observations(x, y, torch.ones(E * N, count, dtype=torch.bool))
+
+
+def test_the_log_belief_with_its_trend_learns_a_multiplicative_error_best():
+    """Under ``phi * exp(a z)`` priors (a = 1), 40 samples per map where the prior puts mass:
+    the log-ratio GP with its trend (the default) has a lower RMSE than without the trend and
+    than the additive GP with its trend, and below half the prior's, on average over
+    4 setups x 3 maps."""
     truth = synthetic_maps(4, grid=32, seed=2)
     prior = perturb_maps(truth, 1.0, 2.0, 0, np.arange(4))
     p = torch.as_tensor(prior, dtype=torch.float64)
     scale = p.amax(dim=(-2, -1))
-    obs = _observations(truth, 120, 0.05)
+    obs = _prior_weighted_observations(truth, prior, 40, 0.05)
     rmse = {}
-    for residual in ("log", "additive"):
-        b = MapBelief(p, scale, [0.05], MissionSettings(enabled=True, residual=residual),
-                      (1.0, 1.0))
+    for residual, trend in (("log", True), ("log", False), ("additive", True)):
+        b = MapBelief(p, scale, [0.05], MissionSettings(enabled=True, residual=residual,
+                                                         trend=trend), (1.0, 1.0))
         mean, sd = b.posterior(obs)
-        rmse[residual] = float(b.errors(mean, sd, torch.as_tensor(truth))[0].mean())
+        rmse[residual, trend] = float(b.errors(mean, sd, torch.as_tensor(truth))[0].mean())
     t = torch.as_tensor(truth, dtype=torch.float64)
     prior_rmse = float(((p - t).square().mean(dim=(-2, -1)).sqrt() / scale).mean())
-    assert rmse["log"] < rmse["additive"] and rmse["log"] < 0.5 * prior_rmse, (rmse, prior_rmse)
+    best = rmse["log", True]
+    assert best < rmse["log", False] and best < rmse["additive", True], rmse
+    assert best < 0.5 * prior_rmse, (rmse, prior_rmse)
+
+
+def test_the_trend_is_chosen_by_evidence_and_leaves_empty_regions_empty():
+    """With 2 samples per map the evidence keeps the trend off for some pairs, with 40 it turns
+    it on for most; the trend acts where the map is (its features vanish with the prior)."""
+    truth = synthetic_maps(3, grid=32, seed=4)
+    prior = perturb_maps(truth, 1.0, 2.0, 0, np.arange(3))
+    p = torch.as_tensor(prior, dtype=torch.float64)
+    share = {}
+    for count in (2, 40):
+        b = MapBelief(p, p.amax(dim=(-2, -1)), [0.05], MissionSettings(enabled=True),
+                      (1.0, 1.0))
+        mean, _ = b.posterior(_prior_weighted_observations(truth, prior, count, 0.05))
+        share[count] = float(b.trend_on.double().mean())
+        assert b.hyperparameters()["trend"].shape == (3, 3)
+        # both trend features carry the factor m / (m + c): nearly 0 where the prior is
+        features = b._trend_grid(torch.arange(9)).reshape(3, 3, 2, 32, 32)
+        empty = p < 1e-6 * p.amax(dim=(-2, -1), keepdim=True)
+        assert bool(empty.any())
+        assert float(features.abs().amax(2)[empty].max()) < 1e-3
+    assert share[2] < 1.0 and share[40] > 0.5, share
 
 
 def test_pooled_fit_chooses_one_set_per_sensor():

@@ -61,11 +61,90 @@ def test_past_statistics_make_the_terms_cover_the_whole_mission():
         torch.testing.assert_close(gp[1], gw[1][:, :, 6:], rtol=1e-10, atol=1e-12)
 
 
+@pytest.mark.parametrize("residual", ["additive", "log"])
+def test_belief_with_a_trend_equals_the_gp_with_the_trend_in_its_kernel(residual):
+    """The marginalised linear trend (``closed_loop.trend``) against the brute-force GP whose
+    kernel holds it, ``k + H diag(b) H^T`` (Rasmussen & Williams sec. 2.7), in float64: the
+    posterior map, its sd and the evidence of every candidate of the fit."""
+    from ergosense.belief.exact import evidence_grid
+    from ergosense.mission.measurement import Observations
+
+    prior = torch.as_tensor(PRIOR[:1], dtype=torch.float64)  # (1, 3, 16, 16)
+    scale = prior.amax(dim=(-2, -1))
+    c = 0.05 * scale
+    s = MissionSettings(enabled=True, length_scale=0.15, kernel_sd=0.4, fit=False,
+                        residual=residual, trend=True, trend_sd=(0.7, 1.3))
+    belief = MapBelief(prior, scale, [0.05, 0.1, 0.2], s, (1.0, 1.0))
+    g = np.random.default_rng(3)
+    x = torch.as_tensor(g.uniform(0, 1, (3, 9, 2)))
+    y = torch.as_tensor(g.uniform(0.05, 1, (3, 9))) * scale[0][:, None]
+    mask = torch.ones(3, 9, dtype=torch.bool)
+    mask[1, 6:] = False
+    mean, sd = belief.posterior(Observations(x, y, mask))
+    cells = (np.stack(np.meshgrid(np.arange(16), np.arange(16), indexing="ij"), -1)
+             .reshape(-1, 2) + 0.5) / 16
+    b = np.array([0.7, 1.3]) ** 2
+    for i in range(3):
+        n = int(mask[i].sum())
+        xi, yi = x[i, :n].numpy(), y[i, :n].numpy()
+        m_prior = PRIOR[0, i]
+        S, ci = float(scale[0, i]), float(c[0, i])
+        idx = np.minimum((xi * 16).astype(int), 15)
+        m_train = m_prior[idx[:, 0], idx[:, 1]]
+        if residual == "additive":
+            feat = m_prior / S
+            h_train, h_grid = m_train / S, feat.reshape(-1)
+            r = (yi - m_train) / S
+            noise = np.full(n, (0.05, 0.1, 0.2)[i] ** 2)
+        else:
+            feat = np.log(m_prior + ci)
+            h_train, h_grid = np.log(m_train + ci), feat.reshape(-1)
+            t = np.maximum(yi, 0) + ci
+            r = np.log(t / (m_train + ci))
+            noise = (0.05, 0.1, 0.2)[i] ** 2 * (S / t) ** 2
+        w_train, w_grid = np.ones(n), np.ones(256)
+        if residual == "log":  # the trend acts where the map is: m / (m + c)
+            w_train, w_grid = m_train / (m_train + ci), (m_prior / (m_prior + ci)).reshape(-1)
+        H = w_train[:, None] * np.stack([np.ones(n), h_train - feat.mean()], -1)
+        Hq = w_grid[:, None] * np.stack([np.ones(256), h_grid - feat.mean()], -1)
+
+        def k(a, b_):
+            return 0.4 ** 2 * np.exp(-((a[:, None] - b_[None]) ** 2).sum(-1) / (2 * 0.15 ** 2))
+
+        K = k(xi, xi) + H @ np.diag(b) @ H.T + np.diag(noise) + 1e-10 * 0.4 ** 2 * np.eye(n)
+        ks = k(cells, xi) + Hq @ np.diag(b) @ H.T
+        g_mean = ks @ np.linalg.solve(K, r)
+        g_var = 0.4 ** 2 + (Hq ** 2 * b).sum(-1) - np.einsum("qn,nm,qm->q", ks,
+                                                              np.linalg.inv(K), ks)
+        if residual == "additive":
+            ref_mean, ref_sd = m_prior.reshape(-1) + S * g_mean, S * np.sqrt(g_var)
+        else:
+            base = m_prior.reshape(-1) + ci
+            ref_mean = base * np.exp(g_mean) - ci
+            ref_sd = base * np.exp(g_mean + g_var / 2) * np.sqrt(np.expm1(g_var))
+        np.testing.assert_allclose(mean[0, i].reshape(-1).numpy(), ref_mean, rtol=1e-8,
+                                   atol=1e-12)
+        np.testing.assert_allclose(sd[0, i].reshape(-1).numpy(), ref_sd, rtol=1e-6,
+                                   atol=1e-12)
+        # the evidence with the trend marginalised, at two candidates of a grid
+        for ell, sf, sn in ((0.08, 0.35, 0.05), (0.2, 1.0, 0.2)):
+            Ky = (sf ** 2 * np.exp(-((xi[:, None] - xi[None]) ** 2).sum(-1) / (2 * ell ** 2))
+                  + H @ np.diag(b) @ H.T + np.diag(sn ** 2 * noise / (0.05, 0.1, 0.2)[i] ** 2))
+            ref = (-0.5 * r @ np.linalg.solve(Ky, r) - 0.5 * np.linalg.slogdet(Ky)[1]
+                   - 0.5 * n * np.log(2 * np.pi))
+            D = torch.as_tensor(noise / (0.05, 0.1, 0.2)[i] ** 2)[None]
+            got = evidence_grid(torch.as_tensor(xi)[None], torch.as_tensor(r)[None],
+                                torch.ones(1, n, dtype=torch.bool), length_scales=[ell],
+                                signal_sds=[sf], noise_sds=[sn], noise_weight=D,
+                                trend=(torch.as_tensor(H)[None], torch.as_tensor(b)[None]))
+            np.testing.assert_allclose(got.item(), ref, rtol=1e-9)
+
+
 def test_belief_equals_a_closed_form_gp_with_the_prior_as_mean():
     prior = torch.as_tensor(PRIOR[:1], dtype=torch.float64)  # (1, 3, 16, 16)
     scale = prior.amax(dim=(-2, -1))
     s = MissionSettings(enabled=True, length_scale=0.15, kernel_sd=0.4, fit=False,
-                        residual="additive")
+                        residual="additive", trend=False)
     belief = MapBelief(prior, scale, [0.05, 0.1, 0.2], s, (1.0, 1.0))
     g = np.random.default_rng(1)
     x = torch.as_tensor(g.uniform(0, 1, (3, 7, 2)))
@@ -104,7 +183,8 @@ def test_log_belief_equals_a_closed_form_gp_on_the_log_ratio():
     noise std ``s_n S / t`` (brute force, numpy), its median as the map, the log-normal sd."""
     prior = torch.as_tensor(PRIOR[:1], dtype=torch.float64)
     scale = prior.amax(dim=(-2, -1))
-    s = MissionSettings(enabled=True, length_scale=0.15, kernel_sd=0.4, fit=False)
+    s = MissionSettings(enabled=True, length_scale=0.15, kernel_sd=0.4, fit=False,
+                        trend=False)
     belief = MapBelief(prior, scale, [0.05, 0.1, 0.2], s, (1.0, 1.0))
     g = np.random.default_rng(4)
     x = torch.as_tensor(g.uniform(0, 1, (3, 6, 2)))
@@ -215,7 +295,7 @@ def test_grouped_belief_equals_one_padded_batch_and_fits_by_brute_force():
     obs = _scattered_observations(2, 3, counts)
     lengths = (1.0, 1.0)
     flat = prior.reshape(6, 16, 16)
-    fixed = MissionSettings(enabled=True, fit=False, residual="additive")
+    fixed = MissionSettings(enabled=True, fit=False, residual="additive", trend=False)
     belief = MapBelief(prior, scale, [0.05], fixed, lengths)
     mean, sd = belief.posterior(obs)
     ref_mean, ref_var = exact_grid_posterior(
@@ -226,7 +306,8 @@ def test_grouped_belief_equals_one_padded_batch_and_fits_by_brute_force():
     torch.testing.assert_close(mean.reshape(6, 16, 16), ref_mean, rtol=1e-11, atol=1e-12)
     torch.testing.assert_close(sd.reshape(6, 16, 16) ** 2, ref_var, rtol=1e-9, atol=1e-12)
 
-    fitted = MissionSettings(enabled=True, residual="additive", fit_noise_factors=(1.0, 3.0))
+    fitted = MissionSettings(enabled=True, residual="additive", fit_noise_factors=(1.0, 3.0),
+                             trend=False)
     belief = MapBelief(prior, scale, [0.05], fitted, lengths)
     mean, sd = belief.posterior(obs)
     h = fitted.hyperprior_sd
@@ -251,10 +332,11 @@ def test_grouped_belief_equals_one_padded_batch_and_fits_by_brute_force():
         got = (float(belief.length_scale[e, i]), float(belief.kernel_sd[e, i]),
                float(belief.noise_sd[e, i]))
         assert got == pytest.approx(max(score, key=score.get), rel=1e-12)
-    alone = MapBelief(prior[1:], scale[1:], [0.05], fitted, lengths)
     sub = Observations(obs.x[3:], obs.y[3:], obs.mask[3:])
-    mean1, sd1 = alone.posterior(sub)
-    assert torch.equal(mean1[0], mean[1]) and torch.equal(sd1[0], sd[1])
+    for settings in (fitted, MissionSettings(enabled=True, fit_noise_factors=(1.0, 3.0))):
+        mean, sd = MapBelief(prior, scale, [0.05], settings, lengths).posterior(obs)
+        mean1, sd1 = MapBelief(prior[1:], scale[1:], [0.05], settings, lengths).posterior(sub)
+        assert torch.equal(mean1[0], mean[1]) and torch.equal(sd1[0], sd[1])
 
 
 def test_measurements_are_the_true_map_plus_seeded_noise():

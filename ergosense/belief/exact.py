@@ -340,7 +340,7 @@ def log_marginal_likelihood(train_x, train_y, train_mask, *, length_scale, signa
 
 
 def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale, signal_var,
-                         noise_var, mean_train, prior_map,
+                         noise_var, mean_train, prior_map, trend=None,
                          jitter: float = _JITTER) -> tuple[torch.Tensor, torch.Tensor]:
     """:func:`exact_posterior` with the SE kernel at every cell centre of a grid, separably.
 
@@ -350,12 +350,23 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
     the kernel between the training points and the ``G1 G2`` cells costs ``n (G1 + G2)``
     exponentials instead of ``n G1 G2``. Same numbers as :func:`exact_posterior`.
 
+    ``trend``: ``(H (B, n, P), H_grid (B, P, G1, G2), b (B, P))``, a linear trend
+    ``f = prior + H beta + g`` with Gaussian coefficients ``beta ~ N(0, diag(b))`` marginalised
+    (Rasmussen & Williams 2006, sec. 2.7; the GP with kernel ``k + H diag(b) H^T``): with
+    ``K0 = k(X, X) + noise``, ``A = diag(b)^-1 + H^T K0^-1 H``,
+    ``beta_bar = A^-1 H^T K0^-1 r``,
+
+        E[f(x)]   = prior(x) + h(x)^T beta_bar + k(x, X) K0^-1 (r - H beta_bar),
+        Var[f(x)] = k(x, x) - k(x, X) K0^-1 k(X, x) + R(x)^T A^-1 R(x),
+        R(x)      = h(x) - H^T K0^-1 k(X, x).
+
     Args:
         train_x: ``(B, n, 2)``; train_y, train_mask, mean_train: ``(B, n)``.
         centres: ``(c1 (G1,), c2 (G2,))`` cell centres.
         length_scale, signal_var: ``(B,)`` (or scalars); noise_var: ``(B,)``, a scalar, or
             ``(B, n)`` one variance per observation (heteroscedastic noise).
         prior_map: ``(B, G1, G2)`` the prior mean on the grid.
+        trend: ``None`` (no trend) or the triple above.
     Returns:
         ``(mean, var)``, each ``(B, G1, G2)`` float64 (latent variance).
     """
@@ -369,7 +380,11 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
     sn2 = _point_noise(noise_var, B, n)
     mask = torch.as_tensor(train_mask).to(torch.bool)
     var = sf2[:, None, None].expand(B, G1, G2).clone()
+    if trend is not None:
+        H, H_grid, b = (_as_f64(t, "trend", "(H, H_grid, b)") for t in trend)
     if n == 0 or not bool(mask.any()):
+        if trend is not None:  # R = h, A = diag(b)^-1
+            var += (b[:, :, None, None] * H_grid.square()).sum(1)
         return prior.clone(), var
     zero = torch.zeros((), dtype=torch.float64)
     tx = torch.where(mask[..., None], tx, zero)
@@ -379,10 +394,26 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
     ell2 = (2.0 * ell.square())[:, None, None]
     L = _masked_cholesky(sf2[:, None, None] * torch.exp(-scaled_sq_dist(tx, tx) / ell2), mask,
                          sn2, sf2, jitter)
-    alpha = torch.cholesky_solve(resid[..., None], L)[..., 0]  # (B, n)
     e1 = torch.exp(-(tx[..., 0, None] - c1).square() / ell2) * w[..., None]  # (B, n, G1)
     e2 = torch.exp(-(tx[..., 1, None] - c2).square() / ell2) * w[..., None]  # (B, n, G2)
-    mean = prior + sf2[:, None, None] * torch.bmm(e1.transpose(1, 2), alpha[..., None] * e2)
+
+    def at_grid(u):  # k(x, X) u on the grid for u (B, n): (B, G1, G2)
+        return sf2[:, None, None] * torch.bmm(e1.transpose(1, 2), u[..., None] * e2)
+
+    alpha = torch.cholesky_solve(resid[..., None], L)[..., 0]  # (B, n)
+    mean = prior.clone()
+    if trend is not None:
+        H = H * w[..., None]
+        aH = torch.cholesky_solve(H, L)  # (B, n, P) K0^-1 H
+        A = torch.diag_embed(1.0 / b) + H.transpose(1, 2) @ aH
+        A_chol = torch.linalg.cholesky(A)
+        beta = torch.cholesky_solve(aH.transpose(1, 2) @ resid[..., None], A_chol)[..., 0]
+        alpha = alpha - (aH @ beta[..., None])[..., 0]
+        mean += (beta[:, :, None, None] * H_grid).sum(1)
+        R = H_grid - torch.stack([at_grid(aH[..., p]) for p in range(H.shape[-1])], dim=1)
+        Rv = torch.linalg.solve_triangular(A_chol, R.reshape(B, R.shape[1], -1), upper=False)
+        var += Rv.square().sum(1).reshape(B, G1, G2)
+    mean += at_grid(alpha)
     se1 = sf2[:, None, None] * e1
     for i in range(G1):  # one grid row at a time: (B, n, G2) cross-covariances
         kq = se1[:, :, i, None] * e2
@@ -392,7 +423,7 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
 
 
 def evidence_grid(train_x, resid, train_mask, *, length_scales, signal_sds, noise_sds,
-                  noise_weight=None) -> torch.Tensor:
+                  noise_weight=None, trend=None) -> torch.Tensor:
     """``log p(r | X)`` for every candidate of a grid of SE hyperparameters, ``(B, L, S, V)``:
 
         K = s^2 C_l + sigma^2 D,      C_l[p, q] = exp(-|x_p - x_q|^2 / (2 l^2)),
@@ -406,6 +437,12 @@ def evidence_grid(train_x, resid, train_mask, *, length_scales, signal_sds, nois
     ``log det K = sum_p log(s^2 lambda_p + sigma^2) + sum_p log D_p``. Padded points (mask
     False) have zero rows in ``C``, so they add eigenvalues 0 whose ``log sigma^2`` is taken out
     again; they add nothing. Same numbers as :func:`log_marginal_likelihood` (test).
+
+    ``trend``: ``(H (B, n, P), b (B, P))``, a linear trend with coefficients ``~ N(0, diag(b))``
+    marginalised (:func:`exact_grid_posterior`): ``K_y = K + H diag(b) H^T``, by Woodbury and
+    the determinant lemma with ``A = diag(b)^-1 + H^T K^-1 H``, ``u = H^T K^-1 r``:
+    ``r^T K_y^-1 r = r^T K^-1 r - u^T A^-1 u``, ``log det K_y = log det K + log det A +
+    sum log b``; every ``K^-1`` again in the eigenbasis, ``O(n P^2)`` per candidate.
 
     Args:
         train_x: ``(B, n, 2)``; resid, train_mask: ``(B, n)`` residuals ``y - m(X)`` and the
@@ -427,14 +464,28 @@ def evidence_grid(train_x, resid, train_mask, *, length_scales, signal_sds, nois
     sq = scaled_sq_dist(tx, tx)
     outer = (w / dh)[:, :, None] * (w / dh)[:, None, :]
     rs = r / dh
+    if trend is not None:
+        H = _as_f64(trend[0], "trend", "(B, n, P)") * (w / dh)[..., None]
+        b = torch.as_tensor(trend[1], dtype=torch.float64).expand(B, H.shape[-1])
     out = []
     for ell in torch.as_tensor(length_scales, dtype=torch.float64).tolist():
         lam, Q = torch.linalg.eigh(torch.exp(-sq / (2.0 * ell * ell)) * outer)
         lam = lam.clamp_min(0.0)
-        rh2 = (Q.transpose(1, 2) @ rs[..., None])[..., 0].square()  # (B, n)
+        rh = (Q.transpose(1, 2) @ rs[..., None])[..., 0]  # (B, n)
         den = s2[:, :, None, None] * lam[:, None, None, :] + v2[:, None, :, None]  # (B,S,V,n)
-        quad = (rh2[:, None, None, :] / den).sum(-1)
+        quad = (rh.square()[:, None, None, :] / den).sum(-1)
         logdet = (torch.log(den).sum(-1) - (n - n_real)[:, None, None] * torch.log(v2)[:, None]
                   + (torch.log(dw) * w).sum(-1)[:, None, None])
+        if trend is not None:
+            Hh = Q.transpose(1, 2) @ H  # (B, n, P)
+            inv = 1.0 / den
+            u = torch.einsum("bnp,bn,bsvn->bsvp", Hh, rh, inv)
+            A = (torch.diag_embed(1.0 / b)[:, None, None]
+                 + torch.einsum("bnp,bnq,bsvn->bsvpq", Hh, Hh, inv))
+            A_chol = torch.linalg.cholesky(A)
+            z = torch.linalg.solve_triangular(A_chol, u[..., None], upper=False)[..., 0]
+            quad = quad - z.square().sum(-1)
+            logdet = (logdet + 2 * torch.log(A_chol.diagonal(dim1=-2, dim2=-1)).sum(-1)
+                      + torch.log(b).sum(-1)[:, None, None])
         out.append(-0.5 * quad - 0.5 * logdet - 0.5 * n_real[:, None, None] * math.log(2 * math.pi))
     return torch.stack(out, dim=1)

@@ -103,7 +103,7 @@ def result_rows(cell: Cell, ev, record_terms, *, mode: str = "offline", round_: 
     return rows
 
 
-HYPERPARAMETERS = ("length_scale", "kernel_sd", "noise_sd")
+HYPERPARAMETERS = ("length_scale", "kernel_sd", "noise_sd", "trend")
 
 
 def mission_rows(cell: Cell, mission, mode: str, settings: MissionSettings) -> pd.DataFrame:

@@ -81,6 +81,10 @@ class MapBelief:
         self.length_scale = torch.full((E, N), settings.length_scale, dtype=torch.float64)
         self.kernel_sd = torch.full((E, N), settings.kernel_sd, dtype=torch.float64)
         self.noise_sd = self.nominal_noise.clone()  # relative to the scale
+        self.trend_on = torch.full((E, N), bool(settings.trend))
+        self._feature_mean = torch.zeros(E * N, dtype=torch.float64)
+        self._feature_mean = self._feature(self.prior.reshape(E * N, G1, G2),
+                                           torch.arange(E * N)).mean(dim=(-2, -1))
 
     # residuals in the GP's units ------------------------------------------------------------
     def _offset(self, index):
@@ -95,6 +99,48 @@ class MapBelief:
         c = self._offset(index)[:, None]
         t = obs.y.clamp_min(0.0) + c
         return torch.log(t / (mean_train + c)), (scale / t).square()
+
+    # the trend ------------------------------------------------------------------------------
+    def _feature(self, values, index):
+        """The trend's slope feature of prior values ``(b, ...)`` of pairs ``index``: the log
+        prior ``log(m + c)`` (``log`` residual) or ``m / S`` (``additive``), centred on its grid
+        mean (module docstring)."""
+        shape = (-1,) + (1,) * (values.ndim - 1)
+        if self.settings.residual == "additive":
+            f = values / self.scale.reshape(-1)[index].reshape(shape)
+        else:
+            f = torch.log(values + self._offset(index).reshape(shape))
+        return f - self._feature_mean[index].reshape(shape)
+
+    def _weight(self, values, index):
+        """Where the trend acts: ``m / (m + c)`` for the ``log`` residual (a factor's error
+        of a map vanishes where the map does, so the trend leaves its empty regions empty),
+        1 for ``additive``."""
+        if self.settings.residual == "additive":
+            return torch.ones_like(values)
+        shape = (-1,) + (1,) * (values.ndim - 1)
+        return values / (values + self._offset(index).reshape(shape))
+
+    def _trend_train(self, mean_train, index) -> torch.Tensor:
+        """``(b, n, 2)`` trend features (1, slope feature) at the observations."""
+        w = self._weight(mean_train, index)
+        return torch.stack([w, w * self._feature(mean_train, index)], -1)
+
+    def _trend_grid(self, index) -> torch.Tensor:
+        """``(b, 2, G1, G2)`` trend features on the grid."""
+        prior = self.prior.reshape(-1, *self.prior.shape[-2:])[index]
+        w = self._weight(prior, index)
+        return torch.stack([w, w * self._feature(prior, index)], 1)
+
+    def _trend_var(self, b: int, index=None) -> torch.Tensor:
+        """``(b, 2)`` prior variances of the offset and the slope deviation; with ``index``,
+        of those pairs, ``1e-12`` where their fit chose no trend (``A = diag(b)^-1`` then pins
+        the coefficients at 0)."""
+        sd = torch.as_tensor(self.settings.trend_sd, dtype=torch.float64)
+        var = sd.square()[None].expand(b, 2)
+        if index is None:
+            return var
+        return torch.where(self.trend_on.reshape(-1)[index, None], var, 1e-12)
 
     # hyperparameters ------------------------------------------------------------------------
     def _candidates(self, index):
@@ -125,29 +171,37 @@ class MapBelief:
         E, N = self.scale.shape
         ell, ksd, _ = self._candidates(torch.arange(E * N))
         V = len(self.settings.fit_noise_factors)
-        score = torch.zeros(E * N, len(ell), len(ksd), V, dtype=torch.float64)
+        T = 2 if self.settings.trend else 1  # without, with the trend
+        score = torch.zeros(E * N, len(ell), len(ksd), V, T, dtype=torch.float64)
         seen = torch.zeros(E * N, dtype=torch.bool)
         for index, group, mean_train in groups:
             r, D = self._targets(group, mean_train, index)
-            x, r, D, mask = _spread_subset(self.settings.fit_max_points, group.mask, group.x,
-                                           r, D)
+            H = self._trend_train(mean_train, index)
+            x, r, D, H, mask = _spread_subset(self.settings.fit_max_points, group.mask, group.x,
+                                              r, D, H)
             _, _, noise = self._candidates(index)
-            score[index] = evidence_grid(x, r, mask, length_scales=ell, signal_sds=ksd,
-                                         noise_sds=noise, noise_weight=D)
+            for t in range(T):
+                trend = (H, self._trend_var(len(index))) if t else None
+                score[index, ..., t] = evidence_grid(
+                    x, r, mask, length_scales=ell, signal_sds=ksd, noise_sds=noise,
+                    noise_weight=D, trend=trend)
             seen[index] = group.mask.any(1)
         if self.settings.fit_pool:
             per_sensor = score.reshape(E, N, *score.shape[1:]).sum(0)
             score = per_sensor[None].expand(E, *per_sensor.shape).reshape(score.shape)
             seen = seen.reshape(E, N).any(0)[None].expand(E, N).reshape(-1)
-        score = score + self._log_hyperprior(torch.arange(E * N))
+        score = score + self._log_hyperprior(torch.arange(E * N))[..., None]
         best = score.reshape(E * N, -1).argmax(-1)
-        li, rest = best // (len(ksd) * V), best % (len(ksd) * V)
-        si, vi = rest // V, rest % V
+        li, rest = best // (len(ksd) * V * T), best % (len(ksd) * V * T)
+        si, rest = rest // (V * T), rest % (V * T)
+        vi, ti = rest // T, rest % T
         _, _, noise = self._candidates(torch.arange(E * N))
         pick = torch.arange(E * N)[seen]
         self.length_scale.view(-1)[pick] = ell[li[seen]]
         self.kernel_sd.view(-1)[pick] = ksd[si[seen]]
         self.noise_sd.view(-1)[pick] = noise[pick, vi[seen]]
+        if self.settings.trend:
+            self.trend_on.view(-1)[pick] = ti[seen] == 1
 
     # posterior ------------------------------------------------------------------------------
     def posterior(self, obs: Observations) -> tuple[torch.Tensor, torch.Tensor]:
@@ -174,15 +228,18 @@ class MapBelief:
         if self.settings.fit:
             self.fit(groups)
         g_mean = torch.zeros(B, G1, G2, dtype=torch.float64)
-        g_var = (self.kernel_sd.reshape(B) ** 2)[:, None, None].expand(B, G1, G2).clone()
+        g_var = self._prior_var()
         for index, group, mean_train in groups:
             r, D = self._targets(group, mean_train, index)
+            trend = ((self._trend_train(mean_train, index), self._trend_grid(index),
+                      self._trend_var(len(index), index)) if self.settings.trend else None)
             g_mean[index], g_var[index] = exact_grid_posterior(
                 group.x, r, group.mask, self.centres,
                 length_scale=self.length_scale.reshape(B)[index],
                 signal_var=self.kernel_sd.reshape(B)[index] ** 2,
                 noise_var=self.noise_sd.reshape(B)[index, None] ** 2 * D,
-                mean_train=torch.zeros_like(r), prior_map=torch.zeros_like(prior[index]))
+                mean_train=torch.zeros_like(r), prior_map=torch.zeros_like(prior[index]),
+                trend=trend)
         if self.settings.residual == "additive":
             post = ExactGridPosterior(prior + scale[:, None, None] * g_mean,
                                       scale[:, None, None] * g_var.sqrt())
@@ -193,13 +250,24 @@ class MapBelief:
                 base * torch.exp(g_mean + g_var / 2) * torch.expm1(g_var).clamp_min(0).sqrt())
         return _as_maps(post, (E, N, G1, G2))
 
+    def _prior_var(self) -> torch.Tensor:
+        """``(E N, G1, G2)`` the residual's variance before any observation: ``s_f^2``, plus
+        the trend's ``b_0 + b_1 h(x)^2``."""
+        E, N, G1, G2 = self.prior.shape
+        var = (self.kernel_sd.reshape(-1) ** 2)[:, None, None].expand(E * N, G1, G2).clone()
+        if self.settings.trend:
+            index = torch.arange(E * N)
+            var += (self._trend_var(E * N, index)[:, :, None, None]
+                    * self._trend_grid(index).square()).sum(1)
+        return var
+
     def prior_sd(self) -> torch.Tensor:
         """The belief's sd before any observation, ``(E, N, G1, G2)``."""
-        s = self.kernel_sd[..., None, None]
+        v = self._prior_var().reshape(self.prior.shape)
         if self.settings.residual == "additive":
-            return s * self.scale[..., None, None] * torch.ones_like(self.prior)
+            return v.sqrt() * self.scale[..., None, None]
         base = self.prior + self.settings.log_offset * self.scale[..., None, None]
-        return base * torch.exp(s * s / 2) * torch.expm1(s * s).sqrt()
+        return base * torch.exp(v / 2) * torch.expm1(v).sqrt()
 
     def planning_maps(self, mean: torch.Tensor, sd: torch.Tensor, round_: int = 0
                       ) -> torch.Tensor:
@@ -222,7 +290,8 @@ class MapBelief:
         numpy arrays."""
         return {"length_scale": self.length_scale.numpy().copy(),
                 "kernel_sd": self.kernel_sd.numpy().copy(),
-                "noise_sd": self.noise_sd.numpy().copy()}
+                "noise_sd": self.noise_sd.numpy().copy(),
+                "trend": self.trend_on.numpy().copy()}
 
     def errors(self, mean: torch.Tensor, sd: torch.Tensor, truth: torch.Tensor):
         """Belief RMSE against the true maps and mean posterior sd on the grid, both relative to

@@ -59,6 +59,11 @@ class MissionSettings:
         residual: the prior's error the GP models: ``log`` (a smooth factor: a GP on
             ``log((y + c) / (prior + c))``, ``c = log_offset`` times the scale) or ``additive``
             (a GP on ``y - prior``).
+        trend: the residual also holds a linear trend in the prior, ``alpha + (gamma - 1)
+            h(x)`` (``h`` the centred log prior, or prior / scale for ``additive``), its
+            coefficients Gaussian with sds ``trend_sd`` (offset, slope deviation) and
+            marginalised (exact belief only; :mod:`ergosense.mission.belief`): a global
+            bias or an over- or under-confident prior is learnt from a few samples anywhere.
     """
 
     enabled: bool = False
@@ -87,6 +92,8 @@ class MissionSettings:
     explore_weight: float = 0.5
     controls: tuple = ()
     keep_incumbent: bool = True
+    trend: bool = True
+    trend_sd: tuple = (0.5, 0.5)
 
     def __post_init__(self):
         check_positive_int(self.rounds, name="closed_loop.rounds")
@@ -116,6 +123,13 @@ class MissionSettings:
         if not 0 <= self.explore_weight <= 1:
             raise ValueError(f"closed_loop.explore_weight must be in [0, 1], got "
                              f"{self.explore_weight!r}")
+        trend_sd = tuple(self.trend_sd)
+        if len(trend_sd) != 2:
+            raise ValueError(f"closed_loop.trend_sd must be two values (offset, slope), got "
+                             f"{self.trend_sd!r}")
+        for v in trend_sd:
+            check_positive(v, name="closed_loop.trend_sd")
+        object.__setattr__(self, "trend_sd", trend_sd)
         controls = tuple(self.controls)
         for c in controls:
             check_choice(c, CONTROLS, name="closed_loop.controls")
