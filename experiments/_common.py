@@ -24,3 +24,22 @@ def setup_means(df: pd.DataFrame, *factors: str, columns=("metric",)) -> pd.Data
     """Mean over objectives of ``columns`` per setup result (:data:`SETUP_KEY`, then
     ``factors``)."""
     return df.groupby([*SETUP_KEY, *factors], as_index=False)[list(columns)].mean()
+
+
+def compose(overrides) -> dict:
+    """The resolved job config of the packaged Hydra app for ``overrides`` (a list of
+    ``key=value`` strings), as a dict: what ``ergosense <overrides>`` would run."""
+    from pathlib import Path
+
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from omegaconf import OmegaConf
+
+    import ergosense.conf
+    from ergosense.experiment import schema
+
+    schema.register()
+    conf = str(Path(ergosense.conf.__file__).resolve().parent)
+    with initialize_config_dir(config_dir=conf, version_base="1.3"):
+        return OmegaConf.to_container(hydra_compose("config", overrides=list(overrides)),
+                                      resolve=True)

@@ -175,13 +175,15 @@ def belief_summary(df: pd.DataFrame) -> str:
 
 def hyperparameter_table(df: pd.DataFrame) -> str:
     d = df[(df["mode"] == "closed_loop") & df["final"].astype(bool)]
-    t = d.groupby(["dataset", "prior_noise", "objective"])[
-        ["length_scale", "kernel_sd", "noise_sd"]].median()
+    keys = ["dataset", "prior_noise", "objective"]
+    t = d.groupby(keys)[["length_scale", "kernel_sd", "noise_sd"]].median()
+    trend = (d.groupby(keys)["trend"].mean() if "trend" in d
+             else pd.Series(np.nan, index=t.index))
     lines = ["| dataset | prior noise | objective | length scale | kernel sd (log units) | "
-             "noise sd (relative) |", "|---|---|---|---|---|---|"]
+             "noise sd (relative) | share with the trend |", "|---|---|---|---|---|---|---|"]
     for key, row in t.iterrows():
         lines.append("| " + " | ".join(str(k) for k in key) + f" | {row.length_scale:.3f} | "
-                     f"{row.kernel_sd:.3f} | {row.noise_sd:.3f} |")
+                     f"{row.kernel_sd:.3f} | {row.noise_sd:.3f} | {trend[key]:.2f} |")
     return "\n".join(lines)
 
 
@@ -365,7 +367,8 @@ def main():
              "Belief RMSE of the posterior map against the true map, relative to the prior "
              "map's maximum, mean over setups and sensors.", "", belief_summary(df), "",
              f"Round by round, {BEST}:", "", belief_table(belief_groups(df, BEST)), "",
-             "Fitted hyperparameters after the last round (median):", "",
+             "Fitted hyperparameters after the last round (median; the trend: the share of "
+             "(element, sensor) pairs whose evidence chose it):", "",
              hyperparameter_table(df), "",
              "## Compute cost", "", cost_table(df), "",
              "## One mission", "", *figures(Path(args.sweep), out, not args.no_gif), ""]
