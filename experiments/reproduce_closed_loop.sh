@@ -7,39 +7,49 @@
 # Run from the repository root with the project installed (pip install -e .).
 set -euo pipefail
 launcher="hydra/launcher=local_parallel"   # 2 parallel jobs; hydra/launcher=slurm on a cluster
-SECONDS=0
-ergosense experiment=closed_loop "$launcher" progress=false
-wall="$((SECONDS / 60)) min $((SECONDS % 60)) s"
+# Every sweep runs before anything is written under results/: the rows' code_version names the
+# commit, and a tree with modified tracked files would mark it .dirty.
+declare -A wall
+sweep() {  # sweep <name> <overrides...>: one sweep, its wall time kept for its report
+  local name=$1
+  shift
+  SECONDS=0
+  ergosense experiment=closed_loop "$launcher" progress=false "$@"
+  wall[$name]="$((SECONDS / 60)) min $((SECONDS % 60)) s"
+}
+study_sweep() {  # study_sweep <name> <overrides...>: a smaller sweep beside the default one
+  local name=$1
+  shift
+  sweep "$name" name="closed_loop_$name" method=uniform,mosse_systematic_polish setups=12 "$@"
+}
+sweep main
+study_sweep map_ucb closed_loop.map=ucb prior.noise=1.0 "closed_loop.controls=[replan_prior]"
+study_sweep map_explore closed_loop.map=explore prior.noise=1.0 \
+  "closed_loop.controls=[replan_prior]"
+study_sweep prior_additive prior.model=additive prior.noise=1.0
+study_sweep prior_shift prior.model=shift prior.noise=0.0 prior.shift=4.0
+
 ergosense-collect multirun/closed_loop --out results/closed_loop
 python experiments/closed_loop_report.py --results results/closed_loop \
-  --sweep multirun/closed_loop --wall "$wall" --notes experiments/closed_loop_notes.md \
+  --sweep multirun/closed_loop --wall "${wall[main]}" --notes experiments/closed_loop_notes.md \
   --design "Design: \`experiment=closed_loop\` - methods uniform, mosse_free, \
 mosse_systematic_polish; prior.model=multiplicative with prior noise 0.5 and 1.0; R = 4 rounds (300 \
 Adam steps, then 100 per round); synthetic and terrain maps; single, homogeneous and \
 heterogeneous teams; budgets 10/25/50 %; 25 setups; sensor noise 5 % of the prior map's maximum; \
-the defaults closed_loop.map=mean, residual=log (exact GP), evidence fit with a weak hyperprior; \
-controls replan_prior and oracle. Every metric is the ergodic metric of each sensor's executed \
-samples against its TRUE map (lower is better). Studies beside this folder: map_ucb, \
-map_explore, prior_additive, prior_shift."
+the defaults closed_loop.map=mean, residual=log with its trend (exact GP), evidence fit with a \
+weak hyperprior; controls replan_prior and oracle. Every metric is the ergodic metric of each \
+sensor's executed samples against its TRUE map (lower is better). Studies beside this folder: \
+map_ucb, map_explore, prior_additive, prior_shift."
 
-study() {  # study <name> <design line> <overrides...>
+report_study() {  # report_study <name> <design line>
   local name=$1 design=$2
-  shift 2
-  SECONDS=0
-  ergosense experiment=closed_loop "$launcher" progress=false name="closed_loop_$name" \
-    method=uniform,mosse_systematic_polish setups=12 "$@"
-  local wall="$((SECONDS / 60)) min $((SECONDS % 60)) s"
   ergosense-collect "multirun/closed_loop_$name" --out "results/closed_loop/$name"
   rm "results/closed_loop/$name/results.csv"  # the rows are in results.parquet
   python experiments/closed_loop_report.py --results "results/closed_loop/$name" \
     --sweep "multirun/closed_loop_$name" --title "Closed loop study: $name" --design "$design" \
-    --wall "$wall" --no-gif
+    --wall "${wall[$name]}" --no-gif
 }
-study map_ucb "Study: closed_loop.map=ucb (kappa 1), prior noise 1.0." \
-  closed_loop.map=ucb prior.noise=1.0 "closed_loop.controls=[replan_prior]"
-study map_explore "Study: closed_loop.map=explore (weight 0.5 falling to 0), prior noise 1.0." \
-  closed_loop.map=explore prior.noise=1.0 "closed_loop.controls=[replan_prior]"
-study prior_additive "Study: prior.model=additive, prior.noise=1.0." \
-  prior.model=additive prior.noise=1.0
-study prior_shift "Study: prior.model=shift, prior.shift=4 cells." \
-  prior.model=shift prior.noise=0.0 prior.shift=4.0
+report_study map_ucb "Study: closed_loop.map=ucb (kappa 1), prior noise 1.0."
+report_study map_explore "Study: closed_loop.map=explore (weight 0.5 falling to 0), prior noise 1.0."
+report_study prior_additive "Study: prior.model=additive, prior.noise=1.0."
+report_study prior_shift "Study: prior.model=shift, prior.shift=4 cells."
