@@ -156,8 +156,14 @@ def _since(spawn: float) -> float:
     return time.time() - spawn
 
 
+def _ramp(step) -> torch.Tensor:
+    """The decision-entropy ramp's length of ``step``, the loop function's last input."""
+    return torch.tensor(int(step.objective.ramp_steps), dtype=torch.long)
+
+
 def _loop_function(step, state):
-    """The engine's loop function of ``step`` (``(leaves, data, limit) -> leaves``)."""
+    """The engine's loop function of ``step`` (``(leaves, data, limit, ramp_steps) ->
+    leaves``)."""
     from torch.utils import _pytree as pytree
 
     _, spec = pytree.tree_flatten(state)
@@ -189,10 +195,11 @@ def _capture_aot_graph(fn, args: tuple) -> tuple:
         return artifacts.capture(fn, args)
 
 
-def _inputs_of(sources: list[str], leaves, data, limit) -> list:
+def _inputs_of(sources: list[str], leaves, data, limit, ramp_steps) -> list:
     """The captured graph's inputs from its dynamo sources (names of ``leaves``, ``data``,
-    ``limit``, the loop function's arguments; :func:`ergosense.core.artifacts.resolve`)."""
-    scope = {"leaves": leaves, "data": data, "limit": limit}
+    ``limit``, ``ramp_steps``, the loop function's arguments;
+    :func:`ergosense.core.artifacts.resolve`)."""
+    scope = {"leaves": leaves, "data": data, "limit": limit, "ramp_steps": ramp_steps}
     return [artifacts.resolve(name, scope) for name in sources]
 
 
@@ -219,9 +226,9 @@ def _aoti(job: dict, step, state0, out: dict):
     if job["aoti"] == "build":
         t0 = time.time()
         graph, sources = _capture_aot_graph(_loop_function(step, state0),
-                                            (leaves, step.data, torch.tensor(0)))
+                                            (leaves, step.data, torch.tensor(0), _ramp(step)))
         out["capture_s"] = time.time() - t0
-        inputs = _inputs_of(sources, leaves, step.data, torch.tensor(0))
+        inputs = _inputs_of(sources, leaves, step.data, torch.tensor(0), _ramp(step))
         t0 = time.time()
         program = torch.export.export(graph, tuple(inputs), strict=False)
         out["export_s"] = time.time() - t0
@@ -242,8 +249,8 @@ def _aoti(job: dict, step, state0, out: dict):
             return loader.run(list(inputs))
     out["load_s"] = time.time() - t0
 
-    def fn(leaves, data, limit):
-        return list(runner(*_inputs_of(sources, leaves, data, limit)))
+    def fn(leaves, data, limit, ramp_steps):
+        return list(runner(*_inputs_of(sources, leaves, data, limit, ramp_steps)))
 
     return fn
 
@@ -256,7 +263,8 @@ def _direct(step):
     def advance(state, upto: int):
         leaves, spec = pytree.tree_flatten(state)
         limit = torch.tensor(int(upto), dtype=torch.long)
-        return pytree.tree_unflatten(list(step._fn(leaves, step.data, limit)), spec)
+        return pytree.tree_unflatten(list(step._fn(leaves, step.data, limit, _ramp(step))),
+                                     spec)
 
     return advance
 
@@ -295,7 +303,7 @@ def child(job: dict) -> dict:
                            options={**(cc._inductor_options(options) or {}),
                                     "guard_filter_fn": torch.compiler.keep_portable_guards_unsafe})
         limit = torch.tensor(0, dtype=torch.long)
-        compiled = _aot_compile(fn, (leaves, step.data, limit), out)
+        compiled = _aot_compile(fn, (leaves, step.data, limit, _ramp(step)), out)
         out["aot_compile_s"] = time.time() - t0
         t1 = time.time()
         compiled.save_compiled_function(job["package"])
@@ -354,8 +362,8 @@ def _first_lines(e: BaseException, n: int = 3, width: int = 400) -> str:
 
 
 class _Flat(torch.nn.Module):
-    """``fn(leaves, data, limit)`` of flat tensor arguments (what export and AOTInductor take):
-    the state leaves, the ObjectiveData tensors, the limit."""
+    """``fn(leaves, data, limit, ramp_steps)`` of flat tensor arguments (what export and
+    AOTInductor take): the state leaves, the ObjectiveData tensors, the limit, the ramp."""
 
     def __init__(self, fn, n_leaves: int, data_spec):
         super().__init__()
@@ -364,8 +372,8 @@ class _Flat(torch.nn.Module):
     def forward(self, *flat):
         from torch.utils import _pytree as pytree
 
-        data = pytree.tree_unflatten(list(flat[self.n:-1]), self.data_spec)
-        return tuple(self.fn(list(flat[:self.n]), data, flat[-1]))
+        data = pytree.tree_unflatten(list(flat[self.n:-2]), self.data_spec)
+        return tuple(self.fn(list(flat[:self.n]), data, flat[-2], flat[-1]))
 
 
 def _plain_autograd():
@@ -437,7 +445,7 @@ def child_export(job: dict) -> dict:
     graphs = [("while_loop of the step", cc._loop_fn(step.objective, step.config, spec))]
     if not job.get("plain_autograd"):
         graphs.append(("one step", cc._chunk_fn(step.objective, step.config, spec, 1)))
-    args = (*leaves, *dleaves, torch.tensor(ITERATIONS, dtype=torch.long))
+    args = (*leaves, *dleaves, torch.tensor(ITERATIONS, dtype=torch.long), _ramp(step))
     for name, fn in graphs:
         for strict in (False, True):
             row = {"graph": name, "strict": strict}
