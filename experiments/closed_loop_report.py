@@ -258,6 +258,11 @@ def _minutes(wall: str | None) -> float | None:
     return float(parts[0]) + float(parts[1]) / 60 if len(parts) == 2 else None
 
 
+def _share(num: int, den: int, n: int) -> int:
+    """The smallest count that is at least ``num / den`` of ``n``."""
+    return -(-num * n // den)
+
+
 def targets(s: dict, df: pd.DataFrame, wall: str | None) -> str:
     """The closed loop's targets for ``BEST`` (SPEC 10 and the README), measured: met or not."""
     rows = []
@@ -269,7 +274,8 @@ def targets(s: dict, df: pd.DataFrame, wall: str | None) -> str:
     c = c[c.method == BEST]
     better, worse = holm_significance(c)
     add(f"{BEST} closed loop vs offline: significantly better (Holm) in >= 2/3 of the "
-        "comparisons (24 of 36), worse in 0", f"{better} better, {worse} worse of {len(c)}",
+        f"comparisons ({_share(2, 3, len(c))} of {len(c)}), worse in 0",
+        f"{better} better, {worse} worse of {len(c)}",
         better >= 2 * len(c) / 3 and worse == 0)
     if "gaps" in s:
         g = s["gaps"][s["gaps"].method == BEST].groupby("scenario")["closed"].median()
@@ -279,13 +285,15 @@ def targets(s: dict, df: pd.DataFrame, wall: str | None) -> str:
         v = s["closed_vs_replan_prior"]
         v = v[v.method == BEST]
         b, w = holm_significance(v)
-        add("value of information, closed loop vs replan_prior: better in >= 2/3 (24 of 36), "
-            "worse in 0", f"{b} better, {w} worse of {len(v)}", b >= 2 * len(v) / 3 and w == 0)
+        add("value of information, closed loop vs replan_prior: better in >= 2/3 "
+            f"({_share(2, 3, len(v))} of {len(v)}), worse in 0",
+            f"{b} better, {w} worse of {len(v)}", b >= 2 * len(v) / 3 and w == 0)
     if s["vs_uniform"] is not None:
         _, u = s["vs_uniform"]
         b, w = holm_significance(u)
-        add(f"{BEST} vs uniform (each at its better mode): better in >= 5/6 (30 of 36), worse "
-            "in 0", f"{b} better, {w} worse of {len(u)}", b >= 5 * len(u) / 6 and w == 0)
+        add(f"{BEST} vs uniform (each at its better mode): better in >= 5/6 "
+            f"({_share(5, 6, len(u))} of {len(u)}), worse in 0",
+            f"{b} better, {w} worse of {len(u)}", b >= 5 * len(u) / 6 and w == 0)
     if "replanning_cost" in s:
         _, r = s["replanning_cost"]
         add("replanning costs nothing: oracle <= 1 % worse than offline on the truth (median "
