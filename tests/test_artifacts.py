@@ -30,7 +30,8 @@ p = es.make_problem(synthetic_maps(2, seed=0), np.ones((1, 3), bool), 0.25, K=4,
 st = es.SolverSettings(iterations=15)
 solver = Solver(make_objective(p, st, "plain"), st)
 step = cc.CompiledStep(solver.loss_fn, solver.config({"v": st.lr}),
-                       options=cc.CompileOptions(persist=persist))
+                       options=cc.CompileOptions(persist=persist),
+                       compile=sys.argv[1] != "eager")
 out = step.run(step.init({"v": cc.initial_parameters(p, st)["v"]}), 15)
 print(json.dumps({"artifact": step.artifact, "persisted": step.persisted,
                   "v": out.params["v"].tolist(), "loss": out.loss.tolist(),
@@ -112,19 +113,21 @@ def test_a_corrupt_package_is_deleted_for_a_rebuild(tmp_path):
 
 @pytest.mark.slow
 def test_a_package_is_built_once_and_loaded_by_a_fresh_process(tmp_path):
-    compiled = _child("compile", tmp_path)  # torch.compile, nothing persisted
-    assert not compiled["persisted"] and not (tmp_path / "compiled").exists()
+    # the reference: the same driver eagerly (compiled == eager in float64 to 1e-12 is what the
+    # parity tests of tests/test_compiled.py show for torch.compile), nothing persisted
+    eager = _child("eager", tmp_path)
+    assert not eager["persisted"] and not (tmp_path / "compiled").exists()
     built = _child("persist", tmp_path)
     assert built["persisted"] and built["artifact"]["built"]
     loaded = _child("persist", tmp_path)
     assert loaded["persisted"] and not loaded["artifact"]["built"]
     assert loaded["artifact"]["load_s"] < 1.0
-    # the package computes what torch.compile computes, in every process
+    # the package computes what the eager driver computes, in every process
     for run in (built, loaded):
-        assert run["iteration"] == compiled["iteration"] == 15
-        torch.testing.assert_close(torch.tensor(run["v"]), torch.tensor(compiled["v"]),
+        assert run["iteration"] == eager["iteration"] == 15
+        torch.testing.assert_close(torch.tensor(run["v"]), torch.tensor(eager["v"]),
                                    rtol=0, atol=1e-12)
-        torch.testing.assert_close(torch.tensor(run["loss"]), torch.tensor(compiled["loss"]),
+        torch.testing.assert_close(torch.tensor(run["loss"]), torch.tensor(eager["loss"]),
                                    rtol=0, atol=1e-12)
 
 

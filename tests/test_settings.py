@@ -3,8 +3,10 @@ every key but a short neutral list; sweep folder names; one-line command-line er
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import inspect
+import json
 import os
 import subprocess
 import sys
@@ -96,7 +98,7 @@ def test_every_key_changes_the_job_hash_except_the_neutral_ones(preset):
     keys = dict(_leaves(base))
     assert len(keys) > 50
     for key, value in keys.items():
-        cfg = resolved([] if preset is None else [f"experiment={preset}"])
+        cfg = copy.deepcopy(base)  # the composed config, one key changed
         _set(cfg, key, _changed(value))
         if key in cfgmod.NEUTRAL_KEYS:
             assert cfgmod.job_hash(cfg) == digest, key
@@ -154,13 +156,46 @@ BAD = [
 ]
 
 
+# every BAD command line through the console entry point, one after another in one fresh
+# process (a process per line would spend most of its time importing torch and Hydra)
+BAD_CHILD = r"""
+import io, json, os, sys
+from hydra.core.global_hydra import GlobalHydra
+from ergosense.cli.app import main
+out = []
+for args in json.loads(sys.argv[1]):
+    os.environ.pop("HYDRA_FULL_ERROR", None)  # main() sets it for Hydra; a new command has none
+    GlobalHydra.instance().clear()
+    sys.argv, sys.stderr = ["ergosense", *args], io.StringIO()
+    try:
+        main()
+        code = 0
+    except SystemExit as e:
+        code = e.code
+    out.append({"code": code, "stderr": sys.stderr.getvalue()})
+sys.stderr = sys.__stderr__
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def bad_command_lines(tmp_path_factory):
+    runs = [[*args, "progress=false", f"hydra.run.dir={tmp_path_factory.mktemp('bad')}"]
+            for args, _ in BAD]
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    proc = subprocess.run([sys.executable, "-c", BAD_CHILD, json.dumps(runs)],
+                          capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("args, message", BAD, ids=[a[0] for a, _ in BAD])
-def test_bad_command_line_prints_one_line(args, message, tmp_path):
-    proc = _cli(*args, "progress=false", f"hydra.run.dir={tmp_path}")
-    assert proc.returncode == 2
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, proc.stderr
+@pytest.mark.parametrize("case", range(len(BAD)), ids=[a[0] for a, _ in BAD])
+def test_bad_command_line_prints_one_line(case, bad_command_lines):
+    run, message = bad_command_lines[case], BAD[case][1]
+    assert run["code"] == 2
+    lines = [line for line in run["stderr"].splitlines() if line.strip()]
+    assert len(lines) == 1, run["stderr"]
     assert lines[0].startswith("ergosense: error: ") and message in lines[0], lines[0]
 
 
