@@ -13,7 +13,20 @@ Per batch element ``b`` (an element's sensor ``i``, scale ``S_b`` the prior map'
   its sd the log-normal's ``(m + c) exp(E[g] + Var[g] / 2) sqrt(exp(Var[g]) - 1)``.
 * ``additive``: ``phi_b(x) = m_b(x) + S_b g_b(x)``, the noise std ``s_n S_b``.
 
-``g_b ~ GP(0, s_f^2 k_SE(. / l))``, with ``m_b`` the prior map at the cell containing ``x``. The
+``g_b ~ GP(0, s_f^2 k_SE(. / l))``, with ``m_b`` the prior map at the cell containing ``x``.
+
+The trend (``closed_loop.trend``, default on): the residual also holds
+``w(x) (alpha + delta h(x))`` with ``h`` the slope feature, the log prior ``log(m + c)``
+(``additive``: ``m / S``) centred on its grid mean, and ``w = m / (m + c)`` (``additive``: 1),
+so that the trend acts where the map is: a factor's error vanishes where the map does, and a
+slope fitted where the samples are is not extrapolated into a map's empty regions. The
+coefficients are Gaussian, ``alpha ~ N(0, b_0)``, ``delta ~ N(0, b_1)`` (``b = trend_sd^2``),
+and marginalised in closed form (:func:`ergosense.belief.exact.exact_grid_posterior` and
+:func:`ergosense.belief.exact.evidence_grid`). ``1 + delta < 1`` says the prior over-states the
+truth's contrast and flattens it everywhere: a zero-mean GP alone corrects a prior only near its
+samples. With ``fit`` the evidence chooses, per (element, sensor) and round, whether the trend
+is used (an axis of the fit's grid; with a handful of samples it often is not); without ``fit``
+it is always used. The
 ``exact`` route (default) is :func:`ergosense.belief.exact_grid_posterior` in float64 at every
 cell centre; ``reduced_rank`` is the Hilbert-space GP
 (:func:`ergosense.belief.reduced_rank_posterior`, additive residual with the configured
@@ -37,7 +50,8 @@ on the other elements). The evidence is that of at most ``fit_max_points`` obser
 element, spread evenly over the mission so far (the posterior uses all of them): the fit costs
 ``O(fit_max_points^3)`` per length scale however many samples there are. Before the first
 observation the configured values hold. The chosen
-values are reported (``length_scale``, ``kernel_sd``, ``noise_sd``, ``(E, N)`` each).
+values are reported (``length_scale``, ``kernel_sd``, ``noise_sd``, ``trend``, ``(E, N)``
+each).
 
 The planning map of a round (``closed_loop.map``) is the belief's map (``mean``), ``ucb`` = map +
 ``kappa`` sd, or ``explore``: the mixture ``(1 - w_r) mean / |mean| + w_r var / |var|`` of the
