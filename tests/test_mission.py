@@ -138,6 +138,14 @@ def test_belief_with_a_trend_equals_the_gp_with_the_trend_in_its_kernel(residual
                                 signal_sds=[sf], noise_sds=[sn], noise_weight=D,
                                 trend=(torch.as_tensor(H)[None], torch.as_tensor(b)[None]))
             np.testing.assert_allclose(got.item(), ref, rtol=1e-9)
+            args = (torch.as_tensor(xi)[None], torch.as_tensor(r)[None],
+                    torch.ones(1, n, dtype=torch.bool))
+            kw = dict(length_scales=[ell], signal_sds=[sf], noise_sds=[sn], noise_weight=D)
+            both = evidence_grid(*args, **kw, trend=(torch.as_tensor(H)[None],
+                                                     torch.as_tensor(b)[None]),
+                                 with_and_without=True)
+            assert torch.equal(both[..., 1], got)  # the same numbers from one decomposition
+            assert torch.equal(both[..., 0], evidence_grid(*args, **kw))
 
 
 def test_belief_equals_a_closed_form_gp_with_the_prior_as_mean():

@@ -423,7 +423,7 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
 
 
 def evidence_grid(train_x, resid, train_mask, *, length_scales, signal_sds, noise_sds,
-                  noise_weight=None, trend=None) -> torch.Tensor:
+                  noise_weight=None, trend=None, with_and_without: bool = False) -> torch.Tensor:
     """``log p(r | X)`` for every candidate of a grid of SE hyperparameters, ``(B, L, S, V)``:
 
         K = s^2 C_l + sigma^2 D,      C_l[p, q] = exp(-|x_p - x_q|^2 / (2 l^2)),
@@ -443,6 +443,8 @@ def evidence_grid(train_x, resid, train_mask, *, length_scales, signal_sds, nois
     the determinant lemma with ``A = diag(b)^-1 + H^T K^-1 H``, ``u = H^T K^-1 r``:
     ``r^T K_y^-1 r = r^T K^-1 r - u^T A^-1 u``, ``log det K_y = log det K + log det A +
     sum log b``; every ``K^-1`` again in the eigenbasis, ``O(n P^2)`` per candidate.
+    ``with_and_without``: a last axis of the evidences, ``(B, L, S, V, 2)`` without the trend
+    and with it from the same eigendecompositions (``(B, L, S, V, 1)`` without a trend).
 
     Args:
         train_x: ``(B, n, 2)``; resid, train_mask: ``(B, n)`` residuals ``y - m(X)`` and the
@@ -484,8 +486,15 @@ def evidence_grid(train_x, resid, train_mask, *, length_scales, signal_sds, nois
                  + torch.einsum("bnp,bnq,bsvn->bsvpq", Hh, Hh, inv))
             A_chol = torch.linalg.cholesky(A)
             z = torch.linalg.solve_triangular(A_chol, u[..., None], upper=False)[..., 0]
-            quad = quad - z.square().sum(-1)
-            logdet = (logdet + 2 * torch.log(A_chol.diagonal(dim1=-2, dim2=-1)).sum(-1)
-                      + torch.log(b).sum(-1)[:, None, None])
-        out.append(-0.5 * quad - 0.5 * logdet - 0.5 * n_real[:, None, None] * math.log(2 * math.pi))
+            quad_t = quad - z.square().sum(-1)
+            logdet_t = (logdet + 2 * torch.log(A_chol.diagonal(dim1=-2, dim2=-1)).sum(-1)
+                        + torch.log(b).sum(-1)[:, None, None])
+            pairs = [(quad_t, logdet_t)]
+            if with_and_without:
+                pairs.insert(0, (quad, logdet))
+        else:
+            pairs = [(quad, logdet)]
+        const = 0.5 * n_real[:, None, None] * math.log(2 * math.pi)
+        scores = [-0.5 * q - 0.5 * ld - const for q, ld in pairs]
+        out.append(torch.stack(scores, -1) if with_and_without else scores[0])
     return torch.stack(out, dim=1)

@@ -185,8 +185,8 @@ class MapBelief:
         E, N = self.scale.shape
         ell, ksd, _ = self._candidates(torch.arange(E * N))
         V = len(self.settings.fit_noise_factors)
-        T = 2 if self.settings.trend else 1  # without, with the trend
-        score = torch.zeros(E * N, len(ell), len(ksd), V, T, dtype=torch.float64)
+        n_trend = 2 if self.settings.trend else 1  # without, with the trend
+        score = torch.zeros(E * N, len(ell), len(ksd), V, n_trend, dtype=torch.float64)
         seen = torch.zeros(E * N, dtype=torch.bool)
         for index, group, mean_train in groups:
             r, D = self._targets(group, mean_train, index)
@@ -194,11 +194,11 @@ class MapBelief:
             x, r, D, H, mask = _spread_subset(self.settings.fit_max_points, group.mask, group.x,
                                               r, D, H)
             _, _, noise = self._candidates(index)
-            for t in range(T):
-                trend = (H, self._trend_var(len(index))) if t else None
-                score[index, ..., t] = evidence_grid(
-                    x, r, mask, length_scales=ell, signal_sds=ksd, noise_sds=noise,
-                    noise_weight=D, trend=trend)
+            trend = (H, self._trend_var(len(index))) if self.settings.trend else None
+            evidence = evidence_grid(x, r, mask, length_scales=ell, signal_sds=ksd,
+                                     noise_sds=noise, noise_weight=D, trend=trend,
+                                     with_and_without=True)
+            score[index] = evidence  # (b, L, S, V, n_trend)
             seen[index] = group.mask.any(1)
         if self.settings.fit_pool:
             per_sensor = score.reshape(E, N, *score.shape[1:]).sum(0)
@@ -206,9 +206,9 @@ class MapBelief:
             seen = seen.reshape(E, N).any(0)[None].expand(E, N).reshape(-1)
         score = score + self._log_hyperprior(torch.arange(E * N))[..., None]
         best = score.reshape(E * N, -1).argmax(-1)
-        li, rest = best // (len(ksd) * V * T), best % (len(ksd) * V * T)
-        si, rest = rest // (V * T), rest % (V * T)
-        vi, ti = rest // T, rest % T
+        li, rest = best // (len(ksd) * V * n_trend), best % (len(ksd) * V * n_trend)
+        si, rest = rest // (V * n_trend), rest % (V * n_trend)
+        vi, ti = rest // n_trend, rest % n_trend
         _, _, noise = self._candidates(torch.arange(E * N))
         pick = torch.arange(E * N)[seen]
         self.length_scale.view(-1)[pick] = ell[li[seen]]

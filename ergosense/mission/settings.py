@@ -59,11 +59,12 @@ class MissionSettings:
         residual: the prior's error the GP models: ``log`` (a smooth factor: a GP on
             ``log((y + c) / (prior + c))``, ``c = log_offset`` times the scale) or ``additive``
             (a GP on ``y - prior``).
-        trend: the residual also holds a linear trend in the prior, ``alpha + (gamma - 1)
-            h(x)`` (``h`` the centred log prior, or prior / scale for ``additive``), its
-            coefficients Gaussian with sds ``trend_sd`` (offset, slope deviation) and
-            marginalised (exact belief only; :mod:`ergosense.mission.belief`): a global
-            bias or an over- or under-confident prior is learnt from a few samples anywhere.
+        trend: the residual also holds a linear trend in the prior, ``w(x) (alpha + delta
+            h(x))`` (``h`` the centred log prior and ``w = prior / (prior + c)``; for
+            ``additive`` ``h = prior / scale``, ``w = 1``), its coefficients Gaussian with sds
+            ``trend_sd`` (offset, slope deviation) and marginalised (exact belief only;
+            :mod:`ergosense.mission.belief`): a global bias or an over- or under-confident
+            prior is learnt from a few samples anywhere.
     """
 
     enabled: bool = False
