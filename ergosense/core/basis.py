@@ -168,7 +168,7 @@ class FourierBasis:
         x1, x2 = self.domain.cell_centres(grid)
         a = cosine_table(torch.as_tensor(x1), self.K, self.domain.L1).numpy()
         b = cosine_table(torch.as_tensor(x2), self.K, self.domain.L2).numpy()
-        return np.einsum("...ij,ik,jl->...kl", density, a, b) * area
+        return (a.T @ density @ b) * area  # two matrix products (an einsum here loops ~50x slower)
 
     def trajectory_coefficients(
         self, positions: torch.Tensor, weights: torch.Tensor
