@@ -410,3 +410,49 @@ def test_compiled_float32_after_300_steps_and_a_second_batch_size_in_the_bucket(
         np.testing.assert_allclose(got.loss, want.loss, rtol=1e-4)
         torch.testing.assert_close(got.params["v"], want.params["v"], atol=5e-3, rtol=0)
     assert counts[1] == counts[0]
+
+
+@pytest.mark.parametrize("kind", ["plain", "mosse"])
+def test_each_kind_is_compiled_and_packaged_with_its_inductor_settings(kind, monkeypatch,
+                                                                       tmp_path):
+    """``torch.compile`` and a package build both get the kind's inductor settings
+    (``compile_options.KIND_INDUCTOR_CONFIGS``); the package key changes with them."""
+    import ergosense.core.artifacts as artifacts
+    from ergosense.core.losses import make_objective
+
+    problem = _problem(S=2, teams=[np.ones((1, 3), bool)] * 2)
+    settings = _settings(iterations=3)
+    solver = Solver(make_objective(problem, settings, kind), settings)
+    lr = {"v": settings.lr, "z": settings.lr_sensing} if kind == "mosse" else {"v": settings.lr}
+    params = cc.initial_parameters(problem, settings)
+    params = {k: params[k] for k in lr}
+    expected = cc.inductor_configs(kind)
+    assert (expected == {"realize_reads_threshold": 1}) is (kind == "mosse")
+    seen = {}
+
+    def compile_(fn, **kw):
+        seen["compile"] = dict(kw.get("options") or {})
+
+        def stop(*args, **kwargs):
+            raise RuntimeError("stop after the compile's settings")
+
+        return stop
+
+    def build(fn, args, scope, package, inductor=None):
+        seen["build"] = dict(inductor or {})
+        raise RuntimeError("stop after the build's settings")
+
+    monkeypatch.setattr(torch, "compile", compile_)
+    monkeypatch.setattr(artifacts, "build", build)
+    monkeypatch.setenv("ERGOSENSE_CACHE_DIR", str(tmp_path))
+    cc.reset_caches()
+    try:
+        for options in (cc.CompileOptions(), cc.CompileOptions(persist=True)):
+            step = cc.CompiledStep(solver.loss_fn, solver.config(lr), options=options)
+            with pytest.raises(RuntimeError, match="stop after"):
+                step.run(step.init(params), 1)
+    finally:
+        cc.reset_caches()
+    assert {k: seen["compile"][k] for k in expected} == expected
+    assert "realize_reads_threshold" in seen["compile"] or not expected
+    assert seen["build"] == expected

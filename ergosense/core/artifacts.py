@@ -160,9 +160,10 @@ def _locked(path: Path):
         yield
 
 
-def build(fn, args: tuple, scope: dict, package: Path) -> dict:
+def build(fn, args: tuple, scope: dict, package: Path, inductor: dict | None = None) -> dict:
     """Build the package of ``fn`` on ``args`` at ``package`` (and its sources file);
-    ``scope`` names the arguments for :func:`resolve`. Returns the build's timings."""
+    ``scope`` names the arguments for :func:`resolve`; ``inductor``: inductor's settings for the
+    build. Returns the build's timings."""
     import torch._inductor
 
     t0 = time.perf_counter()
@@ -174,7 +175,7 @@ def build(fn, args: tuple, scope: dict, package: Path) -> dict:
     _write_atomic(package.with_suffix(SOURCES_SUFFIX),
                   lambda p: p.write_text(json.dumps({"sources": sources})))
     _write_atomic(package, lambda p: torch._inductor.aoti_compile_and_package(
-        program, package_path=str(p)))
+        program, package_path=str(p), inductor_configs=inductor or None))
     t3 = time.perf_counter()
     return {"capture_s": t1 - t0, "export_s": t2 - t1, "compile_s": t3 - t2}
 
@@ -192,8 +193,8 @@ class Package:
         return list(self.loader.run([resolve(s, scope) for s in self.sources]))
 
 
-def load_or_build(key: str, fn, args: tuple, scope: dict,
-                  context=contextlib.nullcontext) -> tuple[Package, dict]:
+def load_or_build(key: str, fn, args: tuple, scope: dict, context=contextlib.nullcontext,
+                  inductor: dict | None = None) -> tuple[Package, dict]:
     """The package of ``key``: loaded if it exists (a broken one is deleted and rebuilt), else
     built from ``fn`` on ``args`` under the key's lock and inside ``context()`` (another
     process's build is waited for and loaded). Returns ``(package, info)``; ``info["built"]``
@@ -212,7 +213,7 @@ def load_or_build(key: str, fn, args: tuple, scope: dict,
             if loaded is not None:
                 return loaded, info
         with context():
-            info.update(build(fn, args, scope, package), built=True)
+            info.update(build(fn, args, scope, package, inductor), built=True)
     t0 = time.perf_counter()
     loaded = Package(package)
     info["load_s"] = time.perf_counter() - t0

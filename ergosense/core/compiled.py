@@ -43,6 +43,7 @@ from .compile_options import (  # noqa: F401 - the driver's settings, importable
     bucket_size,
     compile_mode,
     estimated_eager_seconds,
+    inductor_configs,
     wanted,
     wanted_for_points,
 )
@@ -157,10 +158,11 @@ def _dynamics_key(dynamics) -> tuple:
     return (type(dynamics).__module__, type(dynamics).__qualname__, tuple(sorted(attrs.items())))
 
 
-def _inductor_options(options: CompileOptions) -> dict | None:
-    """``torch.compile(options=...)`` for ``options`` (a mode's settings plus ``cpp_wrapper``:
-    torch takes either a mode or options, not both)."""
-    out = {}
+def _inductor_options(options: CompileOptions, kind: str | None = None) -> dict | None:
+    """``torch.compile(options=...)`` for ``options`` and an objective of ``kind`` (a mode's
+    settings, ``cpp_wrapper`` and the kind's :func:`inductor_configs`: torch takes either a
+    mode or options, not both)."""
+    out = inductor_configs(kind) if kind else {}
     if options.mode not in (None, "default"):
         import torch._inductor
 
@@ -234,7 +236,7 @@ class CompiledStep:
             fn = _COMPILED.get_recent(key) or _COMPILED.put(key, self._from_package(
                 fn, leaves) if self.persisted else torch.compile(
                 fn, fullgraph=True, dynamic=self.options.dynamic,
-                options=_inductor_options(self.options)))
+                options=_inductor_options(self.options, self.objective.spec.kind)))
         self._fn = fn
         return fn
 
@@ -250,12 +252,13 @@ class CompiledStep:
                  "dynamics": _dynamics_key(self.objective.dynamics),
                  "lr": self.config.lr, "rules": rules,
                  "options": repr(dataclasses.replace(self.options, persist=False)),
+                 "inductor": sorted(inductor_configs(self.objective.spec.kind).items()),
                  "leaves": [(tuple(t.shape), str(t.dtype)) for t in leaves],
                  "data": [None if t is None else (tuple(t.shape), str(t.dtype))
                           for t in pytree.tree_leaves(self.data)]}
         package, self.artifact = artifacts.load_or_build(
             artifacts.artifact_key(graph), fn, (leaves, self.data, limit, ramp), scope,
-            context=_recompile_limit)
+            context=_recompile_limit, inductor=inductor_configs(self.objective.spec.kind))
 
         def run(leaves, data, limit, ramp_steps):
             return package({"leaves": leaves, "data": data, "limit": limit,
