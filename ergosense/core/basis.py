@@ -245,6 +245,25 @@ class _PooledOuterSum(torch.autograd.Function):
         return (*outer_sum_backward(ctx.saved_tensors, grad, needs), None, None, None, None)
 
 
+def traced() -> bool:
+    """Whether the caller is being compiled or runs under a ``torch.func`` transform (then the
+    ``setup_context`` form of a hand-made backward is needed)."""
+    return torch.compiler.is_compiling() or torch._C._are_functorch_transforms_active()
+
+
+def axis_contraction(scale: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """``sum_k scale_k x[s, k, p]``, ``(S, P)``, for ``scale`` ``(K,)`` and ``x`` ``(S, K, P)``.
+
+    Eagerly a matrix product (one BLAS call); when compiling a reduction over the middle axis,
+    which inductor vectorises along the points (its lowering of the matrix product tiles the
+    length-``K`` axis with transposes instead: ~1.2x slower compiled steps,
+    ``benchmarks/README.md``). The same sum, accumulated in another order.
+    """
+    if torch.compiler.is_compiling():
+        return (x * scale[:, None]).sum(1)
+    return torch.matmul(scale, x)
+
+
 def outer_sum_forward(x1, x2, w, tables):
     """Forward pass of :class:`_PooledOuterSum`: ``(R (S, C, K, L), tensors for the backward)``.
 
@@ -277,7 +296,7 @@ def outer_sum_backward(saved, grad, needs):
     gx1 = gx2 = gw = None
     if need_x2:
         gfy = torch.bmm(g.transpose(1, 2), a)  # (S, L, P)
-        gx2 = -torch.matmul(scale2, torch.sin(theta2).mul_(gfy))
+        gx2 = -axis_contraction(scale2, torch.sin(theta2).mul_(gfy))
     if need_x1 or need_w:
         z = torch.bmm(g, fy).view(S, C, K, P)
         if need_w:
@@ -288,7 +307,7 @@ def outer_sum_backward(saved, grad, needs):
             gfx = z[:, 0] * w[:, 0, None]
             for c in range(1, C):
                 gfx.addcmul_(z[:, c], w[:, c, None])
-            gx1 = -torch.matmul(scale1, torch.sin(theta1).mul_(gfx))
+            gx1 = -axis_contraction(scale1, torch.sin(theta1).mul_(gfx))
     return gx1, gx2, gw
 
 

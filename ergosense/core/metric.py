@@ -13,6 +13,7 @@ from .basis import (
     metric_weights_tensor,
     outer_sum_backward,
     outer_sum_forward,
+    traced,
 )
 
 
@@ -189,12 +190,6 @@ class _TraceablePooledMetric(torch.autograd.Function):
         grads = _metric_backward(saved, pool if ctx.has_pool else None, grad,
                                  ctx.needs_input_grad[:4])
         return grads + (None,) * 8
-
-
-def traced() -> bool:
-    """Whether the caller is being compiled or runs under a ``torch.func`` transform (then the
-    ``setup_context`` form of a hand-made backward is needed)."""
-    return torch.compiler.is_compiling() or torch._C._are_functorch_transforms_active()
 
 
 def score_trajectory(
