@@ -66,7 +66,6 @@ def _compiled(solver, init: dict, lr: dict, variant: dict):
         cc._inductor_options = own
 
 
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")

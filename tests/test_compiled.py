@@ -416,7 +416,7 @@ def test_compiled_float32_after_300_steps_and_a_second_batch_size_in_the_bucket(
 def test_each_kind_is_compiled_and_packaged_with_its_inductor_settings(kind, monkeypatch,
                                                                        tmp_path):
     """``torch.compile`` and a package build both get the kind's inductor settings
-    (``compile_options.KIND_INDUCTOR_CONFIGS``); the package key changes with them."""
+    (``compile_options.KIND_INDUCTOR_CONFIGS``)."""
     import ergosense.core.artifacts as artifacts
     from ergosense.core.losses import make_objective
 

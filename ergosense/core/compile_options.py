@@ -22,12 +22,13 @@ EAGER_FIXED_SECONDS = 1.2e-3
 EAGER_POINT_SECONDS = 0.3e-6
 # ``solver.compile``: whether a solve runs through this driver (:func:`wanted`)
 COMPILE_MODES = ("auto", "true", "false")
-# Inductor settings by objective kind, measured side by side (``benchmarks/README.md``,
-# "Inductor's realisation threshold"): with ``realize_reads_threshold = 1`` inductor stores
-# every intermediate that more than one loop reads instead of recomputing it in each reader
-# (MO-SS-E's per-axis cosine tables, otherwise recomputed inside the metric's backward loops):
-# MO-SS-E 1.25-1.3x faster at batch 25 and 200, no change at batch 1; the plain objective
-# gains nothing and polish is ~1.5x slower with it, so they keep inductor's defaults.
+# Inductor settings by objective kind, measured side by side (``benchmarks/README.md``, "Two
+# compile-only changes"; ``benchmarks/inductor_settings.py``): with
+# ``realize_reads_threshold = 1`` inductor stores every intermediate that more than one loop
+# reads instead of recomputing it in each reader (MO-SS-E's per-axis cosine tables, otherwise
+# recomputed inside the metric's backward loops): MO-SS-E 1.2-1.3x faster at batch 25 and 200,
+# no change at batch 1; the plain objective gains nothing and polish is 1.4-1.6x slower with
+# it, so they keep inductor's defaults.
 KIND_INDUCTOR_CONFIGS = {"mosse": (("realize_reads_threshold", 1),)}
 
 

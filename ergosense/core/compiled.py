@@ -162,7 +162,7 @@ def _inductor_options(options: CompileOptions, kind: str | None = None) -> dict 
     """``torch.compile(options=...)`` for ``options`` and an objective of ``kind`` (a mode's
     settings, ``cpp_wrapper`` and the kind's :func:`inductor_configs`: torch takes either a
     mode or options, not both)."""
-    out = inductor_configs(kind) if kind else {}
+    out = inductor_configs(kind)
     if options.mode not in (None, "default"):
         import torch._inductor
 
@@ -244,6 +244,7 @@ class CompiledStep:
         """The loop ``fn`` as an AOTInductor package (:mod:`.artifacts`): loaded from the
         cache folder, or built there on first use."""
         limit, ramp = torch.tensor(0), torch.tensor(int(self.objective.ramp_steps))
+        inductor = inductor_configs(self.objective.spec.kind)
         scope = {"leaves": leaves, "data": self.data, "limit": limit, "ramp_steps": ramp}
         rules = [(type(r).__name__, sorted((k, v) for k, v in vars(r).items()
                                            if isinstance(v, int | float)))
@@ -252,13 +253,13 @@ class CompiledStep:
                  "dynamics": _dynamics_key(self.objective.dynamics),
                  "lr": self.config.lr, "rules": rules,
                  "options": repr(dataclasses.replace(self.options, persist=False)),
-                 "inductor": sorted(inductor_configs(self.objective.spec.kind).items()),
+                 "inductor": sorted(inductor.items()),
                  "leaves": [(tuple(t.shape), str(t.dtype)) for t in leaves],
                  "data": [None if t is None else (tuple(t.shape), str(t.dtype))
                           for t in pytree.tree_leaves(self.data)]}
         package, self.artifact = artifacts.load_or_build(
             artifacts.artifact_key(graph), fn, (leaves, self.data, limit, ramp), scope,
-            context=_recompile_limit, inductor=inductor_configs(self.objective.spec.kind))
+            context=_recompile_limit, inductor=inductor)
 
         def run(leaves, data, limit, ramp_steps):
             return package({"leaves": leaves, "data": data, "limit": limit,
