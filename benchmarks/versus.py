@@ -1,16 +1,24 @@
 """This engine against another checkout of ergosense (e.g. an older commit in a git worktree),
-side by side in one run: the same workloads, measured in alternating child processes.
+side by side in one run: the same workloads, timed alternately in two child processes.
 
 Workloads (one thread, float32, synthetic 64 x 64 maps, N = 3, T = 100, K = 10, budget 0.25):
 ``plain`` (the plain ergodic problem) and ``mosse`` (the full MO-SS-E objective) per
-setup-iteration at batch sizes 1, 25 and 200 (single agent), by the difference method of
-``engine.py`` (k = 1 and k = n iterations, minimum over repeats); and ``cell``: the wall time of
-one Hydra job (``--cell`` overrides) run by each checkout's own app.
+setup-iteration at batch sizes 1, 25 and 200 (single agent), eager and compiled, by the
+difference method of ``engine.py`` (``(t(n) - t(1)) / (n - 1)``, :data:`STEPS`); and ``cell``:
+the wall time of one Hydra job (``--cell`` overrides) run by each checkout's own app.
+
+Each (workload, batch, mode) starts one child per checkout; each builds its problem and
+compiles once, then both are timed in turn, ``--rounds`` times, the order alternating. The
+speed-up is the median over rounds of the paired ratio (other / this): on a shared machine whose
+speed drifts by tens of per cent within minutes (a busy sibling core), a pair taken seconds
+apart sees the same machine, where separate runs minutes apart did not.
 
     python benchmarks/versus.py --other /path/to/old/checkout [--quick] [--out FILE]
         [--cell "scenario=heterogeneous per_size=true method=mosse_systematic_polish"]
-        [--other-compiled]   (the other's eager and compiled steps too: eager vs eager,
-                              compiled vs compiled)
+        [--other-compiled]   (the other's compiled step too: compiled vs compiled; without
+                              it this engine's compiled step is set against the other's
+                              default)
+        [--rounds R]         (alternating rounds per cell; default 7, 3 with --quick)
 """
 
 from __future__ import annotations
@@ -24,12 +32,17 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _bench import Report, Table  # noqa: E402
 
 HERE = Path(__file__).resolve().parents[1]
+# iterations of the timed solve by mode and batch: each long enough (~0.2-0.6 s here) that the
+# difference t(n) - t(1) is not lost in the fixed cost of a solve
+STEPS = {"eager": {1: 150, 25: 60, 200: 25}, "compiled": {1: 3000, 25: 400, 200: 100}}
 
-CHILD = r'''
+SERVER = r"""
 import json, sys, time, numpy as np, torch
 torch.set_num_threads(1); torch.set_flush_denormal(True)
 import ergosense as es
@@ -38,33 +51,66 @@ try:
 except ImportError:  # older layout
     from ergosense.solver import optimise_mosse, optimise_plain
 from ergosense.maps import synthetic_maps
-kind, S, n, repeats = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
-extra = {} if sys.argv[5] == "-" else {"compile": sys.argv[5]}  # older engines: no such field
+kind, S = sys.argv[1], int(sys.argv[2])
+extra = {} if sys.argv[3] == "-" else {"compile": sys.argv[3]}  # older engines: no such field
 maps = synthetic_maps(S, seed=0)
 p = es.make_problem(maps, np.ones((1, 3), bool), 0.25, K=10, T=100, dtype=torch.float32)
 fn = optimise_mosse if kind == "mosse" else optimise_plain
 def seconds(k):
     t = time.process_time(); fn(p, es.SolverSettings(iterations=k, **extra))
     return time.process_time() - t
-seconds(2)
-best = {1: 1e9, n: 1e9}
-for _ in range(repeats):
-    for k in (1, n):
-        best[k] = min(best[k], seconds(k))
-print(json.dumps({"per_iteration": (best[n] - best[1]) / (n - 1), "fixed": best[1]}))
-'''
+seconds(2)  # the compile (or eager warm-up), before any timing
+print("ready", flush=True)
+for line in sys.stdin:
+    n = int(line)
+    one = seconds(1)
+    print(json.dumps({"per_iteration": (seconds(n) - one) / (n - 1)}), flush=True)
+"""
 
 
-def child(root: Path, *args) -> dict:
-    env = {**os.environ, "PYTHONPATH": str(root), "OMP_NUM_THREADS": "1"}
-    out = subprocess.run([sys.executable, "-c", CHILD, *map(str, args)], env=env, cwd=root,
-                         capture_output=True, text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+class Server:
+    """One checkout's solve of one workload in a child process that stays up: started (and
+    compiled) once, then timed on request, so that two engines' timings can alternate round
+    by round while neither child is running."""
+
+    def __init__(self, root: Path, kind: str, S: int, compile_field: str):
+        env = {**os.environ, "PYTHONPATH": str(root), "OMP_NUM_THREADS": "1"}
+        self.proc = subprocess.Popen([sys.executable, "-c", SERVER, kind, str(S), compile_field],
+                                     env=env, cwd=root, stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+
+    def ready(self) -> None:
+        while (line := self.proc.stdout.readline()) and line.strip() != "ready":
+            pass
+        if not line:
+            raise RuntimeError(f"benchmark child failed to start (exit {self.proc.wait()})")
+
+    def per_iteration(self, n: int) -> float:
+        """Seconds per iteration: ``(t(n) - t(1)) / (n - 1)`` over one solve of each."""
+        self.proc.stdin.write(f"{n}\n")
+        self.proc.stdin.flush()
+        return json.loads(self.proc.stdout.readline())["per_iteration"]
+
+    def close(self) -> None:
+        self.proc.stdin.close()
+        self.proc.wait()
 
 
-def best(root: Path, *args) -> float:
-    """The smaller per-iteration time of two child processes."""
-    return min(child(root, *args)["per_iteration"] for _ in range(2))
+def paired(this: tuple, that: tuple, n: int, rounds: int) -> tuple[list, list]:
+    """Per-iteration seconds of two workloads ``(root, kind, S, compile_field)``, timed in
+    alternating order round by round (this first in even rounds)."""
+    servers = [Server(*this), Server(*that)]  # both compile at once, then wait
+    try:
+        for s in servers:
+            s.ready()
+        times = ([], [])
+        for r in range(rounds):
+            for i in ((0, 1) if r % 2 == 0 else (1, 0)):
+                times[i].append(servers[i].per_iteration(n))
+        return times
+    finally:
+        for s in servers:
+            s.close()
 
 
 def cell_run(root: Path, overrides: list[str]) -> tuple[float, float]:
@@ -89,32 +135,37 @@ def main():
     parser.add_argument("--cell", default="", help="overrides of a job to time in both")
     parser.add_argument("--other-compiled", action="store_true",
                         help="also time the other checkout's compiled step (solver.compile)")
+    parser.add_argument("--rounds", type=int, default=None,
+                        help="alternating timing rounds per cell (default 7, 3 with --quick)")
     args = parser.parse_args()
     other = Path(args.other).resolve()
+    rounds = args.rounds or (3 if args.quick else 7)
     report = Report("ergosense: this engine vs " + str(other), [
         "per setup-iteration, process CPU time, one thread, float32, single agent, N=3, T=100, "
-        "K=10; alternating child processes (this, other, this, other)"])
+        f"K=10; each engine in a child process that stays up (compiled once), the two timed "
+        f"alternately in {rounds} rounds; speed-up: median over rounds of other / this "
+        "(range in brackets)"])
     sizes = (1, 25) if args.quick else (1, 25, 200)
-    steps = {1: 40, 25: 30, 200: 20} if args.quick else {1: 120, 25: 80, 200: 40}
-    repeats = 2 if args.quick else 3
     for kind in ("plain", "mosse"):
-        columns = ["batch", "this eager", "this compiled", "other"]
-        if args.other_compiled:
-            columns += ["other compiled"]
-        columns += ["speed-up eager (other / this)", "speed-up compiled (other / this)"]
-        table = Table(f"{kind}: us per setup-iteration (compile excluded: a warm-up solve first)",
-                      columns)
+        columns = ["batch", "this eager", "other eager", "speed-up eager (other / this)",
+                   "this compiled", "other compiled" if args.other_compiled else "other eager",
+                   "speed-up compiled (other / this)"]
+        table = Table(f"{kind}: us per setup-iteration, medians (compile excluded: each child "
+                      "compiles before its first timing)", columns)
         for S in sizes:
-            args_ = (kind, S, steps[S], repeats)
-            eager = best(HERE, *args_, "false")
-            that = best(other, *args_, "false" if args.other_compiled else "-")
-            comp = best(HERE, *args_, "true")
-            row = [S, f"{1e6 * eager / S:.1f}", f"{1e6 * comp / S:.1f}", f"{1e6 * that / S:.1f}"]
-            that_comp = that
-            if args.other_compiled:
-                that_comp = best(other, *args_, "true")
-                row.append(f"{1e6 * that_comp / S:.1f}")
-            table.add(*row, f"{that / eager:.2f}", f"{that_comp / comp:.2f}")
+            row = [S]
+            for mode in ("eager", "compiled"):
+                n = STEPS[mode][S] // (3 if args.quick else 1)
+                this_field = "true" if mode == "compiled" else "false"
+                # without --other-compiled the other runs its default (eager in older engines)
+                that_field = this_field if args.other_compiled else "-"
+                mine, theirs = paired((HERE, kind, S, this_field), (other, kind, S, that_field),
+                                      n, rounds)
+                ratios = [b / a for a, b in zip(mine, theirs, strict=True)]
+                row += [f"{1e6 * float(np.median(mine)) / S:.1f}",
+                        f"{1e6 * float(np.median(theirs)) / S:.1f}",
+                        f"{np.median(ratios):.2f} [{min(ratios):.2f}, {max(ratios):.2f}]"]
+            table.add(*row)
         report.add(table)
     if args.cell:
         overrides = args.cell.split()

@@ -182,3 +182,39 @@ def test_results_are_dataclasses_with_named_fields():
     plan = es.solve(p, "mosse_free_polish", SolverSettings(iterations=6))
     assert isinstance(plan.polish_record, es.SolverResult)
     assert {"loss", "polish_loss", "polish_coverage"} <= set(plan.per_setup())
+
+
+def test_the_compiled_steps_adam_with_looked_up_bias_corrections_is_torchs_adam():
+    """The compiled step's Adam (``step._adam_looked_up``, bias corrections from a table) against
+    ``torch.optim.Adam`` (single-tensor, float64) over 60 steps, and the table against
+    ``1 - beta ** t`` in double, including past its end where the lookup is clamped."""
+    from ergosense.core.step import ADAM_EPS, BETA1, BETA2, BIAS_STEPS, _adam_looked_up, bias_table
+
+    table = bias_table(torch.device("cpu"))
+    for t in (1, 2, 37, 300, BIAS_STEPS):
+        assert table[0, t - 1].item() == 1 - BETA1 ** t
+        assert table[1, t - 1].item() == (1 - BETA2 ** t) ** 0.5
+    for t in (BIAS_STEPS, BIAS_STEPS + 1, 10 ** 6):  # the clamped entries are exact
+        assert 1 - BETA1 ** t == 1.0 and 1 - BETA2 ** t == 1.0
+    assert 1 - BETA2 ** (BIAS_STEPS - 1) < 1.0  # the table is no longer than it must be
+
+    g = torch.Generator().manual_seed(3)
+    p0 = torch.randn(4, 7, generator=g, dtype=torch.float64)
+    ref = p0.clone().requires_grad_()
+    opt = torch.optim.Adam([ref], lr=0.05, betas=(BETA1, BETA2), eps=ADAM_EPS, foreach=False)
+    p, m, v = p0.clone(), torch.zeros_like(p0), torch.zeros_like(p0)
+    t = torch.zeros((), dtype=torch.float64)
+    for _ in range(60):
+        grad = torch.randn(4, 7, generator=g, dtype=torch.float64)
+        ref.grad = grad.clone()
+        opt.step()
+        t = t + 1
+        _adam_looked_up(p, grad, m, v, t, 0.05, table)
+    torch.testing.assert_close(p, ref.detach(), rtol=1e-14, atol=1e-14)
+    far = torch.tensor(float(10 ** 6), dtype=torch.float64)  # past the table: corrections 1
+    q, mq, vq = p0.clone(), torch.full_like(p0, 0.2), torch.full_like(p0, 0.3)
+    grad = torch.ones_like(p0)
+    _adam_looked_up(q, grad, mq, vq, far, 0.05, table)
+    m1 = 0.2 * BETA1 + (1 - BETA1)
+    v1 = 0.3 * BETA2 + (1 - BETA2)
+    torch.testing.assert_close(q, p0 - 0.05 * m1 / (v1 ** 0.5 + ADAM_EPS), rtol=1e-14, atol=0)

@@ -50,7 +50,7 @@ from .compile_options import (  # noqa: F401 - the driver's settings, importable
 from .initial import initial_controls, seeded_logits
 from .losses import KINDS, Objective
 from .objective import SHARED, ObjectiveData
-from .step import StepConfig, StepState, init_state, rules_compile, step
+from .step import StepConfig, StepState, bias_table, init_state, rules_compile, step
 
 # with callbacks, the compiled solve hands back to the host every this many iterations (the
 # callbacks then see each iteration of the segment, with the state at its end)
@@ -101,11 +101,12 @@ def reset_caches(torch_caches: bool = False) -> None:
 
 # ------------------------------------------------------------------------------ the graph
 def _loop_fn(objective: Objective, config: StepConfig, spec):
-    """``(leaves, data, limit, ramp_steps) -> leaves``: steps until ``iteration == limit`` or
-    every setup is held, as one ``while_loop`` whose body is one :func:`step`."""
+    """``(leaves, data, limit, ramp_steps, bias) -> leaves``: steps until ``iteration ==
+    limit`` or every setup is held, as one ``while_loop`` whose body is one :func:`step`
+    (``bias``: Adam's bias-correction table, :func:`~ergosense.core.step.bias_table`)."""
     from torch._higher_order_ops.while_loop import while_loop
 
-    def run(leaves, data: ObjectiveData, limit, ramp_steps):
+    def run(leaves, data: ObjectiveData, limit, ramp_steps, bias):
         obj = objective.with_data(data, ramp_steps)
 
         def cond(*carry):
@@ -113,7 +114,8 @@ def _loop_fn(objective: Objective, config: StepConfig, spec):
             return (st.iteration < limit) & ~st.frozen.all()
 
         def body(*carry):
-            out = pytree.tree_leaves(step(pytree.tree_unflatten(list(carry), spec), obj, config))
+            out = pytree.tree_leaves(step(pytree.tree_unflatten(list(carry), spec), obj, config,
+                                            bias))
             # a loop body may not return its inputs unchanged: copy those (e.g. unused rules)
             return tuple(o.clone() if o is c else o for o, c in zip(out, carry, strict=True))
 
@@ -123,10 +125,11 @@ def _loop_fn(objective: Objective, config: StepConfig, spec):
 
 
 def _chunk_fn(objective: Objective, config: StepConfig, spec, chunk: int):
-    """``(leaves, data, limit, ramp_steps) -> leaves``: ``chunk`` steps unrolled, each masked
-    out once ``iteration >= limit`` or every setup is held (where the eager solver stops)."""
+    """``(leaves, data, limit, ramp_steps, bias) -> leaves``: ``chunk`` steps unrolled, each
+    masked out once ``iteration >= limit`` or every setup is held (where the eager solver
+    stops)."""
 
-    def run(leaves, data: ObjectiveData, limit, ramp_steps):
+    def run(leaves, data: ObjectiveData, limit, ramp_steps, bias):
         obj = objective.with_data(data, ramp_steps)
         for _ in range(chunk):
             st = pytree.tree_unflatten(list(leaves), spec)
@@ -134,9 +137,9 @@ def _chunk_fn(objective: Objective, config: StepConfig, spec, chunk: int):
             if not torch.compiler.is_compiling():  # eagerly the step updates in place: stop
                 if not bool(active):
                     break
-                leaves = pytree.tree_leaves(step(st, obj, config))
+                leaves = pytree.tree_leaves(step(st, obj, config, bias))
                 continue
-            out = pytree.tree_leaves(step(st, obj, config))
+            out = pytree.tree_leaves(step(st, obj, config, bias))
             leaves = [torch.where(active, a, b) for a, b in zip(out, leaves, strict=True)]
         return leaves
 
@@ -213,6 +216,7 @@ class CompiledStep:
         self.data = ObjectiveData(*(
             v if (k in SHARED or v is None) else _pad_rows(v, self.rows).contiguous()
             for k, v in objective.data._asdict().items()))
+        self.bias = bias_table(self.data.start_states.device)
         self.compiled = compile
         # dynamic shapes inside a while_loop body fail to lower in torch 2.13
         self.loop = compile and options.loop and not options.dynamic and _loop_available()
@@ -245,7 +249,8 @@ class CompiledStep:
         cache folder, or built there on first use."""
         limit, ramp = torch.tensor(0), torch.tensor(int(self.objective.ramp_steps))
         inductor = inductor_configs(self.objective.spec.kind)
-        scope = {"leaves": leaves, "data": self.data, "limit": limit, "ramp_steps": ramp}
+        scope = {"leaves": leaves, "data": self.data, "limit": limit, "ramp_steps": ramp,
+                 "bias": self.bias}
         rules = [(type(r).__name__, sorted((k, v) for k, v in vars(r).items()
                                            if isinstance(v, int | float)))
                  for r in self.config.rules]
@@ -258,12 +263,12 @@ class CompiledStep:
                  "data": [None if t is None else (tuple(t.shape), str(t.dtype))
                           for t in pytree.tree_leaves(self.data)]}
         package, self.artifact = artifacts.load_or_build(
-            artifacts.artifact_key(graph), fn, (leaves, self.data, limit, ramp), scope,
+            artifacts.artifact_key(graph), fn, (leaves, self.data, limit, ramp, self.bias), scope,
             context=_recompile_limit, inductor=inductor)
 
-        def run(leaves, data, limit, ramp_steps):
+        def run(leaves, data, limit, ramp_steps, bias):
             return package({"leaves": leaves, "data": data, "limit": limit,
-                            "ramp_steps": ramp_steps})
+                            "ramp_steps": ramp_steps, "bias": bias})
 
         return run
 
@@ -284,7 +289,7 @@ class CompiledStep:
         while True:
             before = int(state.iteration)
             with contextlib.nullcontext() if self.persisted else _recompile_limit():
-                leaves = fn(leaves, self.data, limit, ramp_steps)
+                leaves = fn(leaves, self.data, limit, ramp_steps, self.bias)
             state = pytree.tree_unflatten(list(leaves), spec)
             after = int(state.iteration)
             if self.loop or after >= upto or after < before + self.options.chunk:

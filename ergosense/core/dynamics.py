@@ -63,7 +63,12 @@ def _prepend(start: torch.Tensor, steps: torch.Tensor) -> torch.Tensor:
     D, T)``), like the solver's control parameters (``Objective.laid_out``): what reads the
     positions then runs along time (``benchmarks/README.md``)."""
     q0 = start.unsqueeze(-1)  # (S, M, D, 1)
-    return torch.cat([q0, q0 + steps.transpose(2, 3).cumsum(-1)], dim=-1).transpose(2, 3)
+    steps = steps.transpose(2, 3)  # (S, M, D, T-1)
+    if torch.compiler.is_compiling():
+        # computed straight into time-innermost memory: otherwise inductor stores the steps
+        # control-innermost (transposing each tile) and the prefix sum runs strided
+        steps = steps.contiguous()
+    return torch.cat([q0, q0 + steps.cumsum(-1)], dim=-1).transpose(2, 3)
 
 
 class Dynamics:

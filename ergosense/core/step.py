@@ -235,8 +235,10 @@ def _rows(mask: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
     return mask.view(-1, *([1] * (like.dim() - 1)))
 
 
-def step(state: StepState, objective: Objective, config: StepConfig) -> StepState:
-    """One iteration (module docstring, items 1-4): the next :class:`StepState`.
+def step(state: StepState, objective: Objective, config: StepConfig,
+         bias: torch.Tensor | None = None) -> StepState:
+    """One iteration (module docstring, items 1-4): the next :class:`StepState`; ``bias``:
+    Adam's bias-correction table when compiling (:func:`adam_update`).
 
     Eagerly the parameters and moment estimates are updated in place (the state is the
     driver's own); when compiling every output is a new tensor.
@@ -270,7 +272,8 @@ def step(state: StepState, objective: Objective, config: StepConfig) -> StepStat
     else:  # every iterate finite: it is the last finite one (a copy: Adam updates in place)
         held = {k: p.clone() for k, p in params.items()}
     params, exp_avg, exp_avg_sq, adam_steps = adam_update(
-        params, grads, state.exp_avg, state.exp_avg_sq, state.adam_steps, config.learning_rates)
+        params, grads, state.exp_avg, state.exp_avg_sq, state.adam_steps, config.learning_rates,
+        bias)
     if any_frozen:
         params = {k: torch.where(_rows(frozen, p), held[k], p) for k, p in params.items()}
     return StepState(params, exp_avg, exp_avg_sq, adam_steps, held, diverged, stopped,
@@ -278,14 +281,15 @@ def step(state: StepState, objective: Objective, config: StepConfig) -> StepStat
 
 
 def adam_update(params: dict, grads: dict, exp_avg: dict, exp_avg_sq: dict, steps: dict,
-                lr: dict) -> tuple:
+                lr: dict, bias: torch.Tensor | None = None) -> tuple:
     """Torch's Adam (``betas = (0.9, 0.999)``, ``eps = 1e-8``, no weight decay), one learning
     rate per parameter: ``(params, exp_avg, exp_avg_sq, steps)`` after one update.
 
     Eagerly: torch's fused kernel where this build has it, exactly as
     ``torch.optim.Adam(fused=True)`` calls it (else torch's foreach Adam), updating ``params``,
     the moments and the step counts in place. When compiling: torch's single-tensor Adam
-    (``capturable``, tensor step counts) on copies.
+    (``capturable``, tensor step counts) on copies; its formula with the bias corrections read
+    from ``bias`` (:func:`bias_table`, ``(2, BIAS_STEPS)``) where given (the compiled driver's).
     """
     compiling = torch.compiler.is_compiling()
     out = ({}, {}, {}, {})
@@ -300,6 +304,9 @@ def adam_update(params: dict, grads: dict, exp_avg: dict, exp_avg_sq: dict, step
                                    lr=lr[k], beta1=BETA1, beta2=BETA2, weight_decay=0.0,
                                    eps=ADAM_EPS, maximize=False, grad_scale=None,
                                    found_inf=None)
+            elif compiling and bias is not None:
+                t = t + 1
+                _adam_looked_up(p, grads[k], m, v, t, lr[k], bias)
             else:
                 adam([p], [grads[k]], [m], [v], [], [t], foreach=not compiling,
                      capturable=compiling, differentiable=False, amsgrad=False, beta1=BETA1,
@@ -307,6 +314,36 @@ def adam_update(params: dict, grads: dict, exp_avg: dict, exp_avg_sq: dict, step
             for d, x in zip(out, (p, m, v, t), strict=True):
                 d[k] = x
     return out
+
+
+# Adam's bias corrections ``1 - beta^t`` for ``t = 1 .. BIAS_STEPS``; from ``t = BIAS_STEPS`` on
+# both are exactly 1.0 in float64 (``0.999^37412 < 2^-54``), so a lookup with the index clamped
+# there is exact for every ``t``
+BIAS_STEPS = 37412
+
+
+@functools.lru_cache(maxsize=4)
+def bias_table(device: torch.device) -> torch.Tensor:
+    """``(2, BIAS_STEPS)`` float64 on ``device``: ``1 - BETA1^t`` and ``sqrt(1 - BETA2^t)`` at
+    ``t = 1 .. BIAS_STEPS``, as torch's Adam computes its step scalars (in double)."""
+    t = torch.arange(1, BIAS_STEPS + 1, dtype=torch.float64)
+    table = 1.0 - torch.tensor([[BETA1], [BETA2]], dtype=torch.float64) ** t
+    table[1] = table[1].sqrt()
+    return table.to(device)
+
+
+def _adam_looked_up(p, g, m, v, t, lr: float, bias: torch.Tensor) -> None:
+    """Torch's capturable single-tensor Adam update, in place on ``p, m, v`` (copies), at the
+    already incremented step count ``t`` (0-d), with the bias corrections read from ``bias``
+    (:func:`bias_table`) instead of computed as ``beta ** t``: inductor inlines that scalar
+    into every loop that reads it and evaluates the ``pow`` once per vector of each parameter
+    (``benchmarks/README.md``)."""
+    at = (t.to(torch.long) - 1).clamp(max=BIAS_STEPS - 1).reshape(1)
+    bias1, bias2_sqrt = bias.index_select(1, at).reshape(2).unbind()
+    m.lerp_(g, 1 - BETA1)
+    v.mul_(BETA2).addcmul_(g, g, value=1 - BETA2)
+    step_size_neg = -(lr / bias1)
+    p.addcdiv_(m, (v.sqrt() / (bias2_sqrt * step_size_neg)).add_(ADAM_EPS / step_size_neg))
 
 
 def rules_compile(rules: Sequence) -> str | None:
