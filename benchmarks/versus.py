@@ -7,18 +7,21 @@ setup-iteration at batch sizes 1, 25 and 200 (single agent), eager and compiled,
 difference method of ``engine.py`` (``(t(n) - t(1)) / (n - 1)``, :data:`STEPS`); and ``cell``:
 the wall time of one Hydra job (``--cell`` overrides) run by each checkout's own app.
 
-Each (workload, batch, mode) starts one child per checkout; each builds its problem and
-compiles once, then both are timed in turn, ``--rounds`` times, the order alternating. The
-speed-up is the median over rounds of the paired ratio (other / this): on a shared machine whose
-speed drifts by tens of per cent within minutes (a busy sibling core), a pair taken seconds
-apart sees the same machine, where separate runs minutes apart did not.
+Each (workload, batch, mode) starts ``--pairs`` pairs of children, one per checkout; each
+builds its problem and compiles once (later pairs find inductor's cache warm), then both are
+timed in turn, ``--rounds`` times, the order alternating. The speed-up is the median over all
+rounds of the paired ratio (other / this): on a shared machine whose speed drifts by tens of per
+cent within seconds, a pair taken seconds apart sees the same machine, where separate runs
+minutes apart did not; and fresh pairs cover an engine whose speed differs from one process to
+the next (seen here: the same compiled solve 28 and 43 us per setup-iteration in two runs).
 
     python benchmarks/versus.py --other /path/to/old/checkout [--quick] [--out FILE]
         [--cell "scenario=heterogeneous per_size=true method=mosse_systematic_polish"]
         [--other-compiled]   (the other's compiled step too: compiled vs compiled; without
                               it this engine's compiled step is set against the other's
                               default)
-        [--rounds R]         (alternating rounds per cell; default 7, 3 with --quick)
+        [--rounds R] [--pairs P]   (alternating rounds per pair of children, default 5;
+                                    fresh pairs per cell, default 3)
 """
 
 from __future__ import annotations
@@ -96,21 +99,23 @@ class Server:
         self.proc.wait()
 
 
-def paired(this: tuple, that: tuple, n: int, rounds: int) -> tuple[list, list]:
-    """Per-iteration seconds of two workloads ``(root, kind, S, compile_field)``, timed in
-    alternating order round by round (this first in even rounds)."""
-    servers = [Server(*this), Server(*that)]  # both compile at once, then wait
-    try:
-        for s in servers:
-            s.ready()
-        times = ([], [])
-        for r in range(rounds):
-            for i in ((0, 1) if r % 2 == 0 else (1, 0)):
-                times[i].append(servers[i].per_iteration(n))
-        return times
-    finally:
-        for s in servers:
-            s.close()
+def paired(this: tuple, that: tuple, n: int, rounds: int, pairs: int) -> tuple[list, list]:
+    """Per-iteration seconds of two workloads ``(root, kind, S, compile_field)``: ``pairs``
+    fresh pairs of child processes (an engine's speed can differ from one process to the next),
+    each timed in alternating order for ``rounds`` rounds (this first in even rounds)."""
+    times = ([], [])
+    for _ in range(pairs):
+        servers = [Server(*this), Server(*that)]  # both compile at once, then wait
+        try:
+            for s in servers:
+                s.ready()
+            for r in range(rounds):
+                for i in ((0, 1) if r % 2 == 0 else (1, 0)):
+                    times[i].append(servers[i].per_iteration(n))
+        finally:
+            for s in servers:
+                s.close()
+    return times
 
 
 def cell_run(root: Path, overrides: list[str]) -> tuple[float, float]:
@@ -136,31 +141,45 @@ def main():
     parser.add_argument("--other-compiled", action="store_true",
                         help="also time the other checkout's compiled step (solver.compile)")
     parser.add_argument("--rounds", type=int, default=None,
-                        help="alternating timing rounds per cell (default 7, 3 with --quick)")
+                        help="alternating timing rounds per pair of children (default 5, 3 "
+                             "with --quick)")
+    parser.add_argument("--pairs", type=int, default=None,
+                        help="fresh pairs of children per cell (default 3, 1 with --quick)")
+    parser.add_argument("--kinds", nargs="+", default=["plain", "mosse"],
+                        choices=["plain", "mosse"])
+    parser.add_argument("--batches", nargs="+", type=int, default=None,
+                        help="batch sizes (default 1 25 200; 1 25 with --quick)")
+    parser.add_argument("--modes", nargs="+", default=["eager", "compiled"],
+                        choices=["eager", "compiled"])
     args = parser.parse_args()
     other = Path(args.other).resolve()
-    rounds = args.rounds or (3 if args.quick else 7)
+    rounds = args.rounds or (3 if args.quick else 5)
+    pairs = args.pairs or (1 if args.quick else 3)
     report = Report("ergosense: this engine vs " + str(other), [
         "per setup-iteration, process CPU time, one thread, float32, single agent, N=3, T=100, "
-        f"K=10; each engine in a child process that stays up (compiled once), the two timed "
-        f"alternately in {rounds} rounds; speed-up: median over rounds of other / this "
-        "(range in brackets)"])
-    sizes = (1, 25) if args.quick else (1, 25, 200)
-    for kind in ("plain", "mosse"):
-        columns = ["batch", "this eager", "other eager", "speed-up eager (other / this)",
-                   "this compiled", "other compiled" if args.other_compiled else "other eager",
-                   "speed-up compiled (other / this)"]
+        f"K=10; {pairs} pair(s) of child processes per cell (one per engine, each compiled "
+        f"once), the two timed alternately in {rounds} rounds per pair; speed-up: median over "
+        "all rounds of the paired ratio other / this (range in brackets)"])
+    sizes = args.batches or ((1, 25) if args.quick else (1, 25, 200))
+    for kind in args.kinds:
+        columns = ["batch"]
+        if "eager" in args.modes:
+            columns += ["this eager", "other eager", "speed-up eager (other / this)"]
+        if "compiled" in args.modes:
+            columns += ["this compiled",
+                        "other compiled" if args.other_compiled else "other (its default)",
+                        "speed-up compiled (other / this)"]
         table = Table(f"{kind}: us per setup-iteration, medians (compile excluded: each child "
                       "compiles before its first timing)", columns)
         for S in sizes:
             row = [S]
-            for mode in ("eager", "compiled"):
+            for mode in args.modes:
                 n = STEPS[mode][S] // (3 if args.quick else 1)
                 this_field = "true" if mode == "compiled" else "false"
                 # without --other-compiled the other runs its default (eager in older engines)
                 that_field = this_field if args.other_compiled else "-"
                 mine, theirs = paired((HERE, kind, S, this_field), (other, kind, S, that_field),
-                                      n, rounds)
+                                      n, rounds, pairs)
                 ratios = [b / a for a, b in zip(mine, theirs, strict=True)]
                 row += [f"{1e6 * float(np.median(mine)) / S:.1f}",
                         f"{1e6 * float(np.median(theirs)) / S:.1f}",

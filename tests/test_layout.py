@@ -78,8 +78,8 @@ def test_the_layout_changes_no_number_of_an_eager_solve(kind, monkeypatch):
     laid_out = run()
     assert _time_innermost(laid_out.step.params["v"])
     monkeypatch.setattr(Objective, "laid_out", lambda self, params: params)
-    monkeypatch.setattr(dyn_mod, "_prepend", lambda start, steps: torch.cat(
-        [start.unsqueeze(2), start.unsqueeze(2) + steps.cumsum(2)], dim=2))
+    monkeypatch.setattr(dyn_mod, "_prepend", lambda start, steps: torch.cat(  # batch-major
+        [start.unsqueeze(2), start.unsqueeze(2) + steps.transpose(2, 3).cumsum(2)], dim=2))
     batch_major = run()
     assert batch_major.step.params["v"].is_contiguous()
     for k in laid_out.step.params:

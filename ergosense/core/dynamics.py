@@ -46,28 +46,27 @@ from .validation import check_positive
 LIMITS = ("u_max", "omega_max")
 
 
-def bounded_controls(v: torch.Tensor, u_max: float) -> torch.Tensor:
-    """``u = u_max v / sqrt(1 + |v|^2)``; ``v`` and ``u`` of shape ``(S, M, T-1, C)``."""
-    # |v|^2 as a sum of per-component squares: a reduction over the length-2 last axis is slow
-    # (benchmarks/README.md)
-    sq = v[..., 0] * v[..., 0]
-    for d in range(1, v.shape[-1]):
-        sq = torch.addcmul(sq, v[..., d], v[..., d])
-    return v * (u_max * torch.rsqrt(1.0 + sq)).unsqueeze(-1)
+def bounded_controls(v: torch.Tensor, u_max: float, dim: int = -1) -> torch.Tensor:
+    """``u = u_max v / sqrt(1 + |v|^2)``, the norm over the control axis ``dim``; ``v`` and
+    ``u`` of shape ``(S, M, T-1, C)`` (or with the control axis elsewhere, ``dim``)."""
+    # |v|^2 as a sum of per-component squares: a reduction over the length-2 control axis is
+    # slow (benchmarks/README.md)
+    sq = v.select(dim, 0) * v.select(dim, 0)
+    for d in range(1, v.shape[dim]):
+        sq = torch.addcmul(sq, v.select(dim, d), v.select(dim, d))
+    return v * (u_max * torch.rsqrt(1.0 + sq)).unsqueeze(dim)
 
 
 def _prepend(start: torch.Tensor, steps: torch.Tensor) -> torch.Tensor:
-    """``[q_0, q_0 + cumsum(steps)]`` along time: start ``(S, M, D)``, steps ``(S, M, T-1, D)``.
+    """``[q_0, q_0 + cumsum(steps)]`` along time: start ``(S, M, D)``, steps ``(S, M, D, T-1)``
+    (time last).
 
     The result ``(S, M, T, D)`` is stored time-innermost (the strides of a contiguous ``(S, M,
     D, T)``), like the solver's control parameters (``Objective.laid_out``): what reads the
-    positions then runs along time (``benchmarks/README.md``)."""
+    positions then runs along time (``benchmarks/README.md``). Steps computed in the time-last
+    shape are stored time-innermost too, so the prefix sum runs along contiguous memory (the
+    compiler lays out a computed tensor by its shape, whatever view of it is summed)."""
     q0 = start.unsqueeze(-1)  # (S, M, D, 1)
-    steps = steps.transpose(2, 3)  # (S, M, D, T-1)
-    if torch.compiler.is_compiling():
-        # computed straight into time-innermost memory: otherwise inductor stores the steps
-        # control-innermost (transposing each tile) and the prefix sum runs strided
-        steps = steps.contiguous()
     return torch.cat([q0, q0 + steps.cumsum(-1)], dim=-1).transpose(2, 3)
 
 
@@ -129,7 +128,9 @@ class SingleIntegrator(Dynamics):
         return bounded_controls(v, self.u_max)
 
     def rollout(self, start, v, dt):
-        return _prepend(start, self.controls(v) * dt)
+        # the controls of the time-last view of v (the same numbers as controls(v)): computed
+        # time-innermost, so are the steps and their prefix sum
+        return _prepend(start, bounded_controls(v.transpose(2, 3), self.u_max, dim=2) * dt)
 
 
 class DoubleIntegrator(Dynamics):
@@ -146,7 +147,7 @@ class DoubleIntegrator(Dynamics):
     def rollout(self, start, v, dt):
         vel = (self.controls(v) * dt).cumsum(2)
         vel = vel + start[..., 2:].unsqueeze(2)  # + 0 exactly when starting at rest
-        pos = _prepend(start[..., :2], vel * dt)
+        pos = _prepend(start[..., :2], (vel * dt).transpose(2, 3))
         velocities = torch.cat([start[..., 2:].unsqueeze(2), vel], dim=2)
         return torch.cat([pos, velocities], dim=-1)
 
@@ -208,7 +209,8 @@ class Unicycle(Dynamics):
         theta = torch.cat([start[..., 2:3], start[..., 2:3] + (turn * dt).cumsum(2)], dim=2)
         heading = theta[..., :-1]  # the heading each step starts with
         steps = torch.stack([speed * torch.cos(heading), speed * torch.sin(heading)], -1) * dt
-        return torch.cat([_prepend(start[..., :2], steps), theta.unsqueeze(-1)], dim=-1)
+        return torch.cat([_prepend(start[..., :2], steps.transpose(2, 3)), theta.unsqueeze(-1)],
+                         dim=-1)
 
     def effort(self, u):
         return (u[..., 0] / self.u_max) ** 2 + (u[..., 1] / self.omega_max) ** 2
