@@ -14,8 +14,9 @@ style). :class:`~ergosense.core.solver.Solver` calls it eagerly, one iteration a
 3. **stopping rules** (:class:`Plateau`), evaluated on ``L_s`` in order; a stopped setup is held
    at its current iterate (``stopped``, ``stopped_at``);
 4. **Adam**: torch's own ``torch.optim.adam.adam`` (fused kernel eagerly where the build has
-   it, its single-tensor formula when compiling), one learning rate per parameter, on the
-   gradients with held setups' rows zeroed; held setups are then put back to ``h_s``.
+   it), one learning rate per parameter, on the gradients with held setups' rows zeroed; when
+   compiling, torch's capturable single-tensor formula with the bias corrections read from a
+   table (:func:`bias_table`); held setups are then put back to ``h_s``.
 
 Every branch is a ``torch.where`` mask, so nothing waits on the host and the step traces into
 one graph. Because Adam is element-wise and setups share no parameters, each setup follows
