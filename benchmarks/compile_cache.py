@@ -162,7 +162,7 @@ def _ramp(step) -> torch.Tensor:
 
 
 def _loop_function(step, state):
-    """The engine's loop function of ``step`` (``(leaves, data, limit, ramp_steps) ->
+    """The engine's loop function of ``step`` (``(leaves, data, limit, ramp_steps, bias) ->
     leaves``)."""
     from torch.utils import _pytree as pytree
 
@@ -195,11 +195,12 @@ def _capture_aot_graph(fn, args: tuple) -> tuple:
         return artifacts.capture(fn, args)
 
 
-def _inputs_of(sources: list[str], leaves, data, limit, ramp_steps) -> list:
+def _inputs_of(sources: list[str], leaves, data, limit, ramp_steps, bias) -> list:
     """The captured graph's inputs from its dynamo sources (names of ``leaves``, ``data``,
-    ``limit``, ``ramp_steps``, the loop function's arguments;
+    ``limit``, ``ramp_steps``, ``bias``, the loop function's arguments;
     :func:`ergosense.core.artifacts.resolve`)."""
-    scope = {"leaves": leaves, "data": data, "limit": limit, "ramp_steps": ramp_steps}
+    scope = {"leaves": leaves, "data": data, "limit": limit, "ramp_steps": ramp_steps,
+             "bias": bias}
     return [artifacts.resolve(name, scope) for name in sources]
 
 
@@ -226,9 +227,10 @@ def _aoti(job: dict, step, state0, out: dict):
     if job["aoti"] == "build":
         t0 = time.time()
         graph, sources = _capture_aot_graph(_loop_function(step, state0),
-                                            (leaves, step.data, torch.tensor(0), _ramp(step)))
+                                            (leaves, step.data, torch.tensor(0), _ramp(step),
+                                             step.bias))
         out["capture_s"] = time.time() - t0
-        inputs = _inputs_of(sources, leaves, step.data, torch.tensor(0), _ramp(step))
+        inputs = _inputs_of(sources, leaves, step.data, torch.tensor(0), _ramp(step), step.bias)
         t0 = time.time()
         program = torch.export.export(graph, tuple(inputs), strict=False)
         out["export_s"] = time.time() - t0
@@ -249,8 +251,8 @@ def _aoti(job: dict, step, state0, out: dict):
             return loader.run(list(inputs))
     out["load_s"] = time.time() - t0
 
-    def fn(leaves, data, limit, ramp_steps):
-        return list(runner(*_inputs_of(sources, leaves, data, limit, ramp_steps)))
+    def fn(leaves, data, limit, ramp_steps, bias):
+        return list(runner(*_inputs_of(sources, leaves, data, limit, ramp_steps, bias)))
 
     return fn
 
@@ -263,8 +265,8 @@ def _direct(step):
     def advance(state, upto: int):
         leaves, spec = pytree.tree_flatten(state)
         limit = torch.tensor(int(upto), dtype=torch.long)
-        return pytree.tree_unflatten(list(step._fn(leaves, step.data, limit, _ramp(step))),
-                                     spec)
+        return pytree.tree_unflatten(
+            list(step._fn(leaves, step.data, limit, _ramp(step), step.bias)), spec)
 
     return advance
 
@@ -300,10 +302,10 @@ def child(job: dict) -> dict:
         # closure (the objective, the step's configuration) cannot be serialised; the file's
         # key has to stand for them (the engine's own graph key: spec, rules, shapes)
         fn = torch.compile(_loop_function(step, state0), fullgraph=True, dynamic=False,
-                           options={**(cc._inductor_options(options) or {}),
+                           options={**(cc._inductor_options(options, job["kind"]) or {}),
                                     "guard_filter_fn": torch.compiler.keep_portable_guards_unsafe})
         limit = torch.tensor(0, dtype=torch.long)
-        compiled = _aot_compile(fn, (leaves, step.data, limit, _ramp(step)), out)
+        compiled = _aot_compile(fn, (leaves, step.data, limit, _ramp(step), step.bias), out)
         out["aot_compile_s"] = time.time() - t0
         t1 = time.time()
         compiled.save_compiled_function(job["package"])
@@ -362,8 +364,9 @@ def _first_lines(e: BaseException, n: int = 3, width: int = 400) -> str:
 
 
 class _Flat(torch.nn.Module):
-    """``fn(leaves, data, limit, ramp_steps)`` of flat tensor arguments (what export and
-    AOTInductor take): the state leaves, the ObjectiveData tensors, the limit, the ramp."""
+    """``fn(leaves, data, limit, ramp_steps, bias)`` of flat tensor arguments (what export and
+    AOTInductor take): the state leaves, the ObjectiveData tensors, the limit, the ramp, Adam's
+    bias-correction table."""
 
     def __init__(self, fn, n_leaves: int, data_spec):
         super().__init__()
@@ -372,8 +375,8 @@ class _Flat(torch.nn.Module):
     def forward(self, *flat):
         from torch.utils import _pytree as pytree
 
-        data = pytree.tree_unflatten(list(flat[self.n:-2]), self.data_spec)
-        return tuple(self.fn(list(flat[:self.n]), data, flat[-2], flat[-1]))
+        data = pytree.tree_unflatten(list(flat[self.n:-3]), self.data_spec)
+        return tuple(self.fn(list(flat[:self.n]), data, flat[-3], flat[-2], flat[-1]))
 
 
 def _plain_autograd():
@@ -445,7 +448,8 @@ def child_export(job: dict) -> dict:
     graphs = [("while_loop of the step", cc._loop_fn(step.objective, step.config, spec))]
     if not job.get("plain_autograd"):
         graphs.append(("one step", cc._chunk_fn(step.objective, step.config, spec, 1)))
-    args = (*leaves, *dleaves, torch.tensor(ITERATIONS, dtype=torch.long), _ramp(step))
+    args = (*leaves, *dleaves, torch.tensor(ITERATIONS, dtype=torch.long), _ramp(step),
+            step.bias)
     for name, fn in graphs:
         for strict in (False, True):
             row = {"graph": name, "strict": strict}

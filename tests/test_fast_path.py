@@ -128,8 +128,8 @@ def _reference_decisions(logits, opts, onboard, temperature=1.0, exclusive=True,
     return torch.softmax(torch.where(opts, logits / temperature, -math.inf), dim=-1)[..., :-1]
 
 
-def _reference_bounded_controls(v, u_max):
-    return v * (u_max / torch.sqrt(1.0 + (v * v).sum(-1, keepdim=True)))
+def _reference_bounded_controls(v, u_max, dim=-1):
+    return v * (u_max / torch.sqrt(1.0 + (v * v).sum(dim, keepdim=True)))
 
 
 def _standard_layout(t):

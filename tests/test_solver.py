@@ -111,6 +111,25 @@ def test_bounded_controls_extreme_inputs():
     torch.testing.assert_close(bounded_controls(small, u_max), u_max * small, rtol=1e-7, atol=0)
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_controls_of_the_time_last_view_are_the_same_numbers(dtype):
+    """The single integrator's rollout takes the controls of ``v``'s time-last view
+    (``dim=2``): bitwise the controls of ``v`` itself, and the rollout equals the running sum
+    of ``controls(v) dt`` from the start (float64 reference)."""
+    g = torch.Generator().manual_seed(5)
+    v = torch.randn(3, 2, 29, 2, generator=g, dtype=dtype) * 3
+    u = bounded_controls(v, 0.6)
+    assert torch.equal(bounded_controls(v.transpose(2, 3), 0.6, dim=2).transpose(2, 3), u)
+    start = torch.rand(3, 2, 2, generator=g, dtype=dtype)
+    x = SingleIntegrator(u_max=0.6).rollout(start, v, 0.1)
+    v64 = v.double()
+    steps = v64 * (0.6 / torch.sqrt(1 + (v64 * v64).sum(-1, keepdim=True))) * 0.1
+    ref = torch.cat([start.double().unsqueeze(2), start.double().unsqueeze(2)
+                     + steps.cumsum(2)], dim=2)
+    tol = 1e-13 if dtype == torch.float64 else 2e-6
+    torch.testing.assert_close(x.double(), ref, rtol=0, atol=tol)
+
+
 @pytest.mark.parametrize("method", ["uniform", "mosse_free"])
 def test_solved_steps_are_bounded(method):
     p = mixed_problem()
