@@ -56,6 +56,12 @@ def _settings(iterations=ITERATIONS, compile="false", **objective):
                           objective=ObjectiveSettings(**objective))
 
 
+def _shared_settings(**solver):
+    """The settings of the inductor parity tests: one set, so that they share their graphs
+    (binarisation on, which a graph bakes in; ``log_every`` is not in a graph)."""
+    return dataclasses.replace(_settings(binarise=0.2), **solver)
+
+
 @pytest.fixture
 def traced_only(monkeypatch):
     """``torch.compile`` through dynamo and AOT autograd, without inductor (module docstring)."""
@@ -121,7 +127,7 @@ def test_compiled_solve_equals_eager_float64_and_one_graph_serves_every_problem_
     cfg = torch._dynamo.config
     limit = cfg.recompile_limit
     problem = _problem()
-    settings = dataclasses.replace(_settings(binarise=0.2), log_every=7)
+    settings = _shared_settings(log_every=7)
     for method in ("mosse_systematic_polish", "uniform"):
         eager, compiled = _eager_and_compiled(problem, method, settings)
         _plans_close(eager, compiled)
@@ -291,7 +297,7 @@ class _Recorder:
 @pytest.mark.slow
 def test_every_built_in_method_compiled_equals_eager_float64():
     problem = _problem()
-    settings = _settings()
+    settings = _shared_settings()
     for method in es.method_names():
         eager, compiled = _eager_and_compiled(problem, method, settings)
         _plans_close(eager, compiled)
@@ -355,7 +361,7 @@ def test_compiled_divergence_guard_and_callbacks_equal_the_solver():
     """A setup made non-finite mid-run goes back to its previous iterate, is held and flagged,
     in the compiled step as in the eager one; callbacks and history see the same run."""
     problem = _problem()
-    settings = dataclasses.replace(_settings(), log_every=10)
+    settings = _shared_settings(log_every=10)
     objective = mosse_loss(problem, settings, None)
     lr = {"v": settings.lr, "z": settings.lr_sensing}
     init = cc.initial_parameters(problem, settings)
