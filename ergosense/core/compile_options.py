@@ -12,10 +12,13 @@ from dataclasses import dataclass
 
 # ``auto``: compile a solve whose estimated eager time would pay for the compile within it. With
 # a compile of ``C`` seconds and a compiled step ``s`` times faster, a solve of ``E`` eager seconds
-# gains once ``E > C s / (s - 1)``. Measured on the one step (``benchmarks/README.md``,
-# ``benchmarks/RESULTS-versus-806d594.txt``): at large batches the compiled step is ~1.75x the
-# eager one for plain solves and ~1.25x for MO-SS-E, and a cold compile costs ~15-30 s per graph,
-# so MO-SS-E breaks even near ``30 * 1.25 / 0.25 = 150`` s (plain near 60 s); 150 s covers both.
+# gains once ``E > C s / (s - 1)``. The threshold was set when the compiled step was ~1.75x the
+# eager one at large batches for plain solves and ~1.25x for MO-SS-E (a cold compile ~15-30 s per
+# graph): MO-SS-E broke even near ``30 * 1.25 / 0.25 = 150`` s (plain near 60 s). Since then the
+# compiled step got faster (``benchmarks/RESULTS-versus-806d594-2026-12-21.md``, batch 200:
+# plain 2.5x eager, MO-SS-E 1.7x; batch 25: 9.6x and 5.6x), which moves the break-even to
+# ~50-75 s; the threshold stays at 150 s (conservative: lowering it would change which solves of
+# the committed results compile, and so their numbers at float32 rounding).
 # Eager cost per iteration = fixed + per agent-step (``benchmarks/engine.py``).
 AUTO_COMPILE_SECONDS = 150.0
 EAGER_FIXED_SECONDS = 1.2e-3
