@@ -148,3 +148,95 @@ def test_the_compile_cache_setting_reaches_the_compiled_driver(cache, monkeypatc
     p = es.make_problem(np.ones((1, 2, 8, 8)), np.ones((1, 2), bool), 0.25, K=3, T=6)
     es.optimise_plain(p, es.SolverSettings(iterations=2, compile="true", compile_cache=cache))
     assert seen["persist"] is cache
+
+
+# one package for every batch and team size: per shape "SxM", the state after 15 steps against
+# the same driver run eagerly, and the package's build / load record
+ANY_SHAPE_CHILD = r"""
+import json, sys, numpy as np, torch
+torch.set_num_threads(1)
+import ergosense as es
+from ergosense.core import compiled as cc
+from ergosense.core.losses import make_objective
+from ergosense.core.solver import Solver
+from ergosense.maps import synthetic_maps
+out = []
+for shape in sys.argv[1:]:
+    S, M = (int(v) for v in shape.split("x"))
+    p = es.make_problem(synthetic_maps(S, seed=S), np.ones((M, 3), bool), 0.25, K=4, T=12,
+                        dtype=torch.float64)
+    st = es.SolverSettings(iterations=15)
+    objective = make_objective(p, st, "plain")
+    runs = []
+    for compile in (False, True):
+        step = cc.CompiledStep(objective, Solver(objective, st).config({"v": st.lr}),
+                               compile=compile,
+                               options=cc.CompileOptions(persist=True, dynamic=True, loop=False))
+        runs.append((step, step.run(step.init({"v": cc.initial_parameters(p, st)["v"]}), 15)))
+    (_, eager), (step, got) = runs
+    out.append({"shape": shape, "artifact": step.artifact, "iteration": int(got.iteration),
+                "error": float((step.params(got)["v"] - eager.params["v"]).abs().max())})
+print(json.dumps(out))
+"""
+
+
+def _run(code: str, args: list, cache: Path):
+    env = {**os.environ, "ERGOSENSE_CACHE_DIR": str(cache), "OMP_NUM_THREADS": "1",
+           "PYTHONPATH": str(ROOT)}
+    out = subprocess.run([sys.executable, "-c", code, *args], env=env, cwd=ROOT,
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.slow
+def test_one_package_serves_every_batch_and_team_size(tmp_path):
+    """Built once (3 setups of 2 agents), loaded by a fresh process for 5 x 3, 1 x 4 (a batch
+    of one: padded to 2) and 4 x 4 (as many setups as agents: padded to 5): one package, and
+    in float64 the eager driver's numbers at every shape."""
+    built = _run(ANY_SHAPE_CHILD, ["3x2"], tmp_path)
+    loaded = _run(ANY_SHAPE_CHILD, ["5x3", "1x4", "4x4"], tmp_path)
+    assert built[0]["artifact"]["built"]
+    assert not any(r["artifact"]["built"] for r in loaded)
+    assert {r["artifact"]["path"] for r in built + loaded} == {built[0]["artifact"]["path"]}
+    for r in built + loaded:
+        assert r["iteration"] == 15, r
+        assert r["error"] <= 1e-12, r
+
+
+def test_symbolic_axes_are_named_by_layout_not_by_size():
+    """A team of 3 agents with 3 sensors: the onboard mask ``(S, M, N)`` and the logits
+    ``(S, N + 1, M, T)`` have their agent axis symbolic and only it; single agents keep theirs."""
+    import numpy as np
+
+    import ergosense as es
+    from ergosense.core import compiled as cc
+    from ergosense.core.losses import make_objective
+    from ergosense.core.solver import Solver
+    from ergosense.core.symbolic import shape_key, symbolic_dims
+    from ergosense.maps import synthetic_maps
+
+    for M in (3, 1):
+        p = es.make_problem(synthetic_maps(2, seed=0), np.ones((M, 3), bool), 0.25, K=3, T=6)
+        st = es.SolverSettings(iterations=2)
+        objective = make_objective(p, st, "mosse")
+        lr = {"v": st.lr, "z": st.lr_sensing}
+        step = cc.CompiledStep(objective, Solver(objective, st).config(lr), compile=False)
+        state = step.init(cc.initial_parameters(p, st))
+        dims = symbolic_dims(state, step.data)
+        agents = "agents" if M > 1 else M
+        assert shape_key(step.data.onboard, dims)[0] == ("batch", agents, 3)
+        assert shape_key(state.params["z"], dims)[0] == ("batch", 4, agents, 6)
+        assert shape_key(state.params["v"], dims)[0] == ("batch", agents, 5, 2)
+        assert shape_key(step.data.xi, dims)[0] == ("batch", 3, 3, 3)
+        assert shape_key(step.data.metric_weights, dims)[0] == (3, 3)  # shared: no batch
+
+
+def test_a_package_input_is_given_the_layout_it_was_built_for():
+    x = torch.arange(24.0).reshape(2, 3, 4)
+    laid = x.transpose(1, 2).contiguous().transpose(1, 2)  # the last two axes swapped in memory
+    order = artifacts._order(laid)
+    assert order == [0, 2, 1] and artifacts._as_laid_out(laid, order) is laid
+    fixed = artifacts._as_laid_out(x, order)
+    assert artifacts._order(fixed) == order and torch.equal(fixed, x)
+    assert artifacts._as_laid_out(x, [0, 1, 2]) is x

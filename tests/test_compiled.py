@@ -444,7 +444,7 @@ def test_each_kind_is_compiled_and_packaged_with_its_inductor_settings(kind, mon
 
         return stop
 
-    def build(fn, args, scope, package, inductor=None):
+    def build(fn, args, scope, package, inductor=None, dims=None):
         seen["build"] = dict(inductor or {})
         raise RuntimeError("stop after the build's settings")
 

@@ -15,6 +15,14 @@ instead:
    (``torch._C._aoti.AOTIModelPackageLoader``), which imports neither dynamo nor inductor:
    milliseconds.
 
+Symbolic sizes (``dims`` of :func:`build`): the batch and agent axes of the inputs marked
+dynamic before the capture (``torch._dynamo.mark_dynamic``), the captured graph's size arguments
+replaced by ``aten.sym_size`` of the tensors they measure (:func:`_sizes_from_tensors`), and the
+graph exported with one ``torch.export.Dim`` per axis name: one package then serves every size
+of those axes (one step per call: torch 2.13 cannot lower a ``while_loop`` with dynamic shapes;
+:mod:`ergosense.core.symbolic`). A package reads its inputs in the memory layout it was built for
+and checks no strides, so each input is given that layout (:func:`_as_laid_out`).
+
 Where: :func:`cache_root` (``$ERGOSENSE_CACHE_DIR``, else ``$XDG_CACHE_HOME/ergosense``, else
 ``~/.cache/ergosense``), ``compiled/<key>.pt2`` and ``<key>.json``. The key hashes everything
 the package depends on (:func:`artifact_key`): this package's source code, torch's version, the
@@ -114,11 +122,19 @@ def resolve(source: str, scope: dict):
     return obj
 
 
-def capture(fn, args: tuple) -> tuple:
+def capture(fn, args: tuple, marks: tuple = ()) -> tuple:
     """``(graph, sources)``: the graph AOT autograd hands inductor for ``torch.compile(fn)``
-    on ``args`` and dynamo's source of each of its inputs (see the module docstring)."""
+    on ``args`` and dynamo's source of each of its inputs (see the module docstring).
+
+    ``marks``: ``(tensor, dims)`` pairs, dimensions of input tensors made symbolic
+    (``torch._dynamo.mark_dynamic``); the graph then also takes their sizes as arguments, which
+    are replaced by ``aten.sym_size`` of the tensors they measure (:func:`_sizes_from_tensors`),
+    so that every input of the returned graph is a tensor."""
+    import torch._dynamo
     from torch._functorch.aot_autograd import aot_module_simplified
 
+    for tensor, dims in marks:
+        torch._dynamo.mark_dynamic(tensor, list(dims))
     got = {}
 
     def backend(gm, example_inputs):
@@ -131,8 +147,46 @@ def capture(fn, args: tuple) -> tuple:
 
         return aot_module_simplified(gm, example_inputs, fw_compiler=keep)
 
-    torch.compile(fn, backend=backend, fullgraph=True, dynamic=False)(*args)
+    torch.compile(fn, backend=backend, fullgraph=True, dynamic=None if marks else False)(*args)
+    if marks:
+        return _sizes_from_tensors(got["graph"], got["sources"])
     return got["graph"], got["sources"]
+
+
+_SIZE_SOURCE = re.compile(r"(.*)\.size\(\)\[(\d+)\]$")
+
+
+def _sizes_from_tensors(graph, sources: list) -> tuple:
+    """``graph`` with each size argument (source ``<tensor>.size()[d]``) replaced by
+    ``aten.sym_size(<tensor>, d)`` of its tensor argument, and the remaining sources."""
+    placeholders = [n for n in graph.graph.nodes if n.op == "placeholder"]
+    by_source = dict(zip(sources, placeholders, strict=True))
+    kept = []
+    for source, node in zip(sources, placeholders, strict=True):
+        m = _SIZE_SOURCE.match(source)
+        if m is None:
+            kept.append(source)
+            continue
+        tensor = by_source[m.group(1)]
+        with graph.graph.inserting_after(tensor):
+            size = graph.graph.call_function(torch.ops.aten.sym_size.int,
+                                             (tensor, int(m.group(2))))
+        node.replace_all_uses_with(size)
+        graph.graph.erase_node(node)
+    graph.graph.lint()
+    graph.recompile()
+    return graph, kept
+
+
+class _Exported(torch.nn.Module):
+    """A captured graph as a module of tensor arguments (what ``torch.export`` takes)."""
+
+    def __init__(self, graph):
+        super().__init__()
+        self.graph_module = graph
+
+    def forward(self, *tensors):
+        return self.graph_module(*tensors)
 
 
 def _write_atomic(path: Path, write) -> None:
@@ -160,46 +214,78 @@ def _locked(path: Path):
         yield
 
 
-def build(fn, args: tuple, scope: dict, package: Path, inductor: dict | None = None) -> dict:
+def build(fn, args: tuple, scope: dict, package: Path, inductor: dict | None = None,
+          dims: dict | None = None) -> dict:
     """Build the package of ``fn`` on ``args`` at ``package`` (and its sources file);
     ``scope`` names the arguments for :func:`resolve`; ``inductor``: inductor's settings for the
-    build. Returns the build's timings."""
-    import torch._inductor
+    build; ``dims``: symbolic dimensions, ``{id(tensor): (tensor, {dim: name})}`` for input
+    tensors of ``args`` (the package then serves every size of each named dimension, one
+    symbol per name, sizes 2 and up). Returns the build's timings."""
+    from torch._inductor import aoti_compile_and_package
 
     t0 = time.perf_counter()
-    graph, sources = capture(fn, args)
+    marks = tuple((t, tuple(d)) for t, d in (dims or {}).values())
+    graph, sources = capture(fn, args, marks)
     inputs = tuple(resolve(s, scope) for s in sources)
     t1 = time.perf_counter()
-    program = torch.export.export(graph, inputs, strict=False)
+    if dims:
+        symbols = {name: torch.export.Dim(name, min=2) for _, d in dims.values()
+                   for name in d.values()}
+        shapes = tuple({i: symbols[n] for i, n in dims[id(t)][1].items()} if id(t) in dims
+                       else None for t in inputs)
+        program = torch.export.export(_Exported(graph), inputs, dynamic_shapes=(shapes,),
+                                      strict=False)
+    else:
+        program = torch.export.export(graph, inputs, strict=False)
     t2 = time.perf_counter()
+    orders = [_order(t) for t in inputs]
     _write_atomic(package.with_suffix(SOURCES_SUFFIX),
-                  lambda p: p.write_text(json.dumps({"sources": sources})))
-    _write_atomic(package, lambda p: torch._inductor.aoti_compile_and_package(
+                  lambda p: p.write_text(json.dumps({"sources": sources, "orders": orders})))
+    _write_atomic(package, lambda p: aoti_compile_and_package(
         program, package_path=str(p), inductor_configs=inductor or None))
     t3 = time.perf_counter()
     return {"capture_s": t1 - t0, "export_s": t2 - t1, "compile_s": t3 - t2}
 
 
+def _order(t: torch.Tensor) -> list:
+    """The axes of ``t`` from the largest stride to the smallest (its memory layout)."""
+    return sorted(range(t.dim()), key=lambda i: (-t.stride(i), i))
+
+
+def _as_laid_out(t: torch.Tensor, order: list) -> torch.Tensor:
+    """``t`` stored with its axes in ``order`` (a copy only where its layout differs: a
+    package reads its inputs in the layout it was built for and checks no strides)."""
+    if t.dim() < 2 or _order(t) == order or t.is_contiguous() and order == list(range(t.dim())):
+        return t
+    inverse = sorted(range(len(order)), key=order.__getitem__)
+    return t.permute(order).contiguous().permute(inverse)
+
+
 class Package:
     """A loaded package: ``package(scope) -> outputs`` runs it on the inputs its sources name
-    in ``scope`` (the loop's arguments by name)."""
+    in ``scope`` (the loop's arguments by name), each in the memory layout it was built for."""
 
     def __init__(self, path: Path):
         self.path = path
-        self.sources = json.loads(path.with_suffix(SOURCES_SUFFIX).read_text())["sources"]
+        saved = json.loads(path.with_suffix(SOURCES_SUFFIX).read_text())
+        self.sources, self.orders = saved["sources"], saved.get("orders")
         self.loader = torch._C._aoti.AOTIModelPackageLoader(str(path), "model", False, 1, -1)
 
     def __call__(self, scope: dict) -> list:
-        return list(self.loader.run([resolve(s, scope) for s in self.sources]))
+        inputs = [resolve(s, scope) for s in self.sources]
+        if self.orders is not None:
+            inputs = [_as_laid_out(t, o) for t, o in zip(inputs, self.orders, strict=True)]
+        return list(self.loader.run(inputs))
 
 
 def load_or_build(key: str, fn, args: tuple, scope: dict, context=contextlib.nullcontext,
-                  inductor: dict | None = None) -> tuple[Package, dict]:
+                  inductor: dict | None = None, dims: dict | None = None
+                  ) -> tuple[Package, dict]:
     """The package of ``key``: loaded if it exists (a broken one is deleted and rebuilt), else
     built from ``fn`` on ``args`` under the key's lock and inside ``context()`` (another
     process's build is waited for and loaded). Returns ``(package, info)``; ``info["built"]``
     says whether this call built it, with the build's and the load's timings. Loading imports
-    neither dynamo nor inductor."""
+    neither dynamo nor inductor. ``dims``: symbolic dimensions of the build (:func:`build`)."""
     folder = compiled_dir()
     package = folder / f"{key}{PACKAGE_SUFFIX}"
     info = {"built": False, "path": str(package)}
@@ -213,7 +299,7 @@ def load_or_build(key: str, fn, args: tuple, scope: dict, context=contextlib.nul
             if loaded is not None:
                 return loaded, info
         with context():
-            info.update(build(fn, args, scope, package, inductor), built=True)
+            info.update(build(fn, args, scope, package, inductor, dims), built=True)
     t0 = time.perf_counter()
     loaded = Package(package)
     info["load_s"] = time.perf_counter() - t0

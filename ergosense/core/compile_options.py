@@ -59,14 +59,18 @@ class CompileOptions:
             surplus steps are masked out (no recompile).
         mode: ``torch.compile`` mode (``None``: default; ``"max-autotune-no-cudagraphs"``).
         dynamic: ``torch.compile(dynamic=...)``; ``False`` (static shapes, the fastest code);
-            ``True`` implies ``loop=False`` (torch 2.13 cannot lower a dynamic ``while_loop``).
+            ``True`` implies ``loop=False`` (torch 2.13 cannot lower a dynamic ``while_loop``);
+            with ``persist``: one package for every batch and team size (one step per call,
+            the batch and agent axes symbolic: :mod:`ergosense.core.symbolic`; a horizon ``T``
+            per package; single-agent problems get their own).
         cpp_wrapper: generate the graph's host code in C++ instead of Python (less per-kernel
             overhead; slower first compile).
         bucket: pad the batch up to :func:`bucket_size` so that nearby batch sizes share one
             compiled graph (padded rows are copies of the first setup, dropped at the end).
         persist: keep the compiled loop on disk as an AOTInductor package and load it in any
-            later process (:mod:`ergosense.core.artifacts`; with ``loop``, on the CPU, for the
-            built-in dynamics; otherwise ``torch.compile`` as without it).
+            later process (:mod:`ergosense.core.artifacts`; with ``loop``, or with ``dynamic``
+            one step, on the CPU, for the built-in dynamics; otherwise ``torch.compile`` as
+            without it).
     """
 
     loop: bool = True

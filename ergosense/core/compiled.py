@@ -51,6 +51,7 @@ from .initial import initial_controls, seeded_logits
 from .losses import KINDS, Objective
 from .objective import SHARED, ObjectiveData
 from .step import StepConfig, StepState, bias_table, init_state, rules_compile, step
+from .symbolic import shape_key, symbolic_dims
 
 # with callbacks, the compiled solve hands back to the host every this many iterations (the
 # callbacks then see each iteration of the segment, with the state at its end)
@@ -213,6 +214,14 @@ class CompiledStep:
         self.objective, self.config, self.options = objective, config, options
         self.n_setups = int(objective.data.start_states.shape[0])
         self.rows = rows or self.n_setups
+        # one package for every batch and team size: one step per call, sizes symbolic
+        agents = int(objective.data.agent_mask.shape[1])
+        self.any_shape = (compile and options.persist and bool(options.dynamic)
+                          and artifacts.persistable(
+                              objective.dynamics, objective.data.start_states.device) is None)
+        if self.any_shape:  # the capture specialises sizes 0 and 1, and equal sizes share a
+            self.rows = max(self.rows, 2)  # symbol: pad a batch of 1, or one as large as a team
+            self.rows += int(self.rows == agents)
         self.data = ObjectiveData(*(
             v if (k in SHARED or v is None) else _pad_rows(v, self.rows).contiguous()
             for k, v in objective.data._asdict().items()))
@@ -235,18 +244,21 @@ class CompiledStep:
             key = (self.objective.spec.graph_key, _dynamics_key(self.objective.dynamics),
                    self.config, self.options, shapes, tuple((None if t is None else tuple(t.shape))
                                                for t in pytree.tree_leaves(self.data)))
-            self.persisted = self.loop and self.options.persist and artifacts.persistable(
-                self.objective.dynamics, leaves[0].device) is None
+            self.persisted = self.any_shape or (
+                self.loop and self.options.persist and artifacts.persistable(
+                    self.objective.dynamics, leaves[0].device) is None)
             fn = _COMPILED.get_recent(key) or _COMPILED.put(key, self._from_package(
-                fn, leaves) if self.persisted else torch.compile(
+                fn, leaves, symbolic_dims(state, self.data) if self.any_shape else None)
+                if self.persisted else torch.compile(
                 fn, fullgraph=True, dynamic=self.options.dynamic,
                 options=_inductor_options(self.options, self.objective.spec.kind)))
         self._fn = fn
         return fn
 
-    def _from_package(self, fn, leaves):
-        """The loop ``fn`` as an AOTInductor package (:mod:`.artifacts`): loaded from the
-        cache folder, or built there on first use."""
+    def _from_package(self, fn, leaves, dims: dict | None = None):
+        """``fn`` (the loop; with ``dims``, one step with those symbolic dimensions) as an
+        AOTInductor package (:mod:`.artifacts`): loaded from the cache folder, or built there
+        on first use."""
         limit, ramp = torch.tensor(0), torch.tensor(int(self.objective.ramp_steps))
         inductor = inductor_configs(self.objective.spec.kind)
         scope = {"leaves": leaves, "data": self.data, "limit": limit, "ramp_steps": ramp,
@@ -259,12 +271,12 @@ class CompiledStep:
                  "lr": self.config.lr, "rules": rules,
                  "options": repr(dataclasses.replace(self.options, persist=False)),
                  "inductor": sorted(inductor.items()),
-                 "leaves": [(tuple(t.shape), str(t.dtype)) for t in leaves],
-                 "data": [None if t is None else (tuple(t.shape), str(t.dtype))
+                 "leaves": [shape_key(t, dims) for t in leaves],
+                 "data": [None if t is None else shape_key(t, dims)
                           for t in pytree.tree_leaves(self.data)]}
         package, self.artifact = artifacts.load_or_build(
             artifacts.artifact_key(graph), fn, (leaves, self.data, limit, ramp, self.bias), scope,
-            context=_recompile_limit, inductor=inductor)
+            context=_recompile_limit, inductor=inductor, dims=dims)
 
         def run(leaves, data, limit, ramp_steps, bias):
             return package({"leaves": leaves, "data": data, "limit": limit,
@@ -275,9 +287,9 @@ class CompiledStep:
     def init(self, params: dict) -> StepState:
         """The state of a fresh run from ``params`` (``"v"`` ``(S, M, T-1, C)``, and for
         MO-SS-E ``"z"`` the channels-first logits ``(S, N + 1, M, T)``)."""
-        params = self.objective.laid_out(params)
-        return init_state({k: _pad_rows(p.detach(), self.rows) for k, p in params.items()},
-                          self.config, compiling=self.compiled, tensor_iteration=True)
+        params = self.objective.laid_out({k: _pad_rows(p.detach(), self.rows)
+                                          for k, p in params.items()})  # padded, then laid out
+        return init_state(params, self.config, compiling=self.compiled, tensor_iteration=True)
 
     def advance(self, state: StepState, upto: int) -> StepState:
         """Step until ``iteration == upto`` or every setup is held (then ``iteration`` is the

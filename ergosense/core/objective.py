@@ -120,6 +120,8 @@ class ObjectiveData(NamedTuple):
 
 
 SHARED = ("metric_weights", "tables", "pool", "upper")  # ObjectiveData fields without a setup axis
+# the agent axis of each ObjectiveData field that has one (the layouts above)
+AGENT_AXIS = {"start_states": 1, "agent_mask": 1, "opts": 2, "onboard": 1, "samples": 1}
 
 
 def objective_data(problem: Problem, normalisation: str = "per_sensor", *, targets=None,
