@@ -40,12 +40,7 @@ print(json.dumps({"artifact": step.artifact, "persisted": step.persisted,
 
 
 def _child(mode: str, cache: Path) -> dict:
-    env = {**os.environ, "ERGOSENSE_CACHE_DIR": str(cache), "OMP_NUM_THREADS": "1",
-           "PYTHONPATH": str(ROOT)}
-    out = subprocess.run([sys.executable, "-c", CHILD, mode], env=env, cwd=ROOT,
-                         capture_output=True, text=True, timeout=600)
-    assert out.returncode == 0, out.stderr[-3000:]
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return _run(CHILD, [mode], cache)
 
 
 def test_cache_root_follows_the_environment(monkeypatch, tmp_path):
@@ -181,8 +176,11 @@ print(json.dumps(out))
 
 
 def _run(code: str, args: list, cache: Path):
+    """``code`` run with ``args`` in a fresh process on the cache folder ``cache`` (one thread,
+    inductor compiling in-process, so a build does not take the other test worker's core);
+    its last line of output, parsed."""
     env = {**os.environ, "ERGOSENSE_CACHE_DIR": str(cache), "OMP_NUM_THREADS": "1",
-           "PYTHONPATH": str(ROOT)}
+           "TORCHINDUCTOR_COMPILE_THREADS": "1", "PYTHONPATH": str(ROOT)}
     out = subprocess.run([sys.executable, "-c", code, *args], env=env, cwd=ROOT,
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
