@@ -255,7 +255,7 @@ def _order(t: torch.Tensor) -> list:
 def _as_laid_out(t: torch.Tensor, order: list) -> torch.Tensor:
     """``t`` stored with its axes in ``order`` (a copy only where its layout differs: a
     package reads its inputs in the layout it was built for and checks no strides)."""
-    if t.dim() < 2 or _order(t) == order or t.is_contiguous() and order == list(range(t.dim())):
+    if t.dim() < 2 or _order(t) == order:
         return t
     inverse = sorted(range(len(order)), key=order.__getitem__)
     return t.permute(order).contiguous().permute(inverse)

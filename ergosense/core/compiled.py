@@ -214,11 +214,11 @@ class CompiledStep:
         self.objective, self.config, self.options = objective, config, options
         self.n_setups = int(objective.data.start_states.shape[0])
         self.rows = rows or self.n_setups
+        can_persist = compile and options.persist and artifacts.persistable(
+            objective.dynamics, objective.data.start_states.device) is None
         # one package for every batch and team size: one step per call, sizes symbolic
         agents = int(objective.data.agent_mask.shape[1])
-        self.any_shape = (compile and options.persist and bool(options.dynamic)
-                          and artifacts.persistable(
-                              objective.dynamics, objective.data.start_states.device) is None)
+        self.any_shape = can_persist and bool(options.dynamic)
         if self.any_shape:  # the capture specialises sizes 0 and 1, and equal sizes share a
             self.rows = max(self.rows, 2)  # symbol: pad a batch of 1, or one as large as a team
             self.rows += int(self.rows == agents)
@@ -229,7 +229,8 @@ class CompiledStep:
         self.compiled = compile
         # dynamic shapes inside a while_loop body fail to lower in torch 2.13
         self.loop = compile and options.loop and not options.dynamic and _loop_available()
-        self.persisted = False  # whether the loop runs from a package (.artifacts)
+        # whether the solve runs from a package (.artifacts): the loop's, or the any-shape step's
+        self.persisted = self.any_shape or (can_persist and self.loop)
         self.artifact = None  # the package's build / load record
         self._fn = None
 
@@ -244,9 +245,6 @@ class CompiledStep:
             key = (self.objective.spec.graph_key, _dynamics_key(self.objective.dynamics),
                    self.config, self.options, shapes, tuple((None if t is None else tuple(t.shape))
                                                for t in pytree.tree_leaves(self.data)))
-            self.persisted = self.any_shape or (
-                self.loop and self.options.persist and artifacts.persistable(
-                    self.objective.dynamics, leaves[0].device) is None)
             fn = _COMPILED.get_recent(key) or _COMPILED.put(key, self._from_package(
                 fn, leaves, symbolic_dims(state, self.data) if self.any_shape else None)
                 if self.persisted else torch.compile(
