@@ -126,8 +126,8 @@ def test_a_package_is_built_once_and_loaded_by_a_fresh_process(tmp_path):
                                    rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("cache", [False, True])
-def test_the_compile_cache_setting_reaches_the_compiled_driver(cache, monkeypatch):
+@pytest.mark.parametrize("cache, shapes", [(False, "any"), (True, "any"), (True, "each")])
+def test_the_compile_cache_setting_reaches_the_compiled_driver(cache, shapes, monkeypatch):
     import numpy as np
 
     import ergosense as es
@@ -136,13 +136,46 @@ def test_the_compile_cache_setting_reaches_the_compiled_driver(cache, monkeypatc
     seen = {}
 
     def fake_run(solver, params, lr, options):
-        seen["persist"] = options.persist
+        seen["options"] = options
         return solver.solve(params, lr)
 
     monkeypatch.setattr(cc, "_run_compiled", fake_run)
     p = es.make_problem(np.ones((1, 2, 8, 8)), np.ones((1, 2), bool), 0.25, K=3, T=6)
-    es.optimise_plain(p, es.SolverSettings(iterations=2, compile="true", compile_cache=cache))
-    assert seen["persist"] is cache
+    es.optimise_plain(p, es.SolverSettings(iterations=2, compile="true", compile_cache=cache,
+                                           compile_shapes=shapes))
+    assert seen["options"].persist is cache
+    assert seen["options"].dynamic is (cache and shapes == "any")
+    # auto on a two-step solve: from the any-shape package only (no compile would pay)
+    seen.clear()
+    es.optimise_plain(p, es.SolverSettings(iterations=2, compile_cache=cache,
+                                           compile_shapes=shapes))
+    assert ("options" in seen) is (cache and shapes == "any")
+
+
+def test_auto_with_a_package_cache_compiles_nothing_that_cannot_be_packaged(monkeypatch):
+    """A user dynamics' code is not part of a package key: under ``auto`` its solve keeps the
+    time rule (a short solve runs eagerly), and ``true`` compiles it in the process."""
+    import numpy as np
+
+    import ergosense as es
+    from ergosense.core import compiled as cc
+    from ergosense.core.dynamics import SingleIntegrator
+
+    class Mine(SingleIntegrator):
+        pass
+
+    seen = []
+
+    def fake_run(solver, params, lr, options):
+        seen.append(options)
+        return solver.solve(params, lr)
+
+    monkeypatch.setattr(cc, "_run_compiled", fake_run)
+    p = es.make_problem(np.ones((1, 2, 8, 8)), np.ones((1, 2), bool), 0.25, K=3, T=6,
+                        dynamics=Mine(u_max=1.0))
+    for mode in ("auto", "true"):
+        es.optimise_plain(p, es.SolverSettings(iterations=2, compile=mode, compile_cache=True))
+    assert seen == [cc.CompileOptions()]  # only "true", as a compile in the process
 
 
 # one package for every batch and team size: per shape "SxM", the state after 15 steps against

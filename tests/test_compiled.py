@@ -248,6 +248,26 @@ def test_auto_compiles_a_solve_whose_eager_time_pays_for_the_compile():
     assert cc.wanted(wide, short, "auto")
 
 
+def test_auto_runs_every_solve_from_an_any_shape_package_and_never_asks_the_disk(
+        tmp_path, monkeypatch):
+    tiny = _problem(S=1, teams=[np.ones((1, 3), bool)])
+    cached = dataclasses.replace(_settings(iterations=300), compile_cache=True)
+    assert cached.compile_shapes == "any"
+    assert cc.wanted(tiny, cached, "auto")  # a package serving every shape: always worth it
+    each = dataclasses.replace(cached, compile_shapes="each")
+    assert not cc.wanted(tiny, each, "auto")  # a build per shape: the time rule
+    assert not cc.wanted(tiny, cached, "false")
+    # the same answer whether or not any package exists on disk
+    monkeypatch.setenv("ERGOSENSE_CACHE_DIR", str(tmp_path / "empty"))
+    assert cc.wanted(tiny, cached, "auto")
+    with pytest.raises(ValueError, match="compile_shapes must be one of .*'every'"):
+        SolverSettings(compile_shapes="every")
+    options = {"any": cc.options_for(cached), "each": cc.options_for(each)}
+    assert options["any"].dynamic and options["any"].persist and not options["any"].loop
+    assert options["each"].loop and options["each"].persist and not options["each"].dynamic
+    assert cc.options_for(_settings()) == cc.CompileOptions()
+
+
 def test_the_graph_cache_is_bounded_and_resettable():
     cache = cc._Bounded(2)
     for k in "abc":

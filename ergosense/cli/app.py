@@ -2,13 +2,15 @@
 
 ``ergosense --help`` describes the groups, presets and examples. A bad value on the command
 line prints one line, ``ergosense: error: ...``, and exits with status 2 (:mod:`.errors`);
-``HYDRA_FULL_ERROR=1`` gives the full traceback instead.
+``HYDRA_FULL_ERROR=1`` gives the full traceback instead. ``ergosense warmup [overrides]``
+builds the compiled packages of that run beforehand (:mod:`.warmup`).
 """
 
 from __future__ import annotations
 
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 import hydra
@@ -21,6 +23,7 @@ from ..experiment.schema import register
 from .errors import describe
 from .plugins import load_plugins
 from .progress import TqdmProgress
+from .warmup import warmup_argv
 
 load_plugins()
 register()
@@ -63,7 +66,17 @@ class _JobErrorLine:
 
 
 def main() -> None:
-    """Console entry point: :func:`app` with one-line errors (module docstring)."""
+    """Console entry point: :func:`app` with one-line errors (module docstring);
+    ``ergosense warmup [overrides]`` builds the run's compiled packages (:mod:`.warmup`)."""
+    if sys.argv[1:2] == ["warmup"]:
+        with tempfile.TemporaryDirectory(prefix="ergosense-warmup-") as folder:
+            sys.argv = [sys.argv[0], *warmup_argv(sys.argv[2:], Path(folder))]
+            _main()
+        return
+    _main()
+
+
+def _main() -> None:
     full = os.environ.get("HYDRA_FULL_ERROR") == "1"
     os.environ["HYDRA_FULL_ERROR"] = "1"  # let Hydra raise, so the error reaches us here
     stderr = sys.stderr

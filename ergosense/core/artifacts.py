@@ -45,9 +45,11 @@ import contextlib
 import functools
 import hashlib
 import json
+import logging
 import os
 import re
 import time
+import warnings
 from pathlib import Path
 
 import torch
@@ -55,6 +57,7 @@ import torch
 PACKAGE_SUFFIX, SOURCES_SUFFIX = ".pt2", ".json"
 _SOURCE = re.compile(r"L\['(\w+)'\]((?:\[\d+\]|\.\w+)*)$")
 _PART = re.compile(r"\[(\d+)\]|\.(\w+)")
+log = logging.getLogger(__name__)
 
 
 def cache_root() -> Path:
@@ -241,8 +244,10 @@ def build(fn, args: tuple, scope: dict, package: Path, inductor: dict | None = N
     orders = [_order(t) for t in inputs]
     _write_atomic(package.with_suffix(SOURCES_SUFFIX),
                   lambda p: p.write_text(json.dumps({"sources": sources, "orders": orders})))
-    _write_atomic(package, lambda p: aoti_compile_and_package(
-        program, package_path=str(p), inductor_configs=inductor or None))
+    with warnings.catch_warnings():  # torch's own pickling of the program's tree specs
+        warnings.filterwarnings("ignore", r".*LeafSpec.* is deprecated", FutureWarning)
+        _write_atomic(package, lambda p: aoti_compile_and_package(
+            program, package_path=str(p), inductor_configs=inductor or None))
     t3 = time.perf_counter()
     return {"capture_s": t1 - t0, "export_s": t2 - t1, "compile_s": t3 - t2}
 
@@ -298,8 +303,12 @@ def load_or_build(key: str, fn, args: tuple, scope: dict, context=contextlib.nul
             loaded = _try_load(package, info)
             if loaded is not None:
                 return loaded, info
+        log.info("building compiled package %s (once per machine, about a minute or two)",
+                 package.name)
         with context():
             info.update(build(fn, args, scope, package, inductor, dims), built=True)
+        log.info("built %s in %.0f s", package.name,
+                 info["capture_s"] + info["export_s"] + info["compile_s"])
     t0 = time.perf_counter()
     loaded = Package(package)
     info["load_s"] = time.perf_counter() - t0

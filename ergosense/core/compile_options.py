@@ -25,6 +25,8 @@ EAGER_FIXED_SECONDS = 1.2e-3
 EAGER_POINT_SECONDS = 0.3e-6
 # ``solver.compile``: whether a solve runs through this driver (:func:`wanted`)
 COMPILE_MODES = ("auto", "true", "false")
+# ``solver.compile_shapes``: the package ``solver.compile_cache`` keeps (:func:`options_for`)
+COMPILE_SHAPES = ("any", "each")
 # Inductor settings by objective kind, measured side by side (``benchmarks/README.md``, "Two
 # compile-only changes"; ``benchmarks/inductor_settings.py``): with
 # ``realize_reads_threshold = 1`` inductor stores every intermediate that more than one loop
@@ -42,6 +44,15 @@ def compile_mode(value) -> str:
     text = {"on": "true", "off": "false", "1": "true", "0": "false"}.get(text, text)
     if text not in COMPILE_MODES:
         raise ValueError(f"solver.compile must be one of {list(COMPILE_MODES)}, got {value!r}")
+    return text
+
+
+def compile_shapes(value) -> str:
+    """``value`` as one of :data:`COMPILE_SHAPES`; a clear error otherwise."""
+    text = str(value).strip().lower()
+    if text not in COMPILE_SHAPES:
+        raise ValueError(f"solver.compile_shapes must be one of {list(COMPILE_SHAPES)}, "
+                         f"got {value!r}")
     return text
 
 
@@ -111,18 +122,44 @@ def _estimate(points: int, iterations: int) -> float:
     return iterations * (EAGER_FIXED_SECONDS + EAGER_POINT_SECONDS * points)
 
 
+def options_for(settings) -> CompileOptions:
+    """The compile options ``settings`` (:class:`~ergosense.core.solver.SolverSettings`) ask
+    for. Without ``compile_cache``: a ``torch.compile`` of the whole loop in the process. With
+    it, an AOTInductor package on disk: ``compile_shapes="any"`` (default), one package of one
+    step whose batch and team sizes are symbolic, built once per machine for each solve kind,
+    horizon, map grid and dtype (and apart for single agents), serving every batch and team
+    size (one call per step); ``"each"``: a package of the whole loop per shape (one call per
+    solve, the fastest per iteration, one build per batch and team size)."""
+    if not settings.compile_cache:
+        return CompileOptions()
+    if settings.compile_shapes == "any":
+        return CompileOptions(loop=False, dynamic=True, persist=True)
+    return CompileOptions(persist=True)
+
+
+def from_any_shape_package(settings) -> bool:
+    """Whether ``settings`` keep the solve in a package that serves every batch and team size
+    (``compile_cache`` with ``compile_shapes="any"``)."""
+    return bool(settings.compile_cache) and settings.compile_shapes == "any"
+
+
 def wanted(problem, settings, mode: str | None = None) -> bool:
     """Whether ``mode`` (default ``settings.compile``) asks for the compiled step on this
-    problem: ``"true"``; ``"false"``; ``"auto"``: when this solve's estimated eager time
+    problem: ``"true"``; ``"false"``; ``"auto"``: when the solve runs from a package that
+    serves every batch and team size (:func:`from_any_shape_package`: built once per machine,
+    ``ergosense warmup``, or on first use), or when this solve's estimated eager time
     (:func:`estimated_eager_seconds`) is at least :data:`AUTO_COMPILE_SECONDS`, i.e. when a
-    compile pays for itself within the solve. The choice depends on the solve alone (never on
-    what the process solved before), so the same config always gives the same numbers."""
+    compile pays for itself within the solve. The choice depends on the settings and the solve
+    alone, never on what the process solved before or on which packages exist on disk, so the
+    same config always gives the same numbers."""
     points = problem.n_setups * problem.max_agents * problem.T
     return wanted_for_points(points, settings, mode)
 
 
 def wanted_for_points(points: int, settings, mode) -> bool:
+    """:func:`wanted` for a solve of ``points`` agent-steps (setups x agents x horizon)."""
     mode = compile_mode(mode or settings.compile)
     if mode != "auto":
         return mode == "true"
-    return _estimate(points, settings.iterations) >= AUTO_COMPILE_SECONDS
+    return (from_any_shape_package(settings)
+            or _estimate(points, settings.iterations) >= AUTO_COMPILE_SECONDS)

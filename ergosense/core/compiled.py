@@ -43,7 +43,9 @@ from .compile_options import (  # noqa: F401 - the driver's settings, importable
     bucket_size,
     compile_mode,
     estimated_eager_seconds,
+    from_any_shape_package,
     inductor_configs,
+    options_for,
     wanted,
     wanted_for_points,
 )
@@ -342,6 +344,13 @@ def unsupported(solver, params: dict | None = None) -> str | None:
     return rules_compile(solver.rules)
 
 
+def _packaged(solver) -> bool:
+    """Whether ``solver``'s solve can run from a package (:func:`.artifacts.persistable`)."""
+    objective = solver.loss_fn
+    return isinstance(objective, Objective) and artifacts.persistable(
+        objective.dynamics, objective.data.start_states.device) is None
+
+
 def _compile_available() -> bool:
     try:
         import torch._dynamo
@@ -379,10 +388,12 @@ def minimise(solver, params: dict, lr: dict, *, mode: str | None = None,
     settings = solver.settings
     v = params["v"]
     points = int(v.shape[0]) * int(v.shape[1]) * (int(v.shape[2]) + 1)
+    if from_any_shape_package(settings) and not _packaged(solver):
+        settings = dataclasses.replace(settings, compile_cache=False)  # the in-process compile
     if not wanted_for_points(points, settings, mode):
         return solver.solve(params, lr)
     reason = unsupported(solver, params)
-    options = options or CompileOptions(persist=settings.compile_cache)
+    options = options or options_for(settings)
     tries = [options] + ([dataclasses.replace(options, loop=False)] if options.loop else [])
     for opts in tries if reason is None else ():
         key = (solver.loss_fn.spec.graph_key, tuple(tuple(p.shape) for p in params.values()),

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from .compile_options import compile_mode
+from .compile_options import compile_mode, compile_shapes
 from .objective import ObjectiveSettings
 from .step import Plateau, StepConfig, StepState, as_rule, init_state, step
 from .validation import check_non_negative, check_positive, check_positive_int
@@ -79,8 +79,13 @@ class SolverSettings:
             agree to float32 rounding; where compiling is unavailable or fails, eager runs.
         compile_cache: keep each compiled solve on disk, an AOTInductor package in the user
             cache folder (:mod:`ergosense.core.artifacts`), and load it in any later process
-            instead of compiling. Off by default: a package's first build takes about as long
-            as a compile, and ``auto`` does not yet count packages already built.
+            instead of compiling; with ``compile_shapes="any"``, ``auto`` then runs every
+            trajectory and MO-SS-E solve from its package (:func:`.compile_options.wanted`).
+            Off by default: a package is built on first use (about one to two minutes per solve
+            kind, horizon, grid and dtype; ``ergosense warmup`` builds a sweep's beforehand).
+        compile_shapes: which package ``compile_cache`` keeps
+            (:func:`.compile_options.options_for`): ``"any"`` (one step serving every batch and
+            team size) or ``"each"`` (the whole loop, one package per shape).
         objective: the weights of the objective's terms.
     """
 
@@ -100,6 +105,7 @@ class SolverSettings:
     stop_tolerance: float = 1e-4
     compile: str = "auto"
     compile_cache: bool = False
+    compile_shapes: str = "any"
     objective: ObjectiveSettings = field(default_factory=ObjectiveSettings)
 
     def __post_init__(self):
@@ -119,6 +125,7 @@ class SolverSettings:
         object.__setattr__(self, "compile", compile_mode(self.compile))
         if not isinstance(self.compile_cache, bool):
             raise TypeError(f"compile_cache must be a bool, got {self.compile_cache!r}")
+        object.__setattr__(self, "compile_shapes", compile_shapes(self.compile_shapes))
         if not isinstance(self.objective, ObjectiveSettings):
             raise TypeError(f"objective must be an ObjectiveSettings, got {self.objective!r}")
 

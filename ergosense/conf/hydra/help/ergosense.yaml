@@ -17,6 +17,7 @@ header: |
     ergosense -m method=uniform,mosse_free budget=0.1,0.25       your own sweep
     ergosense problem.dynamics=unicycle problem.omega_max=2.0    a differential-drive rover
     ergosense-collect multirun/quick --out results/quick         tables and figures
+    ergosense warmup experiment=quick    build its compiled packages (then solver.compile_cache=true)
 footer: |
   Methods come from the registry (ergosense.method_names()); plugins named in ERGOSENSE_PLUGINS
   (comma-separated modules) or in the `ergosense.plugins` entry-point group add their own.
