@@ -10,9 +10,14 @@ of torch and ergosense, or of jax, before it; reported apart). Engines:
 - ``default``: ``optimise_plain`` with the default settings (``solver.compile=auto``);
 - ``compiled``: ``solver.compile=true`` (a ``torch.compile`` in the process; torch's own
   caches as the previous rows left them);
-- ``cache, first``: ``solver.compile=true, solver.compile_cache=true`` with an empty cache
-  folder (the package is built: the time a machine pays once per shape);
-- ``cache``: the same with the package built (loaded by torch's C++ loader);
+- ``package per shape, first``: ``solver.compile=true, solver.compile_cache=true,
+  solver.compile_shapes=each`` with no package of the shape yet (it is built: the time a machine
+  pays once per shape);
+- ``package per shape``: the same with the package built (loaded by torch's C++ loader);
+- ``package any shape, first``: ``solver.compile_cache=true`` (``compile=auto``,
+  ``compile_shapes=any``) with an empty cache folder: the one package of every batch size is
+  built (first batch size only: later sizes load it);
+- ``package any shape``: the same with the package built;
 - ``jax``: the JAX peer (``peers/jax_peer.py``), ``jit`` included (its first call of the shape).
 
 Run from the repository root (needs the ``bench`` extra for the jax rows)::
@@ -98,15 +103,17 @@ def main() -> None:
     parser.add_argument("--out")
     a = parser.parse_args()
     cache = tempfile.mkdtemp(prefix="ergosense-first-solve-")
+    each = {"compile": "true", "compile_cache": True, "compile_shapes": "each"}
     engines = [("eager", {"compile": "false"}), ("default", {}),
                ("compiled", {"compile": "true"}),
-               ("cache, first", {"compile": "true", "compile_cache": True}),
-               ("cache", {"compile": "true", "compile_cache": True})]
+               ("package per shape, first", each), ("package per shape", each),
+               ("package any shape, first", {"compile_cache": True}),
+               ("package any shape", {"compile_cache": True})]
     lines = ["| batch | engine | import (s) | call to result (s) | mean final loss |",
              "|---:|---|---:|---:|---:|"]
-    for S in map(int, a.sizes.split(",")):
+    for i, S in enumerate(map(int, a.sizes.split(","))):
         rows = [(name, run(ENGINE, S, json.dumps(s), env={"ERGOSENSE_CACHE_DIR": cache}))
-                for name, s in engines]
+                for name, s in engines if i == 0 or name != "package any shape, first"]
         rows.append(("jax", run(JAX, S, HERE / "peers")))
         for name, r in rows:
             line = (f"| {S} | {name} | {r['import_s']:.2f} | {r['solve_s']:.2f} | "

@@ -271,3 +271,18 @@ def test_a_package_input_is_given_the_layout_it_was_built_for():
     fixed = artifacts._as_laid_out(x, order)
     assert artifacts._order(fixed) == order and torch.equal(fixed, x)
     assert artifacts._as_laid_out(x, [0, 1, 2]) is x
+    # a view in the right order but not dense (every other row) is copied too
+    rows = torch.arange(48.0).reshape(4, 3, 4)[::2]
+    assert artifacts._order(rows) == [0, 1, 2] and not rows.is_contiguous()
+    dense = artifacts._as_laid_out(rows, [0, 1, 2])
+    assert dense.is_contiguous() and torch.equal(dense, rows)
+    assert artifacts._as_laid_out(torch.arange(6.0)[::2], [0]).is_contiguous()
+    # size-1 axes carry no layout
+    one = torch.zeros(3, 1, 4)
+    assert artifacts._as_laid_out(one, [1, 0, 2]) is one
+
+
+def test_a_source_is_parsed_once_into_the_path_every_call_walks():
+    scope = {"data": type("D", (), {"tables": ["a", "b"]})(), "leaves": [10, 11, 12]}
+    assert artifacts._parsed("L['data'].tables[1]") == ("data", "tables", 1)
+    assert artifacts._follow(scope, artifacts._parsed("L['leaves'][2]")) == 12

@@ -116,12 +116,22 @@ def persistable(dynamics, device: torch.device) -> str | None:
 def resolve(source: str, scope: dict):
     """The object a dynamo ``source`` names in ``scope`` (``L['data'].tables[2]`` ->
     ``scope['data'].tables[2]``)."""
+    return _follow(scope, _parsed(source))
+
+
+def _parsed(source: str) -> tuple:
+    """``source`` as the path :func:`_follow` walks: ``("data", "tables", 2)``."""
     m = _SOURCE.match(source)
     if m is None:
         raise ValueError(f"unexpected graph input source {source!r}")
-    obj = scope[m.group(1)]
-    for index, attr in _PART.findall(m.group(2)):
-        obj = obj[int(index)] if index else getattr(obj, attr)
+    return (m.group(1), *(int(index) if index else attr
+                          for index, attr in _PART.findall(m.group(2))))
+
+
+def _follow(scope: dict, path: tuple):
+    obj = scope[path[0]]
+    for part in path[1:]:
+        obj = obj[part] if isinstance(part, int) else getattr(obj, part)
     return obj
 
 
@@ -229,7 +239,8 @@ def build(fn, args: tuple, scope: dict, package: Path, inductor: dict | None = N
     t0 = time.perf_counter()
     marks = tuple((t, tuple(d)) for t, d in (dims or {}).values())
     graph, sources = capture(fn, args, marks)
-    inputs = tuple(resolve(s, scope) for s in sources)
+    # dense in their own layout: the package is built for these strides, and called with them
+    inputs = tuple(_as_laid_out(t, _order(t)) for t in (resolve(s, scope) for s in sources))
     t1 = time.perf_counter()
     if dims:
         symbols = {name: torch.export.Dim(name, min=2) for _, d in dims.values()
@@ -258,9 +269,14 @@ def _order(t: torch.Tensor) -> list:
 
 
 def _as_laid_out(t: torch.Tensor, order: list) -> torch.Tensor:
-    """``t`` stored with its axes in ``order`` (a copy only where its layout differs: a
+    """``t`` stored densely with its axes in ``order`` (a copy only where its strides differ: a
     package reads its inputs in the layout it was built for and checks no strides)."""
-    if t.dim() < 2 or _order(t) == order:
+    step, dense = 1, True
+    for axis in reversed(order):
+        size = t.shape[axis]
+        dense = dense and (size == 1 or t.stride(axis) == step)
+        step *= size
+    if dense:
         return t
     inverse = sorted(range(len(order)), key=order.__getitem__)
     return t.permute(order).contiguous().permute(inverse)
@@ -274,10 +290,11 @@ class Package:
         self.path = path
         saved = json.loads(path.with_suffix(SOURCES_SUFFIX).read_text())
         self.sources, self.orders = saved["sources"], saved.get("orders")
+        self._paths = [_parsed(s) for s in self.sources]  # parsed once, walked every call
         self.loader = torch._C._aoti.AOTIModelPackageLoader(str(path), "model", False, 1, -1)
 
     def __call__(self, scope: dict) -> list:
-        inputs = [resolve(s, scope) for s in self.sources]
+        inputs = [_follow(scope, p) for p in self._paths]
         if self.orders is not None:
             inputs = [_as_laid_out(t, o) for t, o in zip(inputs, self.orders, strict=True)]
         return list(self.loader.run(inputs))
