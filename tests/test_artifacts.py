@@ -155,6 +155,8 @@ def test_the_compile_cache_setting_reaches_the_compiled_driver(cache, shapes, mo
 def test_auto_with_a_package_cache_compiles_nothing_that_cannot_be_packaged(monkeypatch):
     """A user dynamics' code is not part of a package key: under ``auto`` its solve keeps the
     time rule (a short solve runs eagerly), and ``true`` compiles it in the process."""
+    import dataclasses
+
     import numpy as np
 
     import ergosense as es
@@ -176,6 +178,9 @@ def test_auto_with_a_package_cache_compiles_nothing_that_cannot_be_packaged(monk
     for mode in ("auto", "true"):
         es.optimise_plain(p, es.SolverSettings(iterations=2, compile=mode, compile_cache=True))
     assert seen == [cc.CompileOptions()]  # only "true", as a compile in the process
+    cached = es.SolverSettings(iterations=2, compile_cache=True)
+    assert not cc.wanted(p, cached)  # the problem-level rule says the same
+    assert cc.wanted(dataclasses.replace(p, dynamics=SingleIntegrator(u_max=1.0)), cached)
 
 
 # one package for every batch and team size: per shape "SxM", the state after 15 steps against

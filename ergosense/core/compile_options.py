@@ -7,8 +7,11 @@ driver.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+
+from .artifacts import persistable
 
 # ``auto``: compile a solve whose estimated eager time would pay for the compile within it. With
 # a compile of ``C`` seconds and a compiled step ``s`` times faster, a solve of ``E`` eager seconds
@@ -146,14 +149,26 @@ def from_any_shape_package(settings) -> bool:
 def wanted(problem, settings, mode: str | None = None) -> bool:
     """Whether ``mode`` (default ``settings.compile``) asks for the compiled step on this
     problem: ``"true"``; ``"false"``; ``"auto"``: when the solve runs from a package that
-    serves every batch and team size (:func:`from_any_shape_package`: built once per machine,
-    ``ergosense warmup``, or on first use), or when this solve's estimated eager time
-    (:func:`estimated_eager_seconds`) is at least :data:`AUTO_COMPILE_SECONDS`, i.e. when a
-    compile pays for itself within the solve. The choice depends on the settings and the solve
-    alone, never on what the process solved before or on which packages exist on disk, so the
-    same config always gives the same numbers."""
+    serves every batch and team size (:func:`from_any_shape_package`, for the built-in dynamics
+    on the CPU: built once per machine, by ``ergosense warmup`` or on first use), or when
+    this solve's estimated eager time (:func:`estimated_eager_seconds`) is at least
+    :data:`AUTO_COMPILE_SECONDS`, i.e. when a compile pays for itself within the solve. The
+    choice depends on the settings and the solve alone, never on what the process solved
+    before or on which packages exist on disk, so the same config always gives the same
+    numbers."""
     points = problem.n_setups * problem.max_agents * problem.T
+    if from_any_shape_package(settings):
+        settings = for_solve(settings, problem.dynamics, problem.start_states.device)
     return wanted_for_points(points, settings, mode)
+
+
+def for_solve(settings, dynamics, device):
+    """``settings`` as ``auto`` reads them for a solve with ``dynamics`` on ``device``: without
+    the any-shape package where none can be built (:func:`.artifacts.persistable`: user
+    dynamics, another device), so that such a solve keeps the time rule."""
+    if from_any_shape_package(settings) and persistable(dynamics, device) is not None:
+        return dataclasses.replace(settings, compile_cache=False)
+    return settings
 
 
 def wanted_for_points(points: int, settings, mode) -> bool:

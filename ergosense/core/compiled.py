@@ -43,6 +43,7 @@ from .compile_options import (  # noqa: F401 - the driver's settings, importable
     bucket_size,
     compile_mode,
     estimated_eager_seconds,
+    for_solve,
     from_any_shape_package,
     inductor_configs,
     options_for,
@@ -344,13 +345,6 @@ def unsupported(solver, params: dict | None = None) -> str | None:
     return rules_compile(solver.rules)
 
 
-def _packaged(solver) -> bool:
-    """Whether ``solver``'s solve can run from a package (:func:`.artifacts.persistable`)."""
-    objective = solver.loss_fn
-    return isinstance(objective, Objective) and artifacts.persistable(
-        objective.dynamics, objective.data.start_states.device) is None
-
-
 def _compile_available() -> bool:
     try:
         import torch._dynamo
@@ -388,8 +382,11 @@ def minimise(solver, params: dict, lr: dict, *, mode: str | None = None,
     settings = solver.settings
     v = params["v"]
     points = int(v.shape[0]) * int(v.shape[1]) * (int(v.shape[2]) + 1)
-    if from_any_shape_package(settings) and not _packaged(solver):
-        settings = dataclasses.replace(settings, compile_cache=False)  # the in-process compile
+    objective = solver.loss_fn
+    if isinstance(objective, Objective):  # no package for it: the time rule, an in-process compile
+        settings = for_solve(settings, objective.dynamics, objective.data.start_states.device)
+    elif from_any_shape_package(settings):  # a user loss: eager unless asked otherwise
+        settings = dataclasses.replace(settings, compile_cache=False)
     if not wanted_for_points(points, settings, mode):
         return solver.solve(params, lr)
     reason = unsupported(solver, params)
