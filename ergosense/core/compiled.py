@@ -297,16 +297,17 @@ class CompiledStep:
         number of steps the eager solver would have taken)."""
         fn = self._function(state)
         leaves, spec = pytree.tree_flatten(state)
+        # the iteration counter's place among the leaves: the state is rebuilt once, at the end
+        at = next(i for i, t in enumerate(leaves) if t is state.iteration)
         limit = torch.tensor(int(upto), dtype=torch.long)
         ramp_steps = torch.tensor(int(self.objective.ramp_steps), dtype=torch.long)
         while True:
-            before = int(state.iteration)
+            before = int(leaves[at])
             with contextlib.nullcontext() if self.persisted else _recompile_limit():
                 leaves = fn(leaves, self.data, limit, ramp_steps, self.bias)
-            state = pytree.tree_unflatten(list(leaves), spec)
-            after = int(state.iteration)
+            after = int(leaves[at])
             if self.loop or after >= upto or after < before + self.options.chunk:
-                return state
+                return pytree.tree_unflatten(list(leaves), spec)
 
     def run(self, state: StepState, iterations: int) -> StepState:
         """``iterations`` more steps (fewer if every setup is held)."""
