@@ -15,6 +15,11 @@ overrides) and writes nothing else. Give it the overrides of the run, then run t
 
     ergosense warmup experiment=quick
     ergosense experiment=quick solver.compile_cache=true
+
+Warm up on the machine that runs the sweep (a package is built for its CPU's vector
+instruction set) and with a local launcher: the temporary folder is not shared with cluster
+nodes (on SLURM, run it in a job on a compute node, ``ERGOSENSE_CACHE_DIR`` on a shared file
+system).
 """
 
 from __future__ import annotations
