@@ -73,6 +73,25 @@ def test_keys_change_with_the_graph_and_only_with_it():
         {**a, "leaves": [((3, 3), "torch.float32")]})
 
 
+def test_objectives_without_decisions_share_one_graph_key_across_scenarios():
+    """The trajectory and polish objectives take no relaxed decisions: their graph (and package)
+    key drops what only decisions read, so homogeneous, heterogeneous and single-agent cells
+    share them; MO-SS-E's keeps it."""
+    from ergosense.core.losses import LossSpec
+    from ergosense.core.objective import ObjectiveSettings
+
+    def spec(kind, **fields):
+        return LossSpec(kind, ObjectiveSettings(), 0.1, **{"ramp_steps": 7, **fields})
+
+    for kind in ("plain", "polish"):
+        assert spec(kind, all_open=True).graph_key == spec(kind, exclusive=False).graph_key
+        assert spec(kind, temperature=0.5).graph_key == spec(kind).graph_key
+    assert spec("mosse", all_open=True).graph_key != spec("mosse").graph_key
+    assert spec("mosse", exclusive=False).graph_key != spec("mosse").graph_key
+    assert spec("mosse", ramp_steps=3).graph_key == spec("mosse").graph_key
+    assert spec("plain").graph_key != spec("polish").graph_key
+
+
 def test_user_dynamics_and_other_devices_are_not_persisted():
     from ergosense.core.dynamics import Dynamics, SingleIntegrator
 

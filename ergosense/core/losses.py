@@ -68,8 +68,14 @@ class LossSpec:
 
     @property
     def graph_key(self) -> LossSpec:
-        """What a compiled graph of this objective bakes in: the spec less ``ramp_steps``."""
-        return dataclasses.replace(self, ramp_steps=1)
+        """What a compiled graph of this objective bakes in: the spec less ``ramp_steps``, and
+        for the trajectory and polish objectives, which take no relaxed decisions, less the
+        decisions' ``temperature``, ``exclusive`` and ``all_open`` (one graph, and one
+        package, for every scenario)."""
+        if self.kind == "mosse":
+            return dataclasses.replace(self, ramp_steps=1)
+        return dataclasses.replace(self, ramp_steps=1, temperature=1.0, exclusive=True,
+                                   all_open=False)
 
 
 class Objective:
