@@ -54,11 +54,14 @@ def test_warmup_asks_for_every_package_of_the_run_and_writes_nothing_else(tmp_pa
                ERGOSENSE_CACHE_DIR=str(tmp_path / "cache"), OMP_NUM_THREADS="1")
     cmd = [sys.executable, "-m", "ergosense", "warmup", "setups=2", "problem.T=8",
            "problem.K=3", "dataset.grid=8", "budget=0.5", "scenario=homogeneous",
-           "team_sizes=[2,3]", "method=mosse_systematic_polish"]
+           "team_sizes=[2,3]", "method=mosse_systematic_polish", "closed_loop.enabled=true",
+           "closed_loop.rounds=2", "closed_loop.controls=[]", "closed_loop.replan_iterations=50"]
     run = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]
     builds = [json.loads(line) for line in log.read_text().splitlines()]
-    # one any-shape package per solve kind of the cell (the trajectory, MO-SS-E, the polish)
-    assert len({b["key"] for b in builds}) == 3, builds
+    # one any-shape package per solve kind and horizon: round 0 the trajectory, MO-SS-E and
+    # the polish; round 1, warm-started from round 0's plan, MO-SS-E and its polish over the
+    # rest of the horizon (the polish too, whatever the run's own replan_iterations)
+    assert len({b["key"] for b in builds}) == 3 + 2, builds
     assert all(b["dims"] == ["agents", "batch"] for b in builds), builds
     assert list(work.iterdir()) == []  # no outputs, multirun or job folder left behind

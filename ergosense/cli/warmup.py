@@ -26,10 +26,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-# a run reduced to building its packages: a step or two per solve (a step count is an input of a
-# package, not part of its key), no plans written, no progress bars
+# a run reduced to building its packages: two steps per solve, one of them a polish's, in every
+# round of a mission too (a step count is an input of a package, not part of its key), no plans
+# written, no progress bars
 WARMUP_OVERRIDES = ("solver.compile_cache=true", "iterations=2", "method.polish_iterations=1",
-                    "closed_loop.replan_iterations=1", "save_plans=false", "progress=false")
+                    "closed_loop.replan_iterations=2", "save_plans=false", "progress=false")
 
 
 def warmup_argv(argv: list[str], folder: Path) -> list[str]:
