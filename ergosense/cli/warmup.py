@@ -37,8 +37,8 @@ def warmup_argv(argv: list[str], folder: Path) -> list[str]:
     """The app's command line for warming up the run of ``argv`` (its overrides) in
     ``folder``: ``argv`` without the keys :data:`WARMUP_OVERRIDES` set (a swept value of one
     of them would only repeat the same builds), then those overrides and the run's folders."""
-    forced = {o.split("=", 1)[0] for o in WARMUP_OVERRIDES}
     folders = {"hydra.run.dir": folder / "run", "hydra.sweep.dir": folder / "multirun",
                "cache_dir": folder / "cache"}
-    kept = [a for a in argv if a.split("=", 1)[0].lstrip("+~") not in forced | set(folders)]
+    forced = {o.split("=", 1)[0] for o in WARMUP_OVERRIDES} | set(folders)
+    kept = [a for a in argv if a.split("=", 1)[0].lstrip("+~") not in forced]
     return [*kept, *WARMUP_OVERRIDES, *(f"{k}={v}" for k, v in folders.items())]

@@ -268,10 +268,11 @@ def _order(t: torch.Tensor) -> list:
     return sorted(range(t.dim()), key=lambda i: (-t.stride(i), i))
 
 
-def _as_laid_out(t: torch.Tensor, order: list) -> torch.Tensor:
-    """``t`` stored densely with its axes in ``order`` (a copy only where its strides differ: a
-    package reads its inputs in the layout it was built for and checks no strides)."""
-    if order == sorted(order):  # row-major
+def _as_laid_out(t: torch.Tensor, order: list | None) -> torch.Tensor:
+    """``t`` stored densely with its axes in ``order`` (``None``: row-major; a copy only where
+    its strides differ: a package reads its inputs in the layout it was built for and checks no
+    strides)."""
+    if order is None or order == sorted(order):  # row-major
         return t if t.is_contiguous() else t.contiguous()
     view = t.permute(order)
     if view.is_contiguous():
@@ -289,15 +290,14 @@ class Package:
         saved = json.loads(path.with_suffix(SOURCES_SUFFIX).read_text())
         self.sources, self.orders = saved["sources"], saved.get("orders")
         self._paths = [_parsed(s) for s in self.sources]  # parsed once, walked every call
-        if self.orders is not None:  # row-major orders as None: checked by is_contiguous alone
+        if self.orders is not None:  # row-major as None: no comparison of orders per call
             self.orders = [None if o == sorted(o) else o for o in self.orders]
         self.loader = torch._C._aoti.AOTIModelPackageLoader(str(path), "model", False, 1, -1)
 
     def __call__(self, scope: dict) -> list:
         inputs = [_follow(scope, p) for p in self._paths]
         if self.orders is not None:
-            inputs = [(t if t.is_contiguous() else t.contiguous()) if o is None
-                      else _as_laid_out(t, o) for t, o in zip(inputs, self.orders, strict=True)]
+            inputs = [_as_laid_out(t, o) for t, o in zip(inputs, self.orders, strict=True)]
         return list(self.loader.run(inputs))
 
 
