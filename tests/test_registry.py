@@ -140,3 +140,20 @@ def test_plugin_method_and_dynamics_through_the_hydra_app(plugin):
     help_text = subprocess.run([sys.executable, "-m", "ergosense", "--help"], cwd=plugin,
                                env=env, capture_output=True, text=True, timeout=300).stdout
     assert "lab_weighted_systematic" in help_text  # the method group lists the plugin's method
+
+
+@pytest.mark.slow
+def test_plugin_method_in_the_workers_of_a_parallel_sweep(plugin):
+    """A parallel launcher's workers run the job without importing the app module's top level:
+    the job loads the plugins itself, so a plugin's method is known there too."""
+    env = {**os.environ, "ERGOSENSE_PLUGINS": "lab_plugin", "HYDRA_FULL_ERROR": "1",
+           "PYTHONPATH": os.pathsep.join([str(plugin), os.environ.get("PYTHONPATH", "")])}
+    sweep = plugin / "sweep"
+    cmd = [sys.executable, "-m", "ergosense", "-m", "method=lab_weighted_systematic,uniform",
+           "hydra/launcher=local_parallel", "setups=2", "iterations=4", "problem.T=8",
+           "problem.K=3", "dataset.grid=8", "budget=[0.5]", "progress=false",
+           "combine.strategy=equal", f"hydra.sweep.dir={sweep}"]
+    proc = subprocess.run(cmd, cwd=plugin, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = pd.concat(pd.read_parquet(p) for p in sweep.glob("*/results.parquet"))
+    assert set(rows["method"]) == {"lab_weighted_systematic", "uniform"}

@@ -32,6 +32,11 @@ register()
 @hydra.main(version_base="1.3", config_path="pkg://ergosense.conf", config_name="config")
 def app(cfg: DictConfig) -> str:
     """Run one job (one cell) of the composed config."""
+    # the plugins again, in the process that runs the job: a parallel launcher's worker (joblib
+    # locally, submitit on SLURM) runs this function without importing this module's top level,
+    # so a plugin's methods, samplers and dynamics would be unknown there (imports are cached:
+    # in the launching process this costs nothing)
+    load_plugins()
     # process-wide settings belong to the app, not the library: one intra-op thread per job
     # (parallelism comes from the batch and from parallel jobs) and flush-denormal (softmax tails
     # otherwise slow every step several-fold)
