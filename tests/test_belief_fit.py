@@ -143,3 +143,33 @@ def test_explore_mixes_the_variance_in_and_fades_by_the_last_round():
     torch.testing.assert_close(explore.planning_maps(mean, sd, 1), expected)
     # the mixture keeps the map's mass
     torch.testing.assert_close(expected.sum(dim=(-2, -1)), mean.sum(dim=(-2, -1)))
+
+
+def test_the_noise_weight_at_the_prior_removes_the_bias_near_zero():
+    """An exact prior and 150 uniform samples per map, sensor noise 5 % of the maximum (as
+    large as the log offset ``c``): weighting each observation's delta-method noise by its own
+    clipped value trusts the samples that read high over those that read low, so the belief
+    rises above the truth where the map is near 0; weighted at the prior's value the error
+    there is smaller, and so is the RMSE (4 setups x 3 maps, fit and trend off to isolate the
+    weight)."""
+    truth = synthetic_maps(4, grid=32, seed=5)
+    t = torch.as_tensor(truth, dtype=torch.float64)
+    scale = t.amax(dim=(-2, -1))
+    obs = _observations(truth, 150, 0.05, seed=3)
+    low = t < 0.05 * scale[..., None, None]
+    bias, rmse = {}, {}
+    for weight in ("prior", "observation"):
+        b = MapBelief(t, scale, [0.05], MissionSettings(enabled=True, fit=False, trend=False,
+                                                         noise_weight=weight), (1.0, 1.0))
+        mean, sd = b.posterior(obs)
+        bias[weight] = float(((mean - t) / scale[..., None, None])[low].mean())
+        rmse[weight] = float(b.errors(mean, sd, t)[0].mean())
+    assert bias["observation"] > 0 and abs(bias["prior"]) < 0.5 * bias["observation"], bias
+    assert rmse["prior"] < rmse["observation"], rmse
+
+
+def test_a_bad_noise_weight_is_named():
+    import pytest
+
+    with pytest.raises(ValueError, match="closed_loop.noise_weight"):
+        MissionSettings(noise_weight="sample")

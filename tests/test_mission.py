@@ -101,7 +101,8 @@ def test_belief_with_a_trend_equals_the_gp_with_the_trend_in_its_kernel(residual
             h_train, h_grid = np.log(m_train + ci), feat.reshape(-1)
             t = np.maximum(yi, 0) + ci
             r = np.log(t / (m_train + ci))
-            noise = (0.05, 0.1, 0.2)[i] ** 2 * (S / t) ** 2
+            # delta-method noise at the prior's value (closed_loop.noise_weight=prior)
+            noise = (0.05, 0.1, 0.2)[i] ** 2 * (S / (m_train + ci)) ** 2
         w_train, w_grid = np.ones(n), np.ones(256)
         if residual == "log":  # the trend acts where the map is: m / (m + c)
             w_train, w_grid = m_train / (m_train + ci), (m_prior / (m_prior + ci)).reshape(-1)
@@ -186,13 +187,15 @@ def test_belief_equals_a_closed_form_gp_with_the_prior_as_mean():
                                    rtol=1e-7, atol=1e-12)
 
 
-def test_log_belief_equals_a_closed_form_gp_on_the_log_ratio():
+@pytest.mark.parametrize("noise_weight", ["prior", "observation"])
+def test_log_belief_equals_a_closed_form_gp_on_the_log_ratio(noise_weight):
     """``residual=log``: a GP on ``log((max(y, 0) + c) / (prior + c))`` with per-observation
-    noise std ``s_n S / t`` (brute force, numpy), its median as the map, the log-normal sd."""
+    noise std ``s_n S / (m + c)`` (``noise_weight=prior``) or ``s_n S / t`` (``observation``)
+    (brute force, numpy), its median as the map, the log-normal sd."""
     prior = torch.as_tensor(PRIOR[:1], dtype=torch.float64)
     scale = prior.amax(dim=(-2, -1))
     s = MissionSettings(enabled=True, length_scale=0.15, kernel_sd=0.4, fit=False,
-                        trend=False)
+                        trend=False, noise_weight=noise_weight)
     belief = MapBelief(prior, scale, [0.05, 0.1, 0.2], s, (1.0, 1.0))
     g = np.random.default_rng(4)
     x = torch.as_tensor(g.uniform(0, 1, (3, 6, 2)))
@@ -210,7 +213,8 @@ def test_log_belief_equals_a_closed_form_gp_on_the_log_ratio():
         idx = np.minimum((xi * 16).astype(int), 15)
         t = np.maximum(yi, 0) + c
         r = np.log(t / (m[idx[:, 0], idx[:, 1]] + c))
-        sn2 = ([0.05, 0.1, 0.2][i] * S / t) ** 2
+        at = t if noise_weight == "observation" else m[idx[:, 0], idx[:, 1]] + c
+        sn2 = ([0.05, 0.1, 0.2][i] * S / at) ** 2
 
         def k(a, b):
             return 0.16 * np.exp(-((a[:, None] - b[None]) ** 2).sum(-1) / (2 * 0.15 ** 2))

@@ -8,8 +8,10 @@ Per batch element ``b`` (an element's sensor ``i``, scale ``S_b`` the prior map'
   ``log((phi_b(x) + c) / (m_b(x) + c)) = g_b(x)``, ``c = closed_loop.log_offset * S_b`` (keeps
   the logarithm finite where a map is 0). An observation ``y`` enters as
   ``log(t / (m_b(x) + c))``, ``t = max(y, 0) + c``, with the delta-method noise std
-  ``s_n S_b / t``. The belief's map is the posterior median ``(m + c) exp(E[g]) - c`` (the
-  mean ``exp(E[g] + Var[g] / 2)`` would inflate every unexplored cell by ``exp(s_f^2 / 2)``),
+  ``s_n S_b / (m_b(x) + c)`` (``closed_loop.noise_weight=prior``; ``observation``:
+  ``s_n S_b / t``, a weight correlated with the observation's own noise). The belief's map is
+  the posterior median ``(m + c) exp(E[g]) - c`` (the mean ``exp(E[g] + Var[g] / 2)`` would
+  inflate every unexplored cell by ``exp(s_f^2 / 2)``),
   its sd the log-normal's ``(m + c) exp(E[g] + Var[g] / 2) sqrt(exp(Var[g]) - 1)``.
 * ``additive``: ``phi_b(x) = m_b(x) + S_b g_b(x)``, the noise std ``s_n S_b``.
 
@@ -112,7 +114,8 @@ class MapBelief:
             return (obs.y - mean_train) / scale, torch.ones_like(obs.y)
         c = self._offset(index)[:, None]
         t = obs.y.clamp_min(0.0) + c
-        return torch.log(t / (mean_train + c)), (scale / t).square()
+        at = t if self.settings.noise_weight == "observation" else mean_train + c
+        return torch.log(t / (mean_train + c)), (scale / at).square()
 
     # the trend ------------------------------------------------------------------------------
     def _feature(self, values, index):

@@ -9,6 +9,7 @@ from ..core.validation import check_choice, check_non_negative, check_positive, 
 PLANNING_MAPS = ("mean", "ucb", "explore")
 BELIEFS = ("exact", "reduced_rank")
 RESIDUALS = ("log", "additive")
+NOISE_WEIGHTS = ("prior", "observation")
 CONTROLS = ("replan_prior", "oracle")
 
 
@@ -59,6 +60,13 @@ class MissionSettings:
         residual: the prior's error the GP models: ``log`` (a smooth factor: a GP on
             ``log((y + c) / (prior + c))``, ``c = log_offset`` times the scale) or ``additive``
             (a GP on ``y - prior``).
+        noise_weight: where the ``log`` residual's delta-method noise std ``s_n S / t`` takes
+            its ``t``: ``prior`` (default), the prior's value at the site plus ``c``, or
+            ``observation``, the clipped observation plus ``c``. A weight computed from the
+            noisy observation is correlated with its noise (a sample that reads low is
+            trusted less than one that reads high), which biases the belief up wherever the
+            noise is comparable with ``c``; the prior's value is independent of the noise
+            (README, "Closed loop").
         trend: the residual also holds a linear trend in the prior, ``w(x) (alpha + delta
             h(x))`` (``h`` the centred log prior and ``w = prior / (prior + c)``; for
             ``additive`` ``h = prior / scale``, ``w = 1``), its coefficients Gaussian with sds
@@ -89,6 +97,7 @@ class MissionSettings:
     fit_pool: bool = False
     fit_max_points: int = 64
     residual: str = "log"
+    noise_weight: str = "prior"
     log_offset: float = 0.05
     explore_weight: float = 0.5
     controls: tuple = ()
@@ -119,6 +128,7 @@ class MissionSettings:
         check_positive(self.noise_floor, name="closed_loop.noise_floor")
         check_positive_int(self.fit_max_points, name="closed_loop.fit_max_points")
         check_choice(self.residual, RESIDUALS, name="closed_loop.residual")
+        check_choice(self.noise_weight, NOISE_WEIGHTS, name="closed_loop.noise_weight")
         check_positive(self.log_offset, name="closed_loop.log_offset")
         check_non_negative(self.hyperprior_sd, name="closed_loop.hyperprior_sd")
         if not 0 <= self.explore_weight <= 1:
