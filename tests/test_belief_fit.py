@@ -4,6 +4,7 @@ against the prior errors they are for (SPEC 10)."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from ergosense.maps import perturb_maps, synthetic_maps
@@ -169,7 +170,5 @@ def test_the_noise_weight_at_the_prior_removes_the_bias_near_zero():
 
 
 def test_a_bad_noise_weight_is_named():
-    import pytest
-
     with pytest.raises(ValueError, match="closed_loop.noise_weight"):
         MissionSettings(noise_weight="sample")

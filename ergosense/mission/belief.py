@@ -114,8 +114,9 @@ class MapBelief:
             return (obs.y - mean_train) / scale, torch.ones_like(obs.y)
         c = self._offset(index)[:, None]
         t = obs.y.clamp_min(0.0) + c
-        at = t if self.settings.noise_weight == "observation" else mean_train + c
-        return torch.log(t / (mean_train + c)), (scale / at).square()
+        base = mean_train + c
+        at = t if self.settings.noise_weight == "observation" else base
+        return torch.log(t / base), (scale / at).square()
 
     # the trend ------------------------------------------------------------------------------
     def _feature(self, values, index):
