@@ -93,8 +93,9 @@ def belief_ratios(truth: np.ndarray, prior: np.ndarray, count: int, seed: int = 
     prior_rmse = float(((p - t).square().mean(dim=(-2, -1)).sqrt() / scale).mean())
     out = []
     for residual, trend in (("log", False), ("log", True), ("additive", True)):
-        b = MapBelief(p, scale, [0.05], MissionSettings(enabled=True, residual=residual,
-                                                         trend=trend), (1.0, 1.0))
+        b = MapBelief(p, scale, [0.05], MissionSettings(
+            enabled=True, residual=residual, trend=trend, trend_select="evidence",
+            trend_shared=0.0), (1.0, 1.0))  # per map, as the README's table
         mean, sd = b.posterior(obs)
         out.append(float(b.errors(mean, sd, t)[0].mean()) / prior_rmse)
     return out

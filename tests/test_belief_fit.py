@@ -79,15 +79,20 @@ def test_the_log_belief_with_its_trend_learns_a_multiplicative_error_best():
 
 
 def test_the_trend_is_chosen_by_evidence_and_leaves_empty_regions_empty():
-    """With 2 samples per map the evidence keeps the trend off for some pairs, with 40 it turns
-    it on for most; the trend acts where the map is (its features vanish with the prior)."""
+    """``trend_select=evidence``: with 2 samples per map the evidence keeps the trend off for
+    some pairs, with 40 it turns it on for most (``always``, the default: on for every pair);
+    the trend acts where the map is (its features vanish with the prior)."""
     truth = synthetic_maps(3, grid=32, seed=4)
     prior = perturb_maps(truth, 1.0, 2.0, 0, np.arange(3))
     p = torch.as_tensor(prior, dtype=torch.float64)
     share = {}
     for count in (2, 40):
-        b = MapBelief(p, p.amax(dim=(-2, -1)), [0.05], MissionSettings(enabled=True),
-                      (1.0, 1.0))
+        always = MapBelief(p, p.amax(dim=(-2, -1)), [0.05], MissionSettings(enabled=True),
+                           (1.0, 1.0))
+        always.posterior(_prior_weighted_observations(truth, prior, count, 0.05))
+        assert bool(always.trend_on.all())
+        b = MapBelief(p, p.amax(dim=(-2, -1)), [0.05],
+                      MissionSettings(enabled=True, trend_select="evidence"), (1.0, 1.0))
         mean, _ = b.posterior(_prior_weighted_observations(truth, prior, count, 0.05))
         share[count] = float(b.trend_on.double().mean())
         assert b.hyperparameters()["trend"].shape == (3, 3)
@@ -167,6 +172,34 @@ def test_the_noise_weight_at_the_prior_removes_the_bias_near_zero():
         rmse[weight] = float(b.errors(mean, sd, t)[0].mean())
     assert bias["observation"] > 0 and abs(bias["prior"]) < 0.5 * bias["observation"], bias
     assert rmse["prior"] < rmse["observation"], rmse
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"trend_shared": 1.0}, r"closed_loop.trend_shared must be in \[0, 1\), got 1.0"),
+    ({"trend_shared": -0.1}, r"closed_loop.trend_shared must be in \[0, 1\), got -0.1"),
+    ({"trend_select": "pair"}, r"closed_loop.trend_select.*'pair'.*always.*evidence"),
+])
+def test_bad_trend_settings_are_named(bad, match):
+    with pytest.raises(ValueError, match=match):
+        MissionSettings(enabled=True, **bad)
+
+
+def test_a_shared_trend_learns_a_single_robots_maps_better():
+    """One robot's handful of samples per map (4 per map, where the prior puts mass, a = 1
+    multiplicative priors): the trend shared by an element's three maps (``trend_shared=0.9``,
+    the default) has a lower belief RMSE than independent pairs (``0``), mean over 6 setups x
+    3 maps."""
+    truth = synthetic_maps(6, grid=32, seed=11)
+    prior = perturb_maps(truth, 1.0, 2.0, 0, np.arange(6))
+    p = torch.as_tensor(prior, dtype=torch.float64)
+    obs = _prior_weighted_observations(truth, prior, 4, 0.05, seed=3)
+    rmse = {}
+    for share in (0.0, 0.9):
+        b = MapBelief(p, p.amax(dim=(-2, -1)), [0.05],
+                      MissionSettings(enabled=True, trend_shared=share), (1.0, 1.0))
+        mean, sd = b.posterior(obs)
+        rmse[share] = float(b.errors(mean, sd, torch.as_tensor(truth))[0].mean())
+    assert rmse[0.9] < rmse[0.0], rmse
 
 
 def test_a_bad_noise_weight_is_named():

@@ -73,7 +73,7 @@ def test_belief_with_a_trend_equals_the_gp_with_the_trend_in_its_kernel(residual
     scale = prior.amax(dim=(-2, -1))
     c = 0.05 * scale
     s = MissionSettings(enabled=True, length_scale=0.15, kernel_sd=0.4, fit=False,
-                        residual=residual, trend=True, trend_sd=(0.7, 1.3))
+                        residual=residual, trend=True, trend_sd=(0.7, 1.3), trend_shared=0.0)
     belief = MapBelief(prior, scale, [0.05, 0.1, 0.2], s, (1.0, 1.0))
     g = np.random.default_rng(3)
     x = torch.as_tensor(g.uniform(0, 1, (3, 9, 2)))
@@ -497,3 +497,104 @@ def test_top_up_equals_greedy_best_free_slot_first(one_at_a_time):
                 k = int(torch.argmax(torch.where(free, order[e], -torch.inf)))
                 ref[e].view(-1)[k] = True
         assert torch.equal(got, ref)
+
+
+def test_a_trend_shared_by_the_sensors_equals_the_joint_gp_of_an_element():
+    """``closed_loop.trend_shared``: each pair's trend coefficients ``beta_0 + e_i``, ``beta_0``
+    common to an element's sensors. Against the brute-force GP of an element's sensors jointly
+    (float64): block-diagonal per-sensor kernels holding ``H_i diag(b_e) H_i^T``, plus
+    ``H diag(b_0) H^T`` across all of them; elements independent; a pair without observations
+    still learns from its element's other sensors."""
+    from ergosense.mission.measurement import Observations
+
+    share = 0.6
+    prior = torch.as_tensor(PRIOR[:2], dtype=torch.float64)  # (2, 3, 16, 16)
+    scale = prior.amax(dim=(-2, -1))
+    c = 0.05 * scale
+    noises = (0.05, 0.1, 0.2)
+    s = MissionSettings(enabled=True, length_scale=0.15, kernel_sd=0.4, fit=False,
+                        trend=True, trend_sd=(0.7, 1.3), trend_shared=share)
+    belief = MapBelief(prior, scale, list(noises), s, (1.0, 1.0))
+    g = np.random.default_rng(5)
+    x = torch.as_tensor(g.uniform(0, 1, (6, 9, 2)))
+    y = torch.as_tensor(g.uniform(0.05, 1, (6, 9))) * scale.reshape(6)[:, None]
+    mask = torch.ones(6, 9, dtype=torch.bool)
+    mask[1, 6:] = False
+    mask[5] = False  # element 1, sensor 2: no observation
+    mean, sd = belief.posterior(Observations(x, y, mask))
+    cells = (np.stack(np.meshgrid(np.arange(16), np.arange(16), indexing="ij"), -1)
+             .reshape(-1, 2) + 0.5) / 16
+    b = np.array([0.7, 1.3]) ** 2
+    b0, be = share * b, (1 - share) * b
+
+    def k(a, b_):
+        return 0.4 ** 2 * np.exp(-((a[:, None] - b_[None]) ** 2).sum(-1) / (2 * 0.15 ** 2))
+
+    for e in range(2):
+        parts = []
+        for i in range(3):
+            p = 3 * e + i
+            n = int(mask[p].sum())
+            xi, yi = x[p, :n].numpy(), y[p, :n].numpy()
+            m_prior = PRIOR[e, i]
+            ci = float(c[e, i])
+            idx = np.minimum((xi * 16).astype(int), 15)
+            m_train = m_prior[idx[:, 0], idx[:, 1]]
+            feat = np.log(m_prior + ci)
+            r = np.log((np.maximum(yi, 0) + ci) / (m_train + ci))
+            noise = noises[i] ** 2 * (float(scale[e, i]) / (m_train + ci)) ** 2
+            w_train, w_grid = m_train / (m_train + ci), (m_prior / (m_prior + ci)).reshape(-1)
+            H = w_train[:, None] * np.stack([np.ones(n), np.log(m_train + ci) - feat.mean()], -1)
+            Hq = w_grid[:, None] * np.stack([np.ones(256), feat.reshape(-1) - feat.mean()], -1)
+            parts.append((xi, r, noise, H, Hq, m_prior, ci))
+        sizes = [len(q[1]) for q in parts]
+        offsets = np.cumsum([0] + sizes)
+        H_all = np.concatenate([q[3] for q in parts])
+        K = H_all @ np.diag(b0) @ H_all.T
+        for i, (xi, r, noise, H, *_rest) in enumerate(parts):
+            sl = slice(offsets[i], offsets[i + 1])
+            K[sl, sl] += (k(xi, xi) + H @ np.diag(be) @ H.T + np.diag(noise)
+                          + 1e-10 * 0.4 ** 2 * np.eye(len(r)))
+        r_all = np.concatenate([q[1] for q in parts])
+        for i, (xi, _r, _noise, H, Hq, m_prior, ci) in enumerate(parts):
+            ks = Hq @ np.diag(b0) @ H_all.T
+            ks[:, offsets[i]:offsets[i + 1]] += k(cells, xi) + Hq @ np.diag(be) @ H.T
+            g_mean = ks @ np.linalg.solve(K, r_all)
+            g_var = 0.4 ** 2 + (Hq ** 2 * b).sum(-1) - np.einsum("qn,nm,qm->q", ks,
+                                                                  np.linalg.inv(K), ks)
+            base = m_prior.reshape(-1) + ci
+            np.testing.assert_allclose(mean[e, i].reshape(-1).numpy(),
+                                       base * np.exp(g_mean) - ci, rtol=1e-8, atol=1e-12)
+            np.testing.assert_allclose(sd[e, i].reshape(-1).numpy(),
+                                       base * np.exp(g_mean + g_var / 2) * np.sqrt(np.expm1(g_var)),
+                                       rtol=1e-6, atol=1e-12)
+    # the pair without observations moved: it learnt from its element's other sensors
+    assert not torch.allclose(mean[1, 2], prior[1, 2])
+
+
+def test_a_shared_trend_with_one_member_is_the_unshared_trend():
+    """One pair per set: ``beta_0 + e`` is one Gaussian of variance ``b_0 + b_e``, so the
+    shared correction (:func:`ergosense.belief.exact.shared_trend`) gives the unshared
+    posterior with the summed variance (float64)."""
+    from ergosense.belief.exact import exact_grid_posterior, shared_trend
+
+    g = np.random.default_rng(7)
+    B, n = 4, 7
+    x = torch.as_tensor(g.uniform(0, 1, (B, n, 2)))
+    r = torch.as_tensor(g.normal(size=(B, n)))
+    mask = torch.ones(B, n, dtype=torch.bool)
+    mask[2, 4:] = False
+    c = (torch.arange(8, dtype=torch.float64) + 0.5) / 8
+    H = torch.as_tensor(g.normal(size=(B, n, 2)))
+    Hg = torch.as_tensor(g.normal(size=(B, 2, 8, 8)))
+    b0, be = torch.tensor([0.3, 0.8], dtype=torch.float64), torch.tensor([0.2, 0.5],
+                                                                         dtype=torch.float64)
+    kw = dict(length_scale=0.2, signal_var=0.5, noise_var=0.01, mean_train=torch.zeros(B, n),
+              prior_map=torch.zeros(B, 8, 8))
+    ref = exact_grid_posterior(x, r, mask, (c, c), **kw, trend=(H, Hg, (b0 + be).expand(B, 2)))
+    mean, var, info = exact_grid_posterior(x, r, mask, (c, c), **kw,
+                                           trend=(H, Hg, be.expand(B, 2)),
+                                           trend_information=True)
+    dm, dv = shared_trend(*info, torch.arange(B), b0)
+    torch.testing.assert_close(mean + dm, ref[0], rtol=1e-9, atol=1e-12)
+    torch.testing.assert_close(var + dv, ref[1], rtol=1e-9, atol=1e-12)

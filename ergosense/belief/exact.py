@@ -33,7 +33,7 @@ import numpy as np
 import torch
 
 __all__ = ["evidence_grid", "exact_grid_posterior", "exact_posterior", "kernel_matrix",
-           "log_marginal_likelihood", "posterior_variance"]
+           "log_marginal_likelihood", "posterior_variance", "shared_trend"]
 
 _KERNELS = ("se", "matern52")
 _JITTER = 1e-10
@@ -341,7 +341,7 @@ def log_marginal_likelihood(train_x, train_y, train_mask, *, length_scale, signa
 
 def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale, signal_var,
                          noise_var, mean_train, prior_map, trend=None,
-                         jitter: float = _JITTER) -> tuple[torch.Tensor, torch.Tensor]:
+                         trend_information: bool = False, jitter: float = _JITTER):
     """:func:`exact_posterior` with the SE kernel at every cell centre of a grid, separably.
 
     On a grid the SE kernel factors over the axes, ``k(x, c_ij) = s_f^2 e_1[x, i] e_2[x, j]``
@@ -360,6 +360,15 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
         Var[f(x)] = k(x, x) - k(x, X) K0^-1 k(X, x) + R(x)^T A^-1 R(x),
         R(x)      = h(x) - H^T K0^-1 k(X, x).
 
+    ``trend_information`` (with a trend): also what a shared part of the coefficients needs
+    (:func:`shared_trend`). If the coefficients' prior mean is itself ``beta_0`` (here 0), the
+    posterior mean is linear in it, ``E[f(x) | beta_0] = E[f(x) | 0] + G(x)^T beta_0`` with
+    ``G(x) = (I + C diag(b))^-1 R(x)``, ``C = H^T K0^-1 H``, and what the data say about
+    ``beta_0`` (``r ~ N(H beta_0, K0 + H diag(b) H^T)``) is the information matrix
+    ``J = H^T (K0 + H diag(b) H^T)^-1 H = C (I + diag(b) C)^-1`` and vector
+    ``j = H^T (K0 + H diag(b) H^T)^-1 r = (I + C diag(b))^-1 H^T K0^-1 r`` (Woodbury; both
+    written without ``diag(b)^-1``, so they hold as ``b -> 0``).
+
     Args:
         train_x: ``(B, n, 2)``; train_y, train_mask, mean_train: ``(B, n)``.
         centres: ``(c1 (G1,), c2 (G2,))`` cell centres.
@@ -368,7 +377,8 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
         prior_map: ``(B, G1, G2)`` the prior mean on the grid.
         trend: ``None`` (no trend) or the triple above.
     Returns:
-        ``(mean, var)``, each ``(B, G1, G2)`` float64 (latent variance).
+        ``(mean, var)``, each ``(B, G1, G2)`` float64 (latent variance); with
+        ``trend_information`` also ``(G (B, P, G1, G2), J (B, P, P), j (B, P))``.
     """
     tx = _as_f64(train_x, "train_x", "(B, n, 2)")
     B, n, _ = tx.shape
@@ -382,9 +392,15 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
     var = sf2[:, None, None].expand(B, G1, G2).clone()
     if trend is not None:
         H, H_grid, b = (_as_f64(t, "trend", "(H, H_grid, b)") for t in trend)
+    if trend_information and trend is None:
+        raise ValueError("trend_information needs a trend")
     if n == 0 or not bool(mask.any()):
         if trend is not None:  # R = h, A = diag(b)^-1
             var += (b[:, :, None, None] * H_grid.square()).sum(1)
+        if trend_information:  # C = 0
+            P = H_grid.shape[1]
+            return prior.clone(), var, (H_grid.clone(), torch.zeros(B, P, P, dtype=torch.float64),
+                                        torch.zeros(B, P, dtype=torch.float64))
         return prior.clone(), var
     zero = torch.zeros((), dtype=torch.float64)
     tx = torch.where(mask[..., None], tx, zero)
@@ -413,13 +429,62 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
         R = H_grid - torch.stack([at_grid(aH[..., p]) for p in range(H.shape[-1])], dim=1)
         Rv = torch.linalg.solve_triangular(A_chol, R.reshape(B, R.shape[1], -1), upper=False)
         var += Rv.square().sum(1).reshape(B, G1, G2)
+        if trend_information:
+            P = H.shape[-1]
+            C = H.transpose(1, 2) @ aH
+            eye = torch.eye(P, dtype=torch.float64)
+            d = (aH.transpose(1, 2) @ resid[..., None])[..., 0]
+            J = C @ torch.linalg.inv(eye + b[:, :, None] * C)
+            j = torch.linalg.solve(eye + C * b[:, None, :], d[..., None])[..., 0]
+            G = torch.linalg.solve(eye + C * b[:, None, :], R.reshape(B, P, -1))
+            info = (G.reshape(B, P, G1, G2), 0.5 * (J + J.transpose(1, 2)), j)
     mean += at_grid(alpha)
     se1 = sf2[:, None, None] * e1
     for i in range(G1):  # one grid row at a time: (B, n, G2) cross-covariances
         kq = se1[:, :, i, None] * e2
         v = torch.linalg.solve_triangular(L, kq, upper=False)
         var[:, i] -= v.square().sum(dim=1)
+    if trend_information:
+        return mean, var.clamp_min_(0.0), info
     return mean, var.clamp_min_(0.0)
+
+
+def shared_trend(G: torch.Tensor, J: torch.Tensor, j: torch.Tensor, members: torch.Tensor,
+                 shared_var: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The correction of :func:`exact_grid_posterior` for trend coefficients shared by a set of
+    batch elements (the sensors of one robot mission, say), ``beta_b = beta_0 + e_b`` with
+    ``beta_0 ~ N(0, diag(b_0))`` common to a set and ``e_b ~ N(0, diag(b))`` each element's own
+    (the ``b`` of the elements' posteriors). Given ``beta_0`` the elements are independent, so
+    with ``beta_0``'s posterior from every element of its set,
+
+        S_0 = (diag(b_0)^-1 + sum_b J_b)^-1,      m_0 = S_0 sum_b j_b,
+
+    each element's posterior moves by ``E[f(x)] += G_b(x)^T m_0``, ``Var[f(x)] += G_b(x)^T S_0
+    G_b(x)`` (exact: the mean is linear in ``beta_0``).
+
+    Args:
+        G: ``(B, P, G1, G2)``; J: ``(B, P, P)``; j: ``(B, P)``, from
+            :func:`exact_grid_posterior` with ``trend_information``.
+        members: ``(B,)`` int, each element's set (``-1``: in none, no correction).
+        shared_var: ``(P,)`` ``b_0``, positive.
+    Returns:
+        ``(mean_shift, var_shift)``, each ``(B, G1, G2)``.
+    """
+    B, P = j.shape
+    members = torch.as_tensor(members)
+    inside = members >= 0
+    sets = int(members.max()) + 1 if bool(inside.any()) else 0
+    index = members.clamp_min(0)
+    w = inside.to(torch.float64)
+    precision = torch.diag_embed(1.0 / shared_var.to(torch.float64)).expand(sets, P, P).clone()
+    precision.index_add_(0, index, J * w[:, None, None])
+    vector = torch.zeros(sets, P, dtype=torch.float64).index_add_(0, index, j * w[:, None])
+    chol = torch.linalg.cholesky(precision)
+    m0 = torch.cholesky_solve(vector[..., None], chol)[..., 0][index] * w[:, None]  # (B, P)
+    mean_shift = (G * m0[:, :, None, None]).sum(1)
+    half = torch.linalg.solve_triangular(chol[index], G.reshape(B, P, -1), upper=False)
+    var_shift = half.square().sum(1).reshape(mean_shift.shape) * w[:, None, None]
+    return mean_shift, var_shift
 
 
 def evidence_grid(train_x, resid, train_mask, *, length_scales, signal_sds, noise_sds,

@@ -26,9 +26,20 @@ coefficients are Gaussian, ``alpha ~ N(0, b_0)``, ``delta ~ N(0, b_1)`` (``b = t
 and marginalised in closed form (:func:`ergosense.belief.exact.exact_grid_posterior` and
 :func:`ergosense.belief.exact.evidence_grid`). ``1 + delta < 1`` says the prior over-states the
 truth's contrast and flattens it everywhere: a zero-mean GP alone corrects a prior only near its
-samples. With ``fit`` the evidence chooses, per (element, sensor) and round, whether the trend
-is used (an axis of the fit's grid; with a handful of samples it often is not); without ``fit``
-it is always used. The
+samples. The trend is always used (``closed_loop.trend_select=always``, default); with
+``evidence`` the fit chooses, per (element, sensor) and round, whether it is (an axis of the
+fit's grid; with a handful of samples it often is not).
+
+The sensors of one element share part of the trend (``closed_loop.trend_shared`` = ``rho``):
+one prior source (an orbital map, say) is over- or under-confident for all of a robot's maps
+alike, and a single robot takes a handful of samples per sensor, too few to learn a slope per
+map. Pair ``(e, i)``'s coefficients are ``beta_0 + e_i`` with ``beta_0 ~ N(0, rho b)`` common to
+element ``e``'s sensors and ``e_i ~ N(0, (1 - rho) b)`` its own, so each pair's prior is
+unchanged and ``rho = 0`` is independent pairs. Given ``beta_0`` the pairs are independent, and
+the posterior is exact in two stages: every pair's posterior with ``e_i`` marginalised and what
+its samples say about ``beta_0``, then ``beta_0``'s posterior from all of the element's sensors
+and each pair's shift by it (:func:`ergosense.belief.exact.shared_trend`). The fit scores each
+pair alone, with its marginal prior ``b``. The
 ``exact`` route (default) is :func:`ergosense.belief.exact_grid_posterior` in float64 at every
 cell centre; ``reduced_rank`` is the Hilbert-space GP
 (:func:`ergosense.belief.reduced_rank_posterior`, additive residual with the configured
@@ -68,7 +79,7 @@ from __future__ import annotations
 import torch
 
 from ..belief import ExactGridPosterior, GridPosterior, exact_grid_posterior, reduced_rank_posterior
-from ..belief.exact import evidence_grid
+from ..belief.exact import evidence_grid, shared_trend
 from ..belief.groups import compact, count_groups
 from ..belief.reduced_rank import grid_centres
 from .measurement import Observations, map_values
@@ -189,7 +200,8 @@ class MapBelief:
         E, N = self.scale.shape
         ell, ksd, _ = self._candidates(torch.arange(E * N))
         V = len(self.settings.fit_noise_factors)
-        n_trend = 2 if self.settings.trend else 1  # without, with the trend
+        choose = self.settings.trend and self.settings.trend_select == "evidence"
+        n_trend = 2 if choose else 1  # (without, with the trend) or as configured
         score = torch.zeros(E * N, len(ell), len(ksd), V, n_trend, dtype=torch.float64)
         seen = torch.zeros(E * N, dtype=torch.bool)
         for index, group, mean_train in groups:
@@ -201,7 +213,9 @@ class MapBelief:
             trend = (H, self._trend_var(len(index))) if self.settings.trend else None
             evidence = evidence_grid(x, r, mask, length_scales=ell, signal_sds=ksd,
                                      noise_sds=noise, noise_weight=D, trend=trend,
-                                     with_and_without=True)
+                                     with_and_without=choose)
+            if not choose:
+                evidence = evidence[..., None]
             score[index] = evidence  # (b, L, S, V, n_trend)
             seen[index] = group.mask.any(1)
         if self.settings.fit_pool:
@@ -218,7 +232,7 @@ class MapBelief:
         self.length_scale.view(-1)[pick] = ell[li[seen]]
         self.kernel_sd.view(-1)[pick] = ksd[si[seen]]
         self.noise_sd.view(-1)[pick] = noise[pick, vi[seen]]
-        if self.settings.trend:
+        if choose:
             self.trend_on.view(-1)[pick] = ti[seen] == 1
 
     # posterior ------------------------------------------------------------------------------
@@ -246,18 +260,33 @@ class MapBelief:
         if self.settings.fit:
             self.fit(groups)
         g_mean = torch.zeros(B, G1, G2, dtype=torch.float64)
-        g_var = self._prior_var()
+        share = self.settings.trend_shared if self.settings.trend else 0.0
+        g_var = self._prior_var(1.0 - share)  # the shared part's variance comes back below
+        if share > 0:
+            G = self._trend_grid(torch.arange(B))
+            J = torch.zeros(B, 2, 2, dtype=torch.float64)
+            j = torch.zeros(B, 2, dtype=torch.float64)
         for index, group, mean_train in groups:
             r, D = self._targets(group, mean_train, index)
             trend = ((self._trend_train(mean_train, index), self._trend_grid(index),
-                      self._trend_var(len(index), index)) if self.settings.trend else None)
-            g_mean[index], g_var[index] = exact_grid_posterior(
+                      self._trend_var(len(index), index) * (1.0 - share))
+                     if self.settings.trend else None)
+            out = exact_grid_posterior(
                 group.x, r, group.mask, self.centres,
                 length_scale=self.length_scale.reshape(B)[index],
                 signal_var=self.kernel_sd.reshape(B)[index] ** 2,
                 noise_var=self.noise_sd.reshape(B)[index, None] ** 2 * D,
                 mean_train=torch.zeros_like(r), prior_map=torch.zeros_like(prior[index]),
-                trend=trend)
+                trend=trend, trend_information=share > 0)
+            g_mean[index], g_var[index] = out[:2]
+            if share > 0:
+                G[index], J[index], j[index] = out[2]
+        if share > 0:  # the trend's shared part: one per element, over its sensors
+            members = torch.where(self.trend_on.reshape(B), torch.arange(B) // N, -1)
+            shared_var = torch.as_tensor(self.settings.trend_sd, dtype=torch.float64) ** 2 * share
+            mean_shift, var_shift = shared_trend(G, J, j, members, shared_var)
+            g_mean += mean_shift
+            g_var += var_shift
         if self.settings.residual == "additive":
             post = ExactGridPosterior(prior + scale[:, None, None] * g_mean,
                                       scale[:, None, None] * g_var.sqrt())
@@ -268,15 +297,15 @@ class MapBelief:
                 base * torch.exp(g_mean + g_var / 2) * torch.expm1(g_var).clamp_min(0).sqrt())
         return _as_maps(post, (E, N, G1, G2))
 
-    def _prior_var(self) -> torch.Tensor:
+    def _prior_var(self, trend_factor: float = 1.0) -> torch.Tensor:
         """``(E N, G1, G2)`` the residual's variance before any observation: ``s_f^2``, plus
-        the trend's ``b_0 + b_1 h(x)^2``."""
+        the trend's ``w^2 (b_0 + b_1 h(x)^2)`` (times ``trend_factor``)."""
         E, N, G1, G2 = self.prior.shape
         var = (self.kernel_sd.reshape(-1) ** 2)[:, None, None].expand(E * N, G1, G2).clone()
         if self.settings.trend:
             index = torch.arange(E * N)
-            var += (self._trend_var(E * N, index)[:, :, None, None]
-                    * self._trend_grid(index).square()).sum(1)
+            var += trend_factor * (self._trend_var(E * N, index)[:, :, None, None]
+                                   * self._trend_grid(index).square()).sum(1)
         return var
 
     def prior_sd(self) -> torch.Tensor:

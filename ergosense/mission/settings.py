@@ -11,6 +11,7 @@ BELIEFS = ("exact", "reduced_rank")
 RESIDUALS = ("log", "additive")
 NOISE_WEIGHTS = ("prior", "observation")
 CONTROLS = ("replan_prior", "oracle")
+TREND_SELECTIONS = ("always", "evidence")
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,12 @@ class MissionSettings:
             ``trend_sd`` (offset, slope deviation) and marginalised (exact belief only;
             :mod:`ergosense.mission.belief`): a global bias or an over- or under-confident
             prior is learnt from a few samples anywhere.
+        trend_select: ``always`` (default): the trend is in every pair's model; ``evidence``:
+            the fit chooses per (element, sensor) and round whether it is.
+        trend_shared: ``rho`` in [0, 1), the share of the trend coefficients' prior variance
+            common to an element's sensors (coefficients ``beta_0 + e_i``, ``beta_0 ~ N(0, rho
+            b)`` shared, ``e_i ~ N(0, (1 - rho) b)`` each sensor's own, ``b = trend_sd^2``):
+            one robot's maps learn the prior's over-confidence together; 0: independent pairs.
     """
 
     enabled: bool = False
@@ -104,6 +111,8 @@ class MissionSettings:
     keep_incumbent: bool = True
     trend: bool = True
     trend_sd: tuple = (0.5, 0.5)
+    trend_shared: float = 0.9
+    trend_select: str = "always"
 
     def __post_init__(self):
         check_positive_int(self.rounds, name="closed_loop.rounds")
@@ -141,6 +150,10 @@ class MissionSettings:
         for v in trend_sd:
             check_positive(v, name="closed_loop.trend_sd")
         object.__setattr__(self, "trend_sd", trend_sd)
+        check_choice(self.trend_select, TREND_SELECTIONS, name="closed_loop.trend_select")
+        if not 0 <= self.trend_shared < 1:
+            raise ValueError(f"closed_loop.trend_shared must be in [0, 1), got "
+                             f"{self.trend_shared!r}")
         controls = tuple(self.controls)
         for c in controls:
             check_choice(c, CONTROLS, name="closed_loop.controls")
