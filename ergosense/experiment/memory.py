@@ -14,7 +14,9 @@ The estimate adds, in bytes:
   ``chunk_points`` agent-steps (``PER_CHUNK_POINT`` per agent-step, float64 evaluation
   included);
 - MO-ES's candidates (``setups x candidates`` trajectories, real team sizes);
-- a mission's beliefs (``rounds`` posterior means and sds per element and sensor).
+- a mission's beliefs (``rounds`` posterior means and sds per element and sensor, float32) and
+  the belief update's float64 working set (``BELIEF_GRIDS`` grids per element and sensor: the
+  prior, the posterior's mean and variance, the trend's two features and their shared shifts).
 
 The constants were calibrated on this machine's measured peaks (``ru_maxrss``): 25 and 200
 heterogeneous setups x 4 budgets, MO-ES included, measured 543 MB and 735 MB against 615 MB and
@@ -37,6 +39,7 @@ PER_AGENT_STEP = 100.0
 PER_SENSOR_STEP = 20.0
 PER_CHUNK_POINT = 3400.0
 PER_CANDIDATE_STEP = 64.0
+BELIEF_GRIDS = 8
 
 
 def estimate_bytes(*, setups: int, budgets: int, max_team: int, mean_team: float, T: int,
@@ -50,6 +53,8 @@ def estimate_bytes(*, setups: int, budgets: int, max_team: int, mean_team: float
     chunk = min(chunk_points or padded, padded) * PER_CHUNK_POINT
     moes = setups * candidates * mean_team * T * PER_CANDIDATE_STEP
     beliefs = rounds * E * N * grid_cells * 4 * 2 * 2
+    if rounds:
+        beliefs += E * N * grid_cells * 8 * BELIEF_GRIDS
     return BASE + arrays + maps + chunk + moes + beliefs
 
 
