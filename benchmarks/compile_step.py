@@ -67,6 +67,7 @@ configure_torch()
 
 import ergosense.core.compiled as cc  # noqa: E402
 from ergosense import SolverSettings, make_problem, optimise_mosse, optimise_plain  # noqa: E402
+from ergosense.core.initial import initial_parameters  # noqa: E402
 from ergosense.maps import synthetic_maps  # noqa: E402
 
 DTYPE = torch.float32
@@ -102,7 +103,7 @@ def engine_solver(problem, settings, kind: str):
     from ergosense.core.losses import make_objective
     from ergosense.core.solver import Solver
 
-    init = cc.initial_parameters(problem, settings)
+    init = initial_parameters(problem, settings)
     lr = {"v": settings.lr, "z": settings.lr_sensing}
     if kind == "plain":
         init, lr = {"v": init["v"]}, {"v": settings.lr}

@@ -27,6 +27,7 @@ from _bench import BUDGET, GRID, N_OBJ, K, Report, T, Table, configure_torch  # 
 
 import ergosense as es  # noqa: E402
 from ergosense.core import compiled as cc  # noqa: E402
+from ergosense.core.initial import initial_parameters  # noqa: E402
 from ergosense.core.losses import make_objective  # noqa: E402
 from ergosense.core.solver import Solver  # noqa: E402
 from ergosense.maps import synthetic_maps  # noqa: E402
@@ -45,7 +46,7 @@ def run(kind: str, S: int, M: int, dtype, steps: int, compile: bool):
     lr = {"v": st.lr} if kind == "plain" else {"v": st.lr, "z": st.lr_sensing}
     step = cc.CompiledStep(objective, Solver(objective, st).config(lr), compile=compile,
                            options=cc.CompileOptions(persist=True, dynamic=True, loop=False))
-    init = cc.initial_parameters(p, st)
+    init = initial_parameters(p, st)
     state = step.init({k: init[k] for k in lr})
     if compile:
         step.advance(state, 0)  # builds or loads the package

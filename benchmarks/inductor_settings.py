@@ -30,6 +30,7 @@ from _bench import BUDGET, GRID, N_OBJ, K, Report, T, Table, configure_torch  # 
 
 import ergosense as es  # noqa: E402
 from ergosense.core import compiled as cc  # noqa: E402
+from ergosense.core.initial import initial_parameters  # noqa: E402
 from ergosense.core.losses import make_objective  # noqa: E402
 from ergosense.core.solver import Solver  # noqa: E402
 from ergosense.maps import synthetic_maps  # noqa: E402
@@ -42,7 +43,7 @@ def _solver(kind: str, S: int):
     problem = es.make_problem(maps, np.ones((1, N_OBJ), bool), BUDGET, K=K, T=T,
                               dtype=torch.float32)
     settings = es.SolverSettings(iterations=300)
-    init = cc.initial_parameters(problem, settings)
+    init = initial_parameters(problem, settings)
     lr = {"v": settings.lr, "z": settings.lr_sensing} if kind == "mosse" else {"v": settings.lr}
     samples = None
     if kind == "polish":

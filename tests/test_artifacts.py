@@ -12,6 +12,7 @@ import pytest
 import torch
 
 from ergosense.core import artifacts
+from ergosense.core.initial import initial_parameters
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -21,6 +22,7 @@ import json, sys, numpy as np, torch
 torch.set_num_threads(1)
 import ergosense as es
 from ergosense.core import compiled as cc
+from ergosense.core.initial import initial_parameters
 from ergosense.core.losses import make_objective
 from ergosense.core.solver import Solver
 from ergosense.maps import synthetic_maps
@@ -32,7 +34,7 @@ solver = Solver(make_objective(p, st, "plain"), st)
 step = cc.CompiledStep(solver.loss_fn, solver.config({"v": st.lr}),
                        options=cc.CompileOptions(persist=persist),
                        compile=sys.argv[1] != "eager")
-out = step.run(step.init({"v": cc.initial_parameters(p, st)["v"]}), 15)
+out = step.run(step.init({"v": initial_parameters(p, st)["v"]}), 15)
 print(json.dumps({"artifact": step.artifact, "persisted": step.persisted,
                   "v": out.params["v"].tolist(), "loss": out.loss.tolist(),
                   "iteration": int(out.iteration)}))
@@ -209,6 +211,7 @@ import json, sys, numpy as np, torch
 torch.set_num_threads(1)
 import ergosense as es
 from ergosense.core import compiled as cc
+from ergosense.core.initial import initial_parameters
 from ergosense.core.losses import make_objective
 from ergosense.core.solver import Solver
 from ergosense.maps import synthetic_maps
@@ -224,7 +227,7 @@ for shape in sys.argv[1:]:
         step = cc.CompiledStep(objective, Solver(objective, st).config({"v": st.lr}),
                                compile=compile,
                                options=cc.CompileOptions(persist=True, dynamic=True, loop=False))
-        runs.append((step, step.run(step.init({"v": cc.initial_parameters(p, st)["v"]}), 15)))
+        runs.append((step, step.run(step.init({"v": initial_parameters(p, st)["v"]}), 15)))
     (_, eager), (step, got) = runs
     out.append({"shape": shape, "artifact": step.artifact, "iteration": int(got.iteration),
                 "error": float((step.params(got)["v"] - eager.params["v"]).abs().max())})
@@ -277,7 +280,7 @@ def test_symbolic_axes_are_named_by_layout_not_by_size():
         objective = make_objective(p, st, "mosse")
         lr = {"v": st.lr, "z": st.lr_sensing}
         step = cc.CompiledStep(objective, Solver(objective, st).config(lr), compile=False)
-        state = step.init(cc.initial_parameters(p, st))
+        state = step.init(initial_parameters(p, st))
         dims = symbolic_dims(state, step.data)
         agents = "agents" if M > 1 else M
         assert shape_key(step.data.onboard, dims)[0] == ("batch", agents, 3)

@@ -26,6 +26,7 @@ from _plugins import skid_plugin
 import ergosense as es
 import ergosense.core.compiled as cc
 from ergosense import ObjectiveSettings, SolverSettings, make_problem, optimise_mosse
+from ergosense.core.initial import initial_parameters
 from ergosense.core.optimise import mosse_loss, plain_loss
 from ergosense.core.solver import Solver
 from ergosense.maps import synthetic_maps
@@ -148,7 +149,7 @@ def test_compiled_solve_equals_eager_float64_and_one_graph_serves_every_problem_
 def test_a_user_loss_and_a_user_stopping_rule_fall_back_with_one_stated_reason():
     problem = _problem()
     settings = _settings(iterations=5, compile="true")
-    v0 = cc.initial_parameters(problem, settings)["v"]
+    v0 = initial_parameters(problem, settings)["v"]
     objective = plain_loss(problem, settings)
 
     def user_loss(params, iteration):
@@ -182,7 +183,7 @@ def test_a_failing_compile_falls_back_once_and_is_not_retried(monkeypatch):
     cc.reset_caches()
     problem = _problem()
     settings = _settings(iterations=5, compile="true")
-    v0 = cc.initial_parameters(problem, settings)["v"]
+    v0 = initial_parameters(problem, settings)["v"]
     solver = Solver(plain_loss(problem, settings), settings)
     with pytest.warns(UserWarning, match="no compiler here"):
         got = cc.minimise(solver, {"v": v0}, {"v": settings.lr})
@@ -209,7 +210,7 @@ def test_a_compile_failing_at_its_first_call_starts_the_callbacks_once(monkeypat
     events = _Recorder()
     problem = _problem()
     settings = _settings(iterations=3, compile="true")
-    v0 = cc.initial_parameters(problem, settings)["v"]
+    v0 = initial_parameters(problem, settings)["v"]
     with pytest.warns(UserWarning, match="compiling failed"):
         cc.minimise(Solver(plain_loss(problem, settings), settings, callbacks=[events]),
                     {"v": v0}, {"v": settings.lr})
@@ -285,7 +286,7 @@ def test_the_uncompiled_driver_with_chunks_equals_the_solver_bitwise():
     with masked surplus steps) eagerly: the very numbers of the Solver."""
     problem = _problem()
     settings = _settings(iterations=11, binarise=0.3)
-    init = cc.initial_parameters(problem, settings)
+    init = initial_parameters(problem, settings)
     objective = mosse_loss(problem, settings, None)
     solver = Solver(objective, settings)
     lr = {"v": settings.lr, "z": settings.lr_sensing}
@@ -384,7 +385,7 @@ def test_compiled_divergence_guard_and_callbacks_equal_the_solver():
     settings = _shared_settings(log_every=10)
     objective = mosse_loss(problem, settings, None)
     lr = {"v": settings.lr, "z": settings.lr_sensing}
-    init = cc.initial_parameters(problem, settings)
+    init = initial_parameters(problem, settings)
     solver = Solver(objective, settings)
     eager = solver.init(dict(init), lr)
     solver.run(eager, 5)
@@ -423,7 +424,7 @@ def test_compiled_float32_after_300_steps_and_a_second_batch_size_in_the_bucket(
     for S in (5, 7):  # both padded to 8 rows: one graph
         problem = _problem(S=S, teams=[np.ones((2, 3), bool)], dtype=torch.float32)
         objective = mosse_loss(problem, settings, None)
-        init = cc.initial_parameters(problem, settings)
+        init = initial_parameters(problem, settings)
         lr = {"v": settings.lr, "z": settings.lr_sensing}
         want = Solver(objective, settings).solve(dict(init), lr)
         ctx = _strict()
@@ -450,7 +451,7 @@ def test_each_kind_is_compiled_and_packaged_with_its_inductor_settings(kind, mon
     settings = _settings(iterations=3)
     solver = Solver(make_objective(problem, settings, kind), settings)
     lr = {"v": settings.lr, "z": settings.lr_sensing} if kind == "mosse" else {"v": settings.lr}
-    params = cc.initial_parameters(problem, settings)
+    params = initial_parameters(problem, settings)
     params = {k: params[k] for k in lr}
     expected = cc.inductor_configs(kind)
     assert (expected == {"realize_reads_threshold": 1}) is (kind == "mosse")

@@ -50,7 +50,6 @@ from .compile_options import (  # noqa: F401 - the driver's settings, importable
     wanted,
     wanted_for_points,
 )
-from .initial import initial_controls, seeded_logits
 from .losses import KINDS, Objective
 from .objective import SHARED, ObjectiveData
 from .step import StepConfig, StepState, bias_table, init_state, rules_compile, step
@@ -64,7 +63,7 @@ RECOMPILE_LIMIT = 64  # dynamo's per-code-object limit inside a compiled call
 
 __all__ = ["AUTO_COMPILE_SECONDS", "CACHE_SIZE", "COMPILE_MODES", "CompileOptions",
            "CompiledStep", "bucket_size", "compile_mode", "estimated_eager_seconds",
-           "initial_parameters", "minimise", "reset_caches", "unsupported", "wanted"]
+           "minimise", "reset_caches", "unsupported", "wanted"]
 
 
 class _Bounded(OrderedDict):
@@ -446,10 +445,3 @@ def _run_compiled(solver, params: dict, lr: dict, options: CompileOptions):
         if hasattr(cb, "on_end"):
             cb.on_end(solver_state)
     return solver.result(solver_state)
-
-
-def initial_parameters(problem, settings) -> dict:
-    """The engine's seeded initial parameters: ``{"v": (S, M, T-1, C), "z": (S, N + 1, M, T)}``
-    (the logits channels-first, as ``optimise_mosse`` stores them)."""
-    return {"v": initial_controls(problem, settings),
-            "z": seeded_logits(problem, settings).permute(0, 3, 1, 2).contiguous()}

@@ -53,3 +53,10 @@ def logits_view(z: torch.Tensor) -> torch.Tensor:
     """The logits ``(S, M, T, N + 1)`` view of channels-first ``z`` ``(S, N + 1, M, T)``
     (:func:`channels_first_parameter`)."""
     return z.permute(0, 2, 3, 1)
+
+
+def initial_parameters(problem: Problem, settings) -> dict:
+    """The engine's seeded initial parameters: ``{"v": (S, M, T-1, C), "z": (S, N + 1, M, T)}``
+    (the logits channels-first, as ``optimise_mosse`` stores them)."""
+    return {"v": initial_controls(problem, settings),
+            "z": seeded_logits(problem, settings).permute(0, 3, 1, 2).contiguous()}
