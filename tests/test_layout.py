@@ -65,7 +65,7 @@ def test_the_layout_changes_no_number_of_an_eager_solve(kind, monkeypatch):
     same iterates, losses and records."""
     p = _problem(dtype=torch.float32)
     st = es.SolverSettings(iterations=25, compile="false")
-    from ergosense.core.compiled import initial_parameters
+    from ergosense.core.initial import initial_parameters
     init = initial_parameters(p, st)
     lr = {"v": st.lr, "z": st.lr_sensing}
     if kind == "plain":
