@@ -202,6 +202,32 @@ def test_a_shared_trend_learns_a_single_robots_maps_better():
     assert rmse[0.9] < rmse[0.0], rmse
 
 
+@pytest.mark.parametrize("share", [0.0, 0.9])
+def test_the_learnt_trend_recovers_a_known_offset_and_slope(share):
+    """A truth built from the prior by the trend itself, ``log((y + c) / (m + c)) = w (alpha +
+    delta h)`` with ``alpha = 0.3``, ``1 + delta = 0.4`` (an over-confident prior), 200 samples
+    per map with little noise and a small residual GP: the rows' ``trend_offset`` and
+    ``trend_slope`` are those values (within 0.05), whether the trend is shared or not; before
+    any sample they are the prior's 0 and 1."""
+    truth0 = synthetic_maps(2, grid=32, seed=5)
+    p = torch.as_tensor(perturb_maps(truth0, 1.0, 2.0, 0, np.arange(2)), dtype=torch.float64)
+    scale = p.amax(dim=(-2, -1))
+    s = MissionSettings(enabled=True, fit=False, kernel_sd=0.05, noise=(0.01,),
+                        trend_shared=share)
+    b = MapBelief(p, scale, [0.01], s, (1.0, 1.0))
+    before = b.hyperparameters()
+    assert np.all(before["trend_offset"] == 0) and np.all(before["trend_slope"] == 1)
+    index = torch.arange(6)
+    w, wh = b._trend_grid(index).unbind(1)  # (6, 32, 32) each: w and w h
+    c = (0.05 * scale).reshape(6, 1, 1)
+    log_ratio = 0.3 * w + (0.4 - 1.0) * wh
+    truth = ((p.reshape(6, 32, 32) + c) * torch.exp(log_ratio) - c).reshape(p.shape)
+    b.posterior(_observations(truth.numpy(), 200, 0.01, seed=2))
+    got = b.hyperparameters()
+    np.testing.assert_allclose(got["trend_offset"], 0.3, atol=0.05)
+    np.testing.assert_allclose(got["trend_slope"], 0.4, atol=0.05)
+
+
 def test_a_bad_noise_weight_is_named():
     with pytest.raises(ValueError, match="closed_loop.noise_weight"):
         MissionSettings(noise_weight="sample")

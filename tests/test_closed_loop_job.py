@@ -40,7 +40,11 @@ def test_rows_per_round(mission_job):
     assert every.groupby(["setup", "budget", "objective_index"])["prior_rmse"].nunique().max() == 1
     for col in ("length_scale", "kernel_sd", "noise_sd"):
         assert np.isfinite(rows[col]).all() and (rows[col] > 0).all(), col
-    assert set(rows["trend"].unique()) <= {0.0, 1.0}  # the evidence's choice of the trend
+    assert set(rows["trend"].unique()) <= {0.0, 1.0}  # whether the trend is used
+    # the trend's learnt coefficients: finite, and the slope moved from the prior's 1
+    for col in ("trend_offset", "trend_slope"):
+        assert np.isfinite(rows[col]).all(), col
+    assert (rows["trend_slope"] != 1.0).any()
     assert (rows["adam_steps"] == 5 + (ROUNDS - 1) * 5).all()
     assert (offline["adam_steps"] == 5).all()
     assert sorted(rows["round"].unique()) == list(range(ROUNDS))

@@ -595,6 +595,6 @@ def test_a_shared_trend_with_one_member_is_the_unshared_trend():
     mean, var, info = exact_grid_posterior(x, r, mask, (c, c), **kw,
                                            trend=(H, Hg, be.expand(B, 2)),
                                            trend_information=True)
-    dm, dv = shared_trend(*info, torch.arange(B), b0)
+    dm, dv, _ = shared_trend(*info[:3], torch.arange(B), b0)
     torch.testing.assert_close(mean + dm, ref[0], rtol=1e-9, atol=1e-12)
     torch.testing.assert_close(var + dv, ref[1], rtol=1e-9, atol=1e-12)

@@ -367,7 +367,8 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
     ``beta_0`` (``r ~ N(H beta_0, K0 + H diag(b) H^T)``) is the information matrix
     ``J = H^T (K0 + H diag(b) H^T)^-1 H = C (I + diag(b) C)^-1`` and vector
     ``j = H^T (K0 + H diag(b) H^T)^-1 r = (I + C diag(b))^-1 H^T K0^-1 r`` (Woodbury; both
-    written without ``diag(b)^-1``, so they hold as ``b -> 0``).
+    written without ``diag(b)^-1``, so they hold as ``b -> 0``). The coefficients' posterior
+    mean is ``beta_bar + (I + diag(b) C)^-1 beta_0`` (``beta_bar`` at ``beta_0 = 0``).
 
     Args:
         train_x: ``(B, n, 2)``; train_y, train_mask, mean_train: ``(B, n)``.
@@ -378,7 +379,8 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
         trend: ``None`` (no trend) or the triple above.
     Returns:
         ``(mean, var)``, each ``(B, G1, G2)`` float64 (latent variance); with
-        ``trend_information`` also ``(G (B, P, G1, G2), J (B, P, P), j (B, P))``.
+        ``trend_information`` also ``(G (B, P, G1, G2), J (B, P, P), j (B, P), beta_bar
+        (B, P), (I + diag(b) C)^-1 (B, P, P))``.
     """
     tx = _as_f64(train_x, "train_x", "(B, n, 2)")
     B, n, _ = tx.shape
@@ -399,8 +401,10 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
             var += (b[:, :, None, None] * H_grid.square()).sum(1)
         if trend_information:  # C = 0
             P = H_grid.shape[1]
+            zero = torch.zeros(B, P, dtype=torch.float64)
             return prior.clone(), var, (H_grid.clone(), torch.zeros(B, P, P, dtype=torch.float64),
-                                        torch.zeros(B, P, dtype=torch.float64))
+                                        zero, zero.clone(),
+                                        torch.eye(P, dtype=torch.float64).expand(B, P, P).clone())
         return prior.clone(), var
     zero = torch.zeros((), dtype=torch.float64)
     tx = torch.where(mask[..., None], tx, zero)
@@ -434,10 +438,11 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
             C = H.transpose(1, 2) @ aH
             eye = torch.eye(P, dtype=torch.float64)
             d = (aH.transpose(1, 2) @ resid[..., None])[..., 0]
-            J = C @ torch.linalg.inv(eye + b[:, :, None] * C)
+            shrink = torch.linalg.inv(eye + b[:, :, None] * C)  # (I + diag(b) C)^-1
+            J = C @ shrink
             j = torch.linalg.solve(eye + C * b[:, None, :], d[..., None])[..., 0]
             G = torch.linalg.solve(eye + C * b[:, None, :], R.reshape(B, P, -1))
-            info = (G.reshape(B, P, G1, G2), 0.5 * (J + J.transpose(1, 2)), j)
+            info = (G.reshape(B, P, G1, G2), 0.5 * (J + J.transpose(1, 2)), j, beta, shrink)
     mean += at_grid(alpha)
     se1 = sf2[:, None, None] * e1
     for i in range(G1):  # one grid row at a time: (B, n, G2) cross-covariances
@@ -450,7 +455,7 @@ def exact_grid_posterior(train_x, train_y, train_mask, centres, *, length_scale,
 
 
 def shared_trend(G: torch.Tensor, J: torch.Tensor, j: torch.Tensor, members: torch.Tensor,
-                 shared_var: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+                 shared_var: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The correction of :func:`exact_grid_posterior` for trend coefficients shared by a set of
     batch elements (the sensors of one robot mission, say), ``beta_b = beta_0 + e_b`` with
     ``beta_0 ~ N(0, diag(b_0))`` common to a set and ``e_b ~ N(0, diag(b))`` each element's own
@@ -468,7 +473,8 @@ def shared_trend(G: torch.Tensor, J: torch.Tensor, j: torch.Tensor, members: tor
         members: ``(B,)`` int, each element's set (``-1``: in none, no correction).
         shared_var: ``(P,)`` ``b_0``, positive.
     Returns:
-        ``(mean_shift, var_shift)``, each ``(B, G1, G2)``.
+        ``(mean_shift, var_shift, m_0)``: ``(B, G1, G2)`` each, and each element's ``m_0``
+        ``(B, P)`` (0 outside every set).
     """
     B, P = j.shape
     members = torch.as_tensor(members)
@@ -484,7 +490,7 @@ def shared_trend(G: torch.Tensor, J: torch.Tensor, j: torch.Tensor, members: tor
     mean_shift = (G * m0[:, :, None, None]).sum(1)
     half = torch.linalg.solve_triangular(chol[index], G.reshape(B, P, -1), upper=False)
     var_shift = half.square().sum(1).reshape(mean_shift.shape) * w[:, None, None]
-    return mean_shift, var_shift
+    return mean_shift, var_shift, m0
 
 
 def evidence_grid(train_x, resid, train_mask, *, length_scales, signal_sds, noise_sds,

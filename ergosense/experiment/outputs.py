@@ -103,14 +103,16 @@ def result_rows(cell: Cell, ev, record_terms, *, mode: str = "offline", round_: 
     return rows
 
 
-HYPERPARAMETERS = ("length_scale", "kernel_sd", "noise_sd", "trend")
+HYPERPARAMETERS = ("length_scale", "kernel_sd", "noise_sd", "trend", "trend_offset",
+                   "trend_slope")
 
 
 def mission_rows(cell: Cell, mission, mode: str, settings: MissionSettings) -> pd.DataFrame:
     """One set of rows per round of a mission (metrics after that round, against the true
     maps): the belief's RMSE beside the prior's (``prior_rmse``), its fitted hyperparameters
-    (NaN where the mission did not learn) and the mission's Adam steps (``adam_steps``: the
-    first round's ``iterations`` plus ``replan_iterations`` per later round)."""
+    and the trend's learnt offset and slope (NaN where the mission did not learn) and the
+    mission's Adam steps (``adam_steps``: the first round's ``iterations`` plus
+    ``replan_iterations`` per later round)."""
     R = len(mission.rounds)
     record = mission.plan.per_setup()
     replan = (cell.cfg["iterations"] if settings.replan_iterations is None

@@ -76,6 +76,7 @@ the map's variance there). Every planning map is clipped below at ``floor`` time
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from ..belief import ExactGridPosterior, GridPosterior, exact_grid_posterior, reduced_rank_posterior
@@ -109,6 +110,7 @@ class MapBelief:
         self.kernel_sd = torch.full((E, N), settings.kernel_sd, dtype=torch.float64)
         self.noise_sd = self.nominal_noise.clone()  # relative to the scale
         self.trend_on = torch.full((E, N), bool(settings.trend))
+        self.trend_coef = torch.zeros(E * N, 2, dtype=torch.float64)  # (alpha, delta) means
         self._feature_mean = torch.zeros(E * N, dtype=torch.float64)
         self._feature_mean = self._feature(self.prior.reshape(E * N, G1, G2),
                                            torch.arange(E * N)).mean(dim=(-2, -1))
@@ -262,10 +264,12 @@ class MapBelief:
         g_mean = torch.zeros(B, G1, G2, dtype=torch.float64)
         share = self.settings.trend_shared if self.settings.trend else 0.0
         g_var = self._prior_var(1.0 - share)  # the shared part's variance comes back below
-        if share > 0:
+        if self.settings.trend:
             G = self._trend_grid(torch.arange(B))
             J = torch.zeros(B, 2, 2, dtype=torch.float64)
             j = torch.zeros(B, 2, dtype=torch.float64)
+            beta = torch.zeros(B, 2, dtype=torch.float64)
+            shrink = torch.eye(2, dtype=torch.float64).expand(B, 2, 2).clone()
         for index, group, mean_train in groups:
             r, D = self._targets(group, mean_train, index)
             trend = ((self._trend_train(mean_train, index), self._trend_grid(index),
@@ -277,16 +281,20 @@ class MapBelief:
                 signal_var=self.kernel_sd.reshape(B)[index] ** 2,
                 noise_var=self.noise_sd.reshape(B)[index, None] ** 2 * D,
                 mean_train=torch.zeros_like(r), prior_map=torch.zeros_like(prior[index]),
-                trend=trend, trend_information=share > 0)
+                trend=trend, trend_information=self.settings.trend)
             g_mean[index], g_var[index] = out[:2]
-            if share > 0:
-                G[index], J[index], j[index] = out[2]
-        if share > 0:  # the trend's shared part: one per element, over its sensors
-            members = torch.where(self.trend_on.reshape(B), torch.arange(B) // N, -1)
-            shared_var = torch.as_tensor(self.settings.trend_sd, dtype=torch.float64) ** 2 * share
-            mean_shift, var_shift = shared_trend(G, J, j, members, shared_var)
-            g_mean += mean_shift
-            g_var += var_shift
+            if self.settings.trend:
+                G[index], J[index], j[index], beta[index], shrink[index] = out[2]
+        if self.settings.trend:
+            m0 = torch.zeros(B, 2, dtype=torch.float64)
+            if share > 0:  # the trend's shared part: one per element, over its sensors
+                members = torch.where(self.trend_on.reshape(B), torch.arange(B) // N, -1)
+                shared_var = (torch.as_tensor(self.settings.trend_sd, dtype=torch.float64) ** 2
+                              * share)
+                mean_shift, var_shift, m0 = shared_trend(G, J, j, members, shared_var)
+                g_mean += mean_shift
+                g_var += var_shift
+            self.trend_coef = beta + (shrink @ m0[..., None])[..., 0]
         if self.settings.residual == "additive":
             post = ExactGridPosterior(prior + scale[:, None, None] * g_mean,
                                       scale[:, None, None] * g_var.sqrt())
@@ -333,12 +341,20 @@ class MapBelief:
         return torch.maximum(m, s.floor * top)
 
     def hyperparameters(self) -> dict:
-        """The current ``length_scale``, ``kernel_sd`` and ``noise_sd`` (relative), ``(E, N)``
-        numpy arrays."""
+        """The current ``length_scale``, ``kernel_sd`` and ``noise_sd`` (relative), whether the
+        trend is used, and the trend's learnt coefficients (posterior means, the shared part
+        included): ``trend_offset`` ``alpha`` and ``trend_slope`` ``1 + delta``, the slope of
+        the belief's log map on the log prior where the map is (``additive``: of the map on
+        the prior); ``(E, N)`` numpy arrays."""
+        E, N = self.scale.shape
+        coef = self.trend_coef.reshape(E, N, 2).numpy()
+        if not self.settings.trend or self.settings.belief != "exact":
+            coef = np.full((E, N, 2), np.nan)  # no trend in the model
         return {"length_scale": self.length_scale.numpy().copy(),
                 "kernel_sd": self.kernel_sd.numpy().copy(),
                 "noise_sd": self.noise_sd.numpy().copy(),
-                "trend": self.trend_on.numpy().copy()}
+                "trend": self.trend_on.numpy().copy(),
+                "trend_offset": coef[..., 0].copy(), "trend_slope": 1.0 + coef[..., 1]}
 
     def errors(self, mean: torch.Tensor, sd: torch.Tensor, truth: torch.Tensor):
         """Belief RMSE against the true maps and mean posterior sd on the grid, both relative to
