@@ -19,9 +19,8 @@ from _common import setup_means
 METHODS = ("mosse_systematic_polish", "uniform")
 
 
-def final_rows(path: Path, mode: str, setups: int) -> pd.DataFrame:
+def final_rows(df: pd.DataFrame, mode: str, setups: int) -> pd.DataFrame:
     """The final rows of ``mode`` at prior noise 1.0 for the first ``setups`` setups."""
-    df = pd.read_parquet(path)
     keep = df.final & (df["mode"] == mode) & (df.prior_noise == 1.0) & (df.setup < setups)
     return df[keep & df.method.isin(METHODS)]
 
@@ -32,12 +31,11 @@ def main(argv=None):
     args = parser.parse_args(argv)
     study = {m: pd.read_parquet(args.results / f"map_{m}" / "results.parquet")
              for m in ("ucb", "explore")}
+    main_rows = pd.read_parquet(args.results / "results.parquet")
     setups = int(study["ucb"].setup.max()) + 1
-    frames = [final_rows(args.results / "results.parquet", "closed_loop", setups)
-              .assign(map="mean")]
-    frames += [final_rows(args.results / f"map_{m}" / "results.parquet", "closed_loop", setups)
-               .assign(map=m) for m in study]
-    offline = final_rows(args.results / "results.parquet", "offline", setups)
+    frames = [final_rows(main_rows, "closed_loop", setups).assign(map="mean")]
+    frames += [final_rows(df, "closed_loop", setups).assign(map=m) for m, df in study.items()]
+    offline = final_rows(main_rows, "offline", setups)
     rows = pd.concat(frames, ignore_index=True)
     cell = ["method", "dataset", "scenario", "budget"]
     sm = setup_means(rows, "map")

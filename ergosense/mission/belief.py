@@ -289,9 +289,8 @@ class MapBelief:
             m0 = torch.zeros(B, 2, dtype=torch.float64)
             if share > 0:  # the trend's shared part: one per element, over its sensors
                 members = torch.where(self.trend_on.reshape(B), torch.arange(B) // N, -1)
-                shared_var = (torch.as_tensor(self.settings.trend_sd, dtype=torch.float64) ** 2
-                              * share)
-                mean_shift, var_shift, m0 = shared_trend(G, J, j, members, shared_var)
+                mean_shift, var_shift, m0 = shared_trend(G, J, j, members,
+                                                         self._trend_var(1)[0] * share)
                 g_mean += mean_shift
                 g_var += var_shift
             self.trend_coef = beta + (shrink @ m0[..., None])[..., 0]
