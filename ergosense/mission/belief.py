@@ -263,16 +263,16 @@ class MapBelief:
             self.fit(groups)
         g_mean = torch.zeros(B, G1, G2, dtype=torch.float64)
         share = self.settings.trend_shared if self.settings.trend else 0.0
-        g_var = self._prior_var(1.0 - share)  # the shared part's variance comes back below
-        if self.settings.trend:
-            G = self._trend_grid(torch.arange(B))
+        G = self._trend_grid(torch.arange(B)) if self.settings.trend else None
+        g_var = self._prior_var(1.0 - share, G)  # the shared part's variance comes back below
+        if self.settings.trend:  # G: each group's rows read, then overwritten by its posterior's
             J = torch.zeros(B, 2, 2, dtype=torch.float64)
             j = torch.zeros(B, 2, dtype=torch.float64)
             beta = torch.zeros(B, 2, dtype=torch.float64)
             shrink = torch.eye(2, dtype=torch.float64).expand(B, 2, 2).clone()
         for index, group, mean_train in groups:
             r, D = self._targets(group, mean_train, index)
-            trend = ((self._trend_train(mean_train, index), self._trend_grid(index),
+            trend = ((self._trend_train(mean_train, index), G[index],
                       self._trend_var(len(index), index) * (1.0 - share))
                      if self.settings.trend else None)
             out = exact_grid_posterior(
@@ -304,15 +304,17 @@ class MapBelief:
                 base * torch.exp(g_mean + g_var / 2) * torch.expm1(g_var).clamp_min(0).sqrt())
         return _as_maps(post, (E, N, G1, G2))
 
-    def _prior_var(self, trend_factor: float = 1.0) -> torch.Tensor:
+    def _prior_var(self, trend_factor: float = 1.0, features=None) -> torch.Tensor:
         """``(E N, G1, G2)`` the residual's variance before any observation: ``s_f^2``, plus
-        the trend's ``w^2 (b_0 + b_1 h(x)^2)`` (times ``trend_factor``)."""
+        the trend's ``w^2 (b_0 + b_1 h(x)^2)`` (times ``trend_factor``); ``features``: the
+        grid's trend features ``(E N, 2, G1, G2)`` (:meth:`_trend_grid`) where already built."""
         E, N, G1, G2 = self.prior.shape
         var = (self.kernel_sd.reshape(-1) ** 2)[:, None, None].expand(E * N, G1, G2).clone()
         if self.settings.trend:
             index = torch.arange(E * N)
+            features = self._trend_grid(index) if features is None else features
             var += trend_factor * (self._trend_var(E * N, index)[:, :, None, None]
-                                   * self._trend_grid(index).square()).sum(1)
+                                   * features.square()).sum(1)
         return var
 
     def prior_sd(self) -> torch.Tensor:
