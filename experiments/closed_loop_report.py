@@ -19,6 +19,7 @@ each family (one method x one comparison: its 36 (cell, noise, budget) tests).
 from __future__ import annotations
 
 import argparse
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,7 @@ BEST = "mosse_systematic_polish"
 SCENARIOS = ("single", "homogeneous", "heterogeneous")
 CELL = ["dataset", "scenario", "prior_noise", "budget"]
 MODES = ("offline", "closed_loop", "replan_prior", "oracle", "offline_truth")
+GAP_REPS, GAP_SEED = 2000, 0  # the gap's bootstrap: resamples and the seed of their draws
 HOLM = ("paired Wilcoxon over setups, Holm-corrected within each family (method x comparison), "
         "p < 0.05")
 
@@ -78,6 +80,32 @@ def gap_closed(sm: pd.DataFrame) -> pd.DataFrame:
     out = pd.DataFrame({"gap": gap, "closed": (t["offline"] - t["closed_loop"]) / gap.where(
         gap > 0)})
     return out.reset_index()
+
+
+def gap_intervals(sm: pd.DataFrame, method: str, reps: int = GAP_REPS, seed: int = GAP_SEED
+                  ) -> dict:
+    """A 95 % percentile bootstrap interval of the median gap closed per scenario for
+    ``method``: the setups (shared by a scenario's cells) resampled with replacement, the same
+    draw for every cell and mode, each cell's gap recomputed from the resampled setups' means
+    and the median taken over the cells with a gap. ``{scenario: (low, high)}``."""
+    out = {}
+    m = sm[(sm.method == method) & sm["mode"].isin(["offline", "closed_loop", "offline_truth"])]
+    for scenario, g in m.groupby("scenario"):
+        t = g.pivot_table(index=[*CELL, "setup"], columns="mode", values="metric")
+        t = t.unstack("setup")  # (cell, (mode, setup))
+        setups = t["offline"].columns
+        values = {k: t[k][setups].to_numpy() for k in ("offline", "closed_loop", "offline_truth")}
+        # one draw per scenario from the seed: its interval does not depend on the others
+        draws = np.random.default_rng(seed).integers(0, len(setups), size=(reps, len(setups)))
+        means = {k: v[:, draws].mean(-1) for k, v in values.items()}  # (cell, reps)
+        gap = means["offline"] - means["offline_truth"]
+        closed = np.where(gap > 0, (means["offline"] - means["closed_loop"]) / np.where(
+            gap > 0, gap, 1.0), np.nan)
+        with warnings.catch_warnings():  # a resample can leave no cell with a gap: NaN
+            warnings.simplefilter("ignore", RuntimeWarning)
+            medians = np.nanmedian(closed, axis=0)
+        out[scenario] = tuple(np.nanpercentile(medians, [2.5, 97.5]))
+    return out
 
 
 def gap_table(gaps: pd.DataFrame) -> str:
@@ -279,8 +307,10 @@ def targets(s: dict, df: pd.DataFrame, wall: str | None) -> str:
         better >= 2 * len(c) / 3 and worse == 0)
     if "gaps" in s:
         g = s["gaps"][s["gaps"].method == BEST].groupby("scenario")["closed"].median()
-        add("median gap closed >= 50 % in each scenario",
-            ", ".join(f"{k} {v:.0%}" for k, v in g.items()), bool((g >= 0.5).all()))
+        ci = gap_intervals(s["sm"], BEST)
+        add("median gap closed >= 50 % in each scenario (95 % bootstrap interval over setups)",
+            ", ".join(f"{k} {v:.0%} [{ci[k][0]:.0%}, {ci[k][1]:.0%}]" for k, v in g.items()),
+            bool((g >= 0.5).all()))
     if "closed_vs_replan_prior" in s:
         v = s["closed_vs_replan_prior"]
         v = v[v.method == BEST]
@@ -362,6 +392,11 @@ def main():
                  "without a gap, offline <= offline on the truth, left out: "
                  f"{int(s['gaps'].closed.isna().sum())} of {len(s['gaps'])}).", "",
                  gap_table(s["gaps"]), "",
+                 f"95 % bootstrap intervals of these medians ({GAP_REPS} resamples of the setups, "
+                 f"seed {GAP_SEED}; the same draw for every cell and mode of a scenario): "
+                 + "; ".join(f"{m} " + ", ".join(f"{k} [{lo:.0%}, {hi:.0%}]" for k, (lo, hi)
+                                                 in gap_intervals(sm, m).items())
+                             for m in sorted(set(sm.method))) + ".", "",
                  "## Does replanning cost anything by itself? oracle (R rounds on the true maps) "
                  "vs the offline plan on the true maps", "",
                  "Per (cell, noise, budget): median over setups of oracle / offline_truth - 1.",

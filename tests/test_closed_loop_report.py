@@ -63,3 +63,28 @@ def test_gap_closed_and_the_comparisons():
     assert holm_significance(v) == (2, 0)
     _, cost = s["replanning_cost"]
     np.testing.assert_allclose(cost["median_excess"], 0.0, atol=0.01)
+
+
+def test_gap_intervals_resample_the_setups_of_every_cell_alike():
+    sm = report.setup_means(_table())
+    got = report.gap_intervals(sm, "m", reps=200, seed=3)
+    # a plain loop over the same draws: each replicate's setups, each cell's gap, the median
+    for scenario, (low, high) in got.items():
+        g = sm[sm.scenario == scenario]
+        setups = np.sort(g.setup.unique())
+        draws = np.random.default_rng(3).integers(0, len(setups), size=(200, len(setups)))
+        medians = []
+        for d in draws:
+            rows = [g[g.setup == setups[i]] for i in d]
+            means = pd.concat(rows).groupby([*report.CELL, "mode"])["metric"].mean().unstack()
+            gap = means["offline"] - means["offline_truth"]
+            medians.append(((means["offline"] - means["closed_loop"]) / gap).median())
+        assert (low, high) == pytest.approx(tuple(np.percentile(medians, [2.5, 97.5])),
+                                            rel=1e-12)
+        assert low <= 0.5 <= high and high - low < 0.05  # every setup closes ~half the gap
+    # setups that disagree widen it: half close the whole gap, half none
+    t = _table()
+    closed = t["mode"] == "closed_loop"
+    t.loc[closed, "metric"] = np.where(t.loc[closed, "setup"] < 4, 0.6, 1.0)
+    wide = report.gap_intervals(report.setup_means(t), "m", reps=200, seed=3)
+    assert all(hi - lo > 0.3 for lo, hi in wide.values())
