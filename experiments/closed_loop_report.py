@@ -176,6 +176,46 @@ def belief_groups(df: pd.DataFrame, method: str) -> pd.DataFrame:
     return out
 
 
+def belief_rises(df: pd.DataFrame, method: str) -> pd.DataFrame:
+    """Every round whose mean belief RMSE is above the previous round's, for ``method``: the two
+    means, and the two-sided paired Wilcoxon p-value over the setups (each setup's RMSE the
+    mean over its sensors), raw and Holm-corrected within the method's family of every
+    round-to-round comparison (groups x (rounds - 1))."""
+    d = df[(df["mode"] == "closed_loop") & (df["method"] == method)]
+    per_setup = d.groupby([*CELL, "round", "setup"])["belief_rmse"].mean().unstack("round")
+    rows = []
+    for key, t in per_setup.groupby(level=list(range(len(CELL)))):
+        for r in t.columns[1:]:
+            before, after = t[r - 1].to_numpy(), t[r].to_numpy()
+            rows.append({**dict(zip(CELL, key, strict=True)), "round": r + 1,
+                         "before": before.mean(), "after": after.mean(),
+                         "p_value": wilcoxon(after, before)})
+    out = pd.DataFrame(rows)
+    if out.empty:
+        return out
+    out["p_holm"] = holm(out["p_value"].to_numpy())
+    return out[out["after"] > out["before"] + 1e-12].reset_index(drop=True)
+
+
+def belief_rise_lines(df: pd.DataFrame) -> str:
+    """One sentence per method on its rising rounds (:func:`belief_rises`)."""
+    lines = []
+    for m in sorted(df["method"].unique()):
+        r = belief_rises(df, m)
+        if r.empty:
+            continue
+        items = "; ".join(
+            f"{row.dataset} {row.scenario} {row.prior_noise} {row.budget}, round {row['round']}: "
+            f"{row.before:.5f} -> {row.after:.5f} (p = {row.p_value:.2g}, Holm {row.p_holm:.2g})"
+            for _, row in r.iterrows())
+        lines.append(f"- {m}: {items}.")
+    if not lines:
+        return ""
+    return ("Rounds whose belief RMSE rose, with the paired Wilcoxon test of the rise over the "
+            "setups (Holm within each method's round-to-round comparisons):\n\n"
+            + "\n".join(lines))
+
+
 def belief_table(groups: pd.DataFrame) -> str:
     cols = [c for c in groups.columns if c.startswith("round")]
     lines = ["| dataset | scenario | prior noise | budget | prior RMSE | "
@@ -409,6 +449,7 @@ def main():
     text += ["## The belief (closed loop)", "",
              "Belief RMSE of the posterior map against the true map, relative to the prior "
              "map's maximum, mean over setups and sensors.", "", belief_summary(df), "",
+             *([rises, ""] if (rises := belief_rise_lines(df)) else []),
              f"Round by round, {BEST}:", "", belief_table(belief_groups(df, BEST)), "",
              "Fitted hyperparameters after the last round (median; the trend: the share of "
              "(element, sensor) pairs whose evidence chose it):", "",

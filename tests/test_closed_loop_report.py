@@ -88,3 +88,26 @@ def test_gap_intervals_resample_the_setups_of_every_cell_alike():
     t.loc[closed, "metric"] = np.where(t.loc[closed, "setup"] < 4, 0.6, 1.0)
     wide = report.gap_intervals(report.setup_means(t), "m", reps=200, seed=3)
     assert all(hi - lo > 0.3 for lo, hi in wide.values())
+
+
+def test_belief_rises_are_listed_with_their_paired_test():
+    g = np.random.default_rng(2)
+    rows = []
+    for budget, setup, rnd, obj in itertools.product((0.25, 0.5), range(12), range(3), range(2)):
+        level = {0: 0.10, 1: 0.08, 2: 0.07}[rnd]
+        if budget == 0.5 and rnd == 2:
+            level = 0.09  # every setup's belief rises in the last round
+        noise = 0.004 * g.standard_normal() if budget == 0.25 else 0.0001 * setup
+        rows.append({"dataset": "synthetic", "scenario": "single", "method": "m",
+                     "mode": "closed_loop", "prior_noise": 0.5, "budget": budget,
+                     "setup": setup, "objective": obj, "round": rnd,
+                     "belief_rmse": level + noise})
+    df = pd.DataFrame(rows)
+    rises = report.belief_rises(df, "m")
+    # the real rise is listed and significant after Holm; no falling round is listed
+    real = rises[rises.budget == 0.5]
+    assert list(real["round"]) == [3] and real.p_holm.iloc[0] < 0.05
+    assert len(rises) == 1 and (rises.after > rises.before).all()
+    assert "round 3" in report.belief_rise_lines(df)
+    # Holm over all 4 round-to-round comparisons: adjusted p >= raw p
+    assert (rises.p_holm >= rises.p_value).all()
