@@ -77,9 +77,16 @@ def gap_closed(sm: pd.DataFrame) -> pd.DataFrame:
     the truth: no gap to close)."""
     t = sm.groupby(["method", *CELL, "mode"])["metric"].mean().unstack("mode")
     gap = t["offline"] - t["offline_truth"]
-    out = pd.DataFrame({"gap": gap, "closed": (t["offline"] - t["closed_loop"]) / gap.where(
-        gap > 0)})
+    out = pd.DataFrame({"gap": gap, "closed": share_closed(t["offline"], t["closed_loop"],
+                                                           t["offline_truth"])})
     return out.reset_index()
+
+
+def share_closed(offline, closed, truth):
+    """``(offline - closed) / (offline - truth)``, NaN where ``offline <= truth`` (no gap);
+    pandas or numpy arrays alike."""
+    gap = offline - truth
+    return (offline - closed) / np.where(gap > 0, gap, np.nan)
 
 
 def gap_intervals(sm: pd.DataFrame, method: str, reps: int = GAP_REPS, seed: int = GAP_SEED
@@ -98,9 +105,7 @@ def gap_intervals(sm: pd.DataFrame, method: str, reps: int = GAP_REPS, seed: int
         # one draw per scenario from the seed: its interval does not depend on the others
         draws = np.random.default_rng(seed).integers(0, len(setups), size=(reps, len(setups)))
         means = {k: v[:, draws].mean(-1) for k, v in values.items()}  # (cell, reps)
-        gap = means["offline"] - means["offline_truth"]
-        closed = np.where(gap > 0, (means["offline"] - means["closed_loop"]) / np.where(
-            gap > 0, gap, 1.0), np.nan)
+        closed = share_closed(means["offline"], means["closed_loop"], means["offline_truth"])
         with warnings.catch_warnings():  # a resample can leave no cell with a gap: NaN
             warnings.simplefilter("ignore", RuntimeWarning)
             medians = np.nanmedian(closed, axis=0)
@@ -312,6 +317,7 @@ def summary(df: pd.DataFrame) -> dict:
         out["closed_vs_replan_prior"] = compare(sm, "closed_loop", "replan_prior")
     if "offline_truth" in modes:
         out["gaps"] = gap_closed(sm)
+        out["gap_intervals"] = {m: gap_intervals(sm, m) for m in sorted(set(sm.method))}
         out["replanning_cost"] = replanning_cost(sm)
     out["vs_uniform"] = versus_uniform(sm) if "uniform" in set(sm.method) else None
     out["sm"] = sm
@@ -347,7 +353,7 @@ def targets(s: dict, df: pd.DataFrame, wall: str | None) -> str:
         better >= 2 * len(c) / 3 and worse == 0)
     if "gaps" in s:
         g = s["gaps"][s["gaps"].method == BEST].groupby("scenario")["closed"].median()
-        ci = gap_intervals(s["sm"], BEST)
+        ci = s["gap_intervals"][BEST]
         add("median gap closed >= 50 % in each scenario (95 % bootstrap interval over setups)",
             ", ".join(f"{k} {v:.0%} [{ci[k][0]:.0%}, {ci[k][1]:.0%}]" for k, v in g.items()),
             bool((g >= 0.5).all()))
@@ -435,8 +441,8 @@ def main():
                  f"95 % bootstrap intervals of these medians ({GAP_REPS} resamples of the setups, "
                  f"seed {GAP_SEED}; the same draw for every cell and mode of a scenario): "
                  + "; ".join(f"{m} " + ", ".join(f"{k} [{lo:.0%}, {hi:.0%}]" for k, (lo, hi)
-                                                 in gap_intervals(sm, m).items())
-                             for m in sorted(set(sm.method))) + ".", "",
+                                                 in intervals.items())
+                             for m, intervals in s["gap_intervals"].items()) + ".", "",
                  "## Does replanning cost anything by itself? oracle (R rounds on the true maps) "
                  "vs the offline plan on the true maps", "",
                  "Per (cell, noise, budget): median over setups of oracle / offline_truth - 1.",
