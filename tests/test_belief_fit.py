@@ -178,6 +178,8 @@ def test_the_noise_weight_at_the_prior_removes_the_bias_near_zero():
     ({"trend_shared": 1.0}, r"closed_loop.trend_shared must be in \[0, 1\), got 1.0"),
     ({"trend_shared": -0.1}, r"closed_loop.trend_shared must be in \[0, 1\), got -0.1"),
     ({"trend_select": "pair"}, r"closed_loop.trend_select.*'pair'.*always.*evidence"),
+    ({"trend_mean": (0.0,)}, r"closed_loop.trend_mean must be two finite values .* \(0.0,\)"),
+    ({"trend_mean": (0.0, float("nan"))}, r"closed_loop.trend_mean must be two finite values"),
 ])
 def test_bad_trend_settings_are_named(bad, match):
     with pytest.raises(ValueError, match=match):
@@ -208,7 +210,8 @@ def test_the_learnt_trend_recovers_a_known_offset_and_slope(share):
     delta h)`` with ``alpha = 0.3``, ``1 + delta = 0.4`` (an over-confident prior), 200 samples
     per map with little noise and a small residual GP: the rows' ``trend_offset`` and
     ``trend_slope`` are those values (within 0.05), whether the trend is shared or not; before
-    any sample they are the prior's 0 and 1."""
+    any sample they are the coefficients' prior means (``trend_mean``: offset 0, slope 0.4 by
+    default)."""
     truth0 = synthetic_maps(2, grid=32, seed=5)
     p = torch.as_tensor(perturb_maps(truth0, 1.0, 2.0, 0, np.arange(2)), dtype=torch.float64)
     scale = p.amax(dim=(-2, -1))
@@ -216,7 +219,8 @@ def test_the_learnt_trend_recovers_a_known_offset_and_slope(share):
                         trend_shared=share)
     b = MapBelief(p, scale, [0.01], s, (1.0, 1.0))
     before = b.hyperparameters()
-    assert np.all(before["trend_offset"] == 0) and np.all(before["trend_slope"] == 1)
+    assert np.all(before["trend_offset"] == s.trend_mean[0])
+    assert np.all(before["trend_slope"] == 1.0 + s.trend_mean[1])
     index = torch.arange(6)
     w, wh = b._trend_grid(index).unbind(1)  # (6, 32, 32) each: w and w h
     c = (0.05 * scale).reshape(6, 1, 1)

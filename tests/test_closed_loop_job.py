@@ -51,9 +51,11 @@ def test_rows_per_round(mission_job):
     assert (rows["final"] == (rows["round"] == ROUNDS - 1)).all()
     for col in ("belief_rmse", "posterior_sd", "metric"):
         assert np.isfinite(rows[col]).all() and (rows[col] > 0).all(), col
-    # learning from samples: the posterior sd does not grow from one round to the next
-    sd = rows.groupby("round")["posterior_sd"].mean()
-    assert sd.iloc[-1] <= sd.iloc[0] + 1e-12
+    # learning from samples: the last round's belief is closer to the truth than the first's
+    # (the data-scale sd of a log-normal belief may grow where its median rises, so it is not
+    # the measure of learning here)
+    rmse = rows.groupby("round")["belief_rmse"].mean()
+    assert rmse.iloc[-1] < rmse.iloc[0]
     # the whole mission's samples are the budget: n = round(b M T) per element, in the last round
     last = rows[rows["final"]]
     for (_, b), g in last.groupby(["setup", "budget"]):

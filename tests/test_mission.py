@@ -61,11 +61,14 @@ def test_past_statistics_make_the_terms_cover_the_whole_mission():
         torch.testing.assert_close(gp[1], gw[1][:, :, 6:], rtol=1e-10, atol=1e-12)
 
 
+@pytest.mark.parametrize("trend_mean", [(0.0, 0.0), (0.3, -0.6)])
 @pytest.mark.parametrize("residual", ["additive", "log"])
-def test_belief_with_a_trend_equals_the_gp_with_the_trend_in_its_kernel(residual):
+def test_belief_with_a_trend_equals_the_gp_with_the_trend_in_its_kernel(residual, trend_mean):
     """The marginalised linear trend (``closed_loop.trend``) against the brute-force GP whose
-    kernel holds it, ``k + H diag(b) H^T`` (Rasmussen & Williams sec. 2.7), in float64: the
-    posterior map, its sd and the evidence of every candidate of the fit."""
+    kernel holds it, ``k + H diag(b) H^T``, and whose mean is ``H mu`` (``trend_mean``; Rasmussen
+    & Williams sec. 2.7), in float64: the posterior map, its sd, the trend's learnt
+    coefficients ``mu + diag(b) H^T K^-1 (r - H mu)`` and the evidence of every candidate of
+    the fit."""
     from ergosense.belief.exact import evidence_grid
     from ergosense.mission.measurement import Observations
 
@@ -73,8 +76,10 @@ def test_belief_with_a_trend_equals_the_gp_with_the_trend_in_its_kernel(residual
     scale = prior.amax(dim=(-2, -1))
     c = 0.05 * scale
     s = MissionSettings(enabled=True, length_scale=0.15, kernel_sd=0.4, fit=False,
-                        residual=residual, trend=True, trend_sd=(0.7, 1.3), trend_shared=0.0)
+                        residual=residual, trend=True, trend_sd=(0.7, 1.3), trend_shared=0.0,
+                        trend_mean=trend_mean)
     belief = MapBelief(prior, scale, [0.05, 0.1, 0.2], s, (1.0, 1.0))
+    mu = np.array(trend_mean)
     g = np.random.default_rng(3)
     x = torch.as_tensor(g.uniform(0, 1, (3, 9, 2)))
     y = torch.as_tensor(g.uniform(0.05, 1, (3, 9))) * scale[0][:, None]
@@ -114,7 +119,11 @@ def test_belief_with_a_trend_equals_the_gp_with_the_trend_in_its_kernel(residual
 
         K = k(xi, xi) + H @ np.diag(b) @ H.T + np.diag(noise) + 1e-10 * 0.4 ** 2 * np.eye(n)
         ks = k(cells, xi) + Hq @ np.diag(b) @ H.T
-        g_mean = ks @ np.linalg.solve(K, r)
+        g_mean = Hq @ mu + ks @ np.linalg.solve(K, r - H @ mu)
+        coef = mu + np.diag(b) @ H.T @ np.linalg.solve(K, r - H @ mu)
+        learnt = belief.hyperparameters()
+        np.testing.assert_allclose([learnt["trend_offset"][0, i], learnt["trend_slope"][0, i]],
+                                   [coef[0], 1.0 + coef[1]], rtol=1e-8, atol=1e-12)
         g_var = 0.4 ** 2 + (Hq ** 2 * b).sum(-1) - np.einsum("qn,nm,qm->q", ks,
                                                               np.linalg.inv(K), ks)
         if residual == "additive":
@@ -504,7 +513,8 @@ def test_a_trend_shared_by_the_sensors_equals_the_joint_gp_of_an_element():
     common to an element's sensors. Against the brute-force GP of an element's sensors jointly
     (float64): block-diagonal per-sensor kernels holding ``H_i diag(b_e) H_i^T``, plus
     ``H diag(b_0) H^T`` across all of them; elements independent; a pair without observations
-    still learns from its element's other sensors."""
+    still learns from its element's other sensors; the coefficients' prior mean ``mu``
+    (``trend_mean``) is the mean ``H mu`` of every sensor's residual."""
     from ergosense.mission.measurement import Observations
 
     share = 0.6
@@ -513,8 +523,10 @@ def test_a_trend_shared_by_the_sensors_equals_the_joint_gp_of_an_element():
     c = 0.05 * scale
     noises = (0.05, 0.1, 0.2)
     s = MissionSettings(enabled=True, length_scale=0.15, kernel_sd=0.4, fit=False,
-                        trend=True, trend_sd=(0.7, 1.3), trend_shared=share)
+                        trend=True, trend_sd=(0.7, 1.3), trend_shared=share,
+                        trend_mean=(0.2, -0.5))
     belief = MapBelief(prior, scale, list(noises), s, (1.0, 1.0))
+    mu = np.array([0.2, -0.5])
     g = np.random.default_rng(5)
     x = torch.as_tensor(g.uniform(0, 1, (6, 9, 2)))
     y = torch.as_tensor(g.uniform(0.05, 1, (6, 9))) * scale.reshape(6)[:, None]
@@ -559,7 +571,7 @@ def test_a_trend_shared_by_the_sensors_equals_the_joint_gp_of_an_element():
         for i, (xi, _r, _noise, H, Hq, m_prior, ci) in enumerate(parts):
             ks = Hq @ np.diag(b0) @ H_all.T
             ks[:, offsets[i]:offsets[i + 1]] += k(cells, xi) + Hq @ np.diag(be) @ H.T
-            g_mean = ks @ np.linalg.solve(K, r_all)
+            g_mean = Hq @ mu + ks @ np.linalg.solve(K, r_all - H_all @ mu)
             g_var = 0.4 ** 2 + (Hq ** 2 * b).sum(-1) - np.einsum("qn,nm,qm->q", ks,
                                                                   np.linalg.inv(K), ks)
             base = m_prior.reshape(-1) + ci

@@ -22,19 +22,24 @@ The trend (``closed_loop.trend``, default on): the residual also holds
 (``additive``: ``m / S``) centred on its grid mean, and ``w = m / (m + c)`` (``additive``: 1),
 so that the trend acts where the map is: a factor's error vanishes where the map does, and a
 slope fitted where the samples are is not extrapolated into a map's empty regions. The
-coefficients are Gaussian, ``alpha ~ N(0, b_0)``, ``delta ~ N(0, b_1)`` (``b = trend_sd^2``),
-and marginalised in closed form (:func:`ergosense.belief.exact.exact_grid_posterior` and
-:func:`ergosense.belief.exact.evidence_grid`). ``1 + delta < 1`` says the prior over-states the
-truth's contrast and flattens it everywhere: a zero-mean GP alone corrects a prior only near its
-samples. The trend is always used (``closed_loop.trend_select=always``, default); with
-``evidence`` the fit chooses, per (element, sensor) and round, whether it is (an axis of the
-fit's grid; with a handful of samples it often is not).
+coefficients are Gaussian, ``alpha ~ N(mu_0, b_0)``, ``delta ~ N(mu_1, b_1)`` (``b =
+trend_sd^2``, ``mu = trend_mean``: the GP and the coefficients' deviations then model
+``r - H mu``, and ``G mu`` is added back on the grid), and marginalised in closed form
+(:func:`ergosense.belief.exact.exact_grid_posterior` and
+:func:`ergosense.belief.exact.evidence_grid`). The default ``mu = (0, -0.6)``, sds ``(0.5,
+0.3)``, expects the prior to over-state the truth's contrast (its slope 0.4 +- 0.3): a prior
+that is the truth plus an independent error does (regression dilution). ``1 + delta < 1``
+says the prior over-states the truth's contrast and flattens it everywhere: a zero-mean GP
+alone corrects a prior only near its samples. The trend is always used
+(``closed_loop.trend_select=always``, default); with ``evidence`` the fit chooses, per
+(element, sensor) and round, whether it is (an axis of the fit's grid; with a handful of
+samples it often is not), "not" meaning its coefficients held at their prior mean ``mu``.
 
 The sensors of one element share part of the trend (``closed_loop.trend_shared`` = ``rho``):
 one prior source (an orbital map, say) is over- or under-confident for all of a robot's maps
 alike, and a single robot takes a handful of samples per sensor, too few to learn a slope per
-map. Pair ``(e, i)``'s coefficients are ``beta_0 + e_i`` with ``beta_0 ~ N(0, rho b)`` common to
-element ``e``'s sensors and ``e_i ~ N(0, (1 - rho) b)`` its own, so each pair's prior is
+map. Pair ``(e, i)``'s coefficients are ``mu + beta_0 + e_i`` with ``beta_0 ~ N(0, rho b)``
+common to element ``e``'s sensors and ``e_i ~ N(0, (1 - rho) b)`` its own, so each pair's prior is
 unchanged and ``rho = 0`` is independent pairs. Given ``beta_0`` the pairs are independent, and
 the posterior is exact in two stages: every pair's posterior with ``e_i`` marginalised and what
 its samples say about ``beta_0``, then ``beta_0``'s posterior from all of the element's sensors
@@ -110,7 +115,7 @@ class MapBelief:
         self.kernel_sd = torch.full((E, N), settings.kernel_sd, dtype=torch.float64)
         self.noise_sd = self.nominal_noise.clone()  # relative to the scale
         self.trend_on = torch.full((E, N), bool(settings.trend))
-        self.trend_coef = torch.zeros(E * N, 2, dtype=torch.float64)  # (alpha, delta) means
+        self.trend_coef = self._trend_mean().expand(E * N, 2).clone()  # (alpha, delta) means
         self._feature_mean = torch.zeros(E * N, dtype=torch.float64)
         self._feature_mean = self._feature(self.prior.reshape(E * N, G1, G2),
                                            torch.arange(E * N)).mean(dim=(-2, -1))
@@ -163,6 +168,17 @@ class MapBelief:
         w = self._weight(prior, index)
         return torch.stack([w, w * self._feature(prior, index)], 1)
 
+    def _trend_mean(self) -> torch.Tensor:
+        """``(2,)`` the prior means of the offset and the slope deviation."""
+        return torch.as_tensor(self.settings.trend_mean, dtype=torch.float64)
+
+    def _detrended(self, r, mean_train, index):
+        """Residuals ``r`` ``(b, n)`` less the trend at its prior mean, ``H mu`` (the GP and
+        the marginalised coefficients then hold the deviation from it)."""
+        if not self.settings.trend:
+            return r
+        return r - self._trend_train(mean_train, index) @ self._trend_mean()
+
     def _trend_var(self, b: int, index=None) -> torch.Tensor:
         """``(b, 2)`` prior variances of the offset and the slope deviation; with ``index``,
         of those pairs, ``1e-12`` where their fit chose no trend (``A = diag(b)^-1`` then pins
@@ -208,6 +224,7 @@ class MapBelief:
         seen = torch.zeros(E * N, dtype=torch.bool)
         for index, group, mean_train in groups:
             r, D = self._targets(group, mean_train, index)
+            r = self._detrended(r, mean_train, index)
             H = self._trend_train(mean_train, index)
             x, r, D, H, mask = _spread_subset(self.settings.fit_max_points, group.mask, group.x,
                                               r, D, H)
@@ -266,12 +283,14 @@ class MapBelief:
         G = self._trend_grid(torch.arange(B)) if self.settings.trend else None
         g_var = self._prior_var(1.0 - share, G)  # the shared part's variance comes back below
         if self.settings.trend:  # G: each group's rows read, then overwritten by its posterior's
+            g_mean += (G * self._trend_mean()[:, None, None]).sum(1)  # the trend's prior mean
             J = torch.zeros(B, 2, 2, dtype=torch.float64)
             j = torch.zeros(B, 2, dtype=torch.float64)
             beta = torch.zeros(B, 2, dtype=torch.float64)
             shrink = torch.eye(2, dtype=torch.float64).expand(B, 2, 2).clone()
         for index, group, mean_train in groups:
             r, D = self._targets(group, mean_train, index)
+            r = self._detrended(r, mean_train, index)
             trend = ((self._trend_train(mean_train, index), G[index],
                       self._trend_var(len(index), index) * (1.0 - share))
                      if self.settings.trend else None)
@@ -282,7 +301,8 @@ class MapBelief:
                 noise_var=self.noise_sd.reshape(B)[index, None] ** 2 * D,
                 mean_train=torch.zeros_like(r), prior_map=torch.zeros_like(prior[index]),
                 trend=trend, trend_information=self.settings.trend)
-            g_mean[index], g_var[index] = out[:2]
+            g_mean[index] += out[0]
+            g_var[index] = out[1]
             if self.settings.trend:
                 G[index], J[index], j[index], beta[index], shrink[index] = out[2]
         if self.settings.trend:
@@ -293,7 +313,7 @@ class MapBelief:
                                                          self._trend_var(1)[0] * share)
                 g_mean += mean_shift
                 g_var += var_shift
-            self.trend_coef = beta + (shrink @ m0[..., None])[..., 0]
+            self.trend_coef = self._trend_mean() + beta + (shrink @ m0[..., None])[..., 0]
         if self.settings.residual == "additive":
             post = ExactGridPosterior(prior + scale[:, None, None] * g_mean,
                                       scale[:, None, None] * g_var.sqrt())

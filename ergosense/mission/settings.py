@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..core.validation import check_choice, check_non_negative, check_positive, check_positive_int
 
 PLANNING_MAPS = ("mean", "ucb", "explore")
@@ -74,6 +76,14 @@ class MissionSettings:
             ``trend_sd`` (offset, slope deviation) and marginalised (exact belief only;
             :mod:`ergosense.mission.belief`): a global bias or an over- or under-confident
             prior is learnt from a few samples anywhere.
+        trend_mean: the prior means of the trend's coefficients (offset, slope deviation);
+            ``(0, 0)``: the prior is unbiased and as confident as the truth. A slope deviation
+            below 0 expects the prior to over-state the truth's contrast, as any prior that is
+            the truth plus an independent error does (regression dilution: the truth's slope on
+            such a prior is ``Var[truth] / Var[prior] < 1``). The default ``(0, -0.6)`` with
+            ``trend_sd = (0.5, 0.3)`` puts the slope ``1 + delta`` at 0.4 +- 0.3 before any
+            sample (README, "Closed loop": chosen by measurement; an exact prior then starts
+            flattened and its samples restore it).
         trend_select: ``always`` (default): the trend is in every pair's model; ``evidence``:
             the fit chooses per (element, sensor) and round whether it is.
         trend_shared: ``rho`` in [0, 1), the share of the trend coefficients' prior variance
@@ -110,7 +120,8 @@ class MissionSettings:
     controls: tuple = ()
     keep_incumbent: bool = True
     trend: bool = True
-    trend_sd: tuple = (0.5, 0.5)
+    trend_sd: tuple = (0.5, 0.3)
+    trend_mean: tuple = (0.0, -0.6)
     trend_shared: float = 0.9
     trend_select: str = "always"
 
@@ -150,6 +161,11 @@ class MissionSettings:
         for v in trend_sd:
             check_positive(v, name="closed_loop.trend_sd")
         object.__setattr__(self, "trend_sd", trend_sd)
+        trend_mean = tuple(float(v) for v in self.trend_mean)
+        if len(trend_mean) != 2 or not all(np.isfinite(trend_mean)):
+            raise ValueError(f"closed_loop.trend_mean must be two finite values (offset, slope "
+                             f"deviation), got {self.trend_mean!r}")
+        object.__setattr__(self, "trend_mean", trend_mean)
         check_choice(self.trend_select, TREND_SELECTIONS, name="closed_loop.trend_select")
         if not 0 <= self.trend_shared < 1:
             raise ValueError(f"closed_loop.trend_shared must be in [0, 1), got "
