@@ -36,8 +36,8 @@ python experiments/closed_loop_report.py --results results/closed_loop \
 mosse_systematic_polish; prior.model=multiplicative with prior noise 0.5 and 1.0; R = 4 rounds (300 \
 Adam steps, then 100 per round); synthetic and terrain maps; single, homogeneous and \
 heterogeneous teams; budgets 10/25/50 %; 25 setups; sensor noise 5 % of the prior map's maximum; \
-the defaults closed_loop.map=mean, residual=log with its trend, 0.9 of it shared by a \
-mission's sensors (exact GP), evidence fit with a weak hyperprior; controls replan_prior and oracle. Every metric is the ergodic metric of each \
+the defaults closed_loop.map=mean, residual=log with its trend (the slope 0.4 +- 0.3 before any \
+sample), 0.9 of it shared by a mission's sensors (exact GP), evidence fit with a weak hyperprior; controls replan_prior and oracle. Every metric is the ergodic metric of each \
 sensor's executed samples against its TRUE map (lower is better). Studies beside this folder: \
 map_ucb, map_explore, prior_additive, prior_shift."
 
