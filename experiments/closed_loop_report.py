@@ -421,9 +421,10 @@ def main():
             "## Targets", "", targets(s, df, args.wall), "",
             *([Path(args.notes).read_text()] if args.notes else []),
             "## Mean final metric per mode", "",
-            "Modes: `offline` (R = 1 on the prior), `closed_loop` (R rounds, learning), "
-            "`replan_prior` (R rounds on the prior, no learning), `oracle` (R rounds on the true "
-            "maps), `offline_truth` (R = 1 on the true maps, the floor). Lower is better.", "",
+            "Modes: `offline` (R = 1 on the prior map), `closed_loop` (R rounds, learning), "
+            "`replan_prior` (R rounds on the belief before any sample, no learning; its round 0 "
+            "is the closed loop's), `oracle` (R rounds on the true maps), `offline_truth` (R = 1 "
+            "on the true maps, the floor). Lower is better.", "",
             mode_means(sm), "",
             f"## Closed loop vs offline ({HOLM})", "",
             verdicts(s["closed_vs_offline"], "closed loop"), ""]

@@ -121,15 +121,17 @@ def test_collected_figures_show_the_whole_mission_not_every_round(mission_job, t
 
 
 def test_round_zero_is_planned_once_for_every_number_of_rounds(mission_job, tmp_path):
-    """The R = 1 job reads the R = 2 job's round-0 plan from the cache (one ``round0`` entry),
-    and a job that reads it gives the same numbers as one that plans it itself."""
+    """The R = 1 job reads the R = 2 job's offline round-0 plan from the cache, and a job that
+    reads it gives the same numbers as one that plans it itself. Two ``round0`` entries: the
+    closed loop's round 0 plans on the belief before any sample (the prior flattened by the
+    trend's prior mean, ``closed_loop.trend_mean``), the offline plan on the prior map."""
     cache = mission_job["root"] / "cache"
-    assert len(list(cache.glob("round0-*.npz"))) == 1
+    assert len(list(cache.glob("round0-*.npz"))) == 2
     overrides = ("scenario=heterogeneous", "method=mosse_systematic_polish", "prior.noise=0.5",
                  "closed_loop.enabled=true")
     assert run_job(job_cfg(*overrides, "closed_loop.rounds=1"), tmp_path / "one",
                    cache_dir=cache) == "done"
-    assert len(list(cache.glob("round0-*.npz"))) == 1
+    assert len(list(cache.glob("round0-*.npz"))) == 2
     assert run_job(job_cfg(*overrides, "closed_loop.rounds=1"), tmp_path / "alone",
                    cache_dir=tmp_path / "fresh") == "done"
     assert run_job(job_cfg(*overrides, f"closed_loop.rounds={ROUNDS}"), tmp_path / "again",
@@ -149,13 +151,18 @@ def test_round_zero_is_planned_once_for_every_number_of_rounds(mission_job, tmp_
     np.testing.assert_array_equal(
         first[first["mode"] == "offline"].sort_values(key)["metric"],
         rows.sort_values(key)["metric"])
-    # round 0 on another planning map is another entry, with another plan
+    # R = 1 is the offline plan on the prior map whatever the planning map: the same entry
     assert run_job(job_cfg(*overrides, "closed_loop.rounds=1", "closed_loop.map=ucb"),
-                   tmp_path / "ucb", cache_dir=cache) == "done"
+                   tmp_path / "ucb1", cache_dir=cache) == "done"
     assert len(list(cache.glob("round0-*.npz"))) == 2
+    np.testing.assert_array_equal(io.read_npz(tmp_path / "ucb1" / "plan.npz")["positions"],
+                                  io.read_npz(tmp_path / "one" / "plan.npz")["positions"])
+    # a closed loop's round 0 on another planning map is another entry, with another plan
+    assert run_job(job_cfg(*overrides, f"closed_loop.rounds={ROUNDS}", "closed_loop.map=ucb"),
+                   tmp_path / "ucb", cache_dir=cache) == "done"
+    assert len(list(cache.glob("round0-*.npz"))) == 3
     ucb = io.read_npz(tmp_path / "ucb" / "plan.npz")
-    assert not np.array_equal(ucb["positions"], io.read_npz(tmp_path / "one" / "plan.npz")[
-        "positions"])
+    assert not np.array_equal(ucb["positions"], mission_job["plan"]["positions"])
     # the rows say who planned round 0 and what each round cost
     assert not first["round0_cached"].any() and rows["round0_cached"].all()
     for r in (first, rows):

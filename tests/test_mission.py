@@ -27,12 +27,13 @@ def problem(maps=PRIOR, budget=(0.3, 0.5, 0.25), T=16, dtype=torch.float64, **kw
                            **kw)
 
 
-def mission(p, method="mosse_systematic_polish", rounds=3, truth=TRUTH, prior=PRIOR, **kw):
+def mission(p, method="mosse_systematic_polish", rounds=3, truth=TRUTH, prior=PRIOR,
+            plan_on="belief", **kw):
     settings = kw.pop("settings", es.SolverSettings(iterations=12))
     m = MissionSettings(enabled=True, rounds=rounds, **kw)
     E = p.n_setups
     return run_mission(p, truth[:E], prior[:E], method, settings, m, seed=0,
-                       setup_ids=np.arange(E), element_setup=np.arange(E))
+                       setup_ids=np.arange(E), element_setup=np.arange(E), plan_on=plan_on)
 
 
 def test_past_statistics_make_the_terms_cover_the_whole_mission():
@@ -413,14 +414,50 @@ def test_top_up_fills_free_onboard_slots_best_first():
     assert out.sum(-1).max() <= 1 and torch.equal(out[0], samples[0])
 
 
-def test_one_round_is_the_offline_plan_on_the_prior():
+@pytest.mark.parametrize("plan_on, trend_mean", [("prior_map", (0.0, -0.6)),
+                                                  ("belief", (0.0, 0.0))])
+def test_one_round_is_the_offline_plan_on_the_prior(plan_on, trend_mean):
+    """R = 1 on the prior map is the offline plan, bitwise; so is the closed loop's R = 1
+    when the belief before any sample is the prior map (the trend's prior mean 0)."""
     p = problem().with_combined(np.full(3, 1 / 3))  # xi' as the mission recomputes it
-    m = mission(p, rounds=1)
+    m = mission(p, rounds=1, plan_on=plan_on, trend_mean=trend_mean)
     offline = es.solve(p, "mosse_systematic_polish", es.SolverSettings(iterations=12))
     torch.testing.assert_close(m.positions, offline.positions, rtol=0, atol=0)
     assert torch.equal(m.samples, offline.samples)
     ev = es.evaluate(p.with_maps(TRUTH), offline.positions, offline.samples)
     np.testing.assert_allclose(m.rounds[0].metric, ev.metric, rtol=1e-12)
+
+
+def test_round_zero_plans_on_the_belief_before_any_sample():
+    """With the trend's prior mean (the default) the belief before any sample is the prior
+    flattened, ``(m + c) exp(G mu) - c``: round 0 of the closed loop and of the belief held at
+    it (``replan_prior``) plan on that map's planning map, the offline plan on the prior map
+    as given."""
+    from ergosense.mission.measurement import Observations
+
+    p = problem().with_combined(np.full(3, 1 / 3))
+    s = MissionSettings(enabled=True, rounds=1)
+    assert s.prior_differs and not replace(s, trend_mean=(0.0, 0.0)).prior_differs
+    prior = torch.as_tensor(PRIOR[:3], dtype=torch.float64)
+    scale = prior.amax(dim=(-2, -1))
+    b = MapBelief(prior, scale, s.noise_of(3), s, (1.0, 1.0))
+    none = Observations(torch.zeros(9, 0, 2, dtype=torch.float64),
+                        torch.zeros(9, 0, dtype=torch.float64), torch.zeros(9, 0, dtype=torch.bool))
+    mean, sd = b.posterior(none)
+    index = torch.arange(9)
+    G = b._trend_grid(index).reshape(3, 3, 2, *prior.shape[-2:])
+    c = 0.05 * scale[..., None, None]
+    mu = torch.as_tensor(s.trend_mean, dtype=torch.float64)
+    torch.testing.assert_close(mean, (prior + c) * torch.exp((G * mu[:, None, None]).sum(2)) - c,
+                               rtol=1e-12, atol=1e-15)
+    flattened = p.with_maps(b.planning_maps(mean, sd, 0).numpy())
+    expected = es.solve(flattened, "mosse_systematic_polish", es.SolverSettings(iterations=12))
+    for plan_on in ("belief", "prior"):
+        m = mission(p, rounds=1, plan_on=plan_on)
+        assert torch.equal(m.samples, expected.samples), plan_on
+        torch.testing.assert_close(m.positions, expected.positions, rtol=0, atol=0)
+    raw = mission(p, rounds=1, plan_on="prior_map")
+    assert not torch.equal(raw.positions, expected.positions)
 
 
 @pytest.mark.parametrize("method", ["mosse_systematic_polish", "uniform"])

@@ -65,13 +65,16 @@ def mission_cell(cell: Cell, mission: MissionSettings, settings: SolverSettings,
     """A cell's missions and their rows (SPEC 10): the mission of ``closed_loop`` (``mode``
     ``closed_loop``, or ``offline`` with ``R = 1``); with ``R > 1`` also the offline plan on the
     prior (round 0 executed whole, ``offline``) and the controls of ``closed_loop.controls``:
-    ``replan_prior`` (R rounds on the prior), ``oracle`` (R rounds on the true maps) and the
+    ``replan_prior`` (R rounds on the belief before any sample, sharing the closed loop's round
+    0; the prior map itself unless ``closed_loop.trend_mean`` flattens it), ``oracle`` (R
+    rounds on the true maps) and the
     latter's round 0 executed whole (``offline_truth``, the floor). All share the elements, the
     measurement noise and, where they plan on the same maps, round 0. Returns the rows and the
     closed-loop mission."""
     cfg, method = cell.cfg, cell.method
     truth, prior = cell.setups.maps[cell.element_setup], prior_maps[cell.element_setup]
-    on_prior = mission.map == "mean" and not mission.prior_samples
+    # round 0 of the closed loop plans on the prior map itself (and is the offline plan)
+    on_prior = mission.map == "mean" and not mission.prior_samples and not mission.prior_differs
 
     def run(m, plan_on="belief", learn=True, first_round=None):
         return run_mission(cell.expanded, truth, prior, method, settings, m,
@@ -80,19 +83,20 @@ def mission_cell(cell: Cell, mission: MissionSettings, settings: SolverSettings,
                            callbacks=callbacks, first_round=first_round, plan_on=plan_on,
                            learn=learn)
 
-    round0 = FirstRound(cfg, method, polish_iterations, cache_dir, callbacks,
-                        "prior" if on_prior else "belief")
-    result = run(mission, first_round=round0)
     R = mission.rounds
+    round0 = FirstRound(cfg, method, polish_iterations, cache_dir, callbacks,
+                        "prior" if on_prior or R == 1 else "belief")
+    result = run(mission, "belief" if R > 1 else "prior_map", first_round=round0)
     frames = [mission_rows(cell, result, "offline" if R == 1 else "closed_loop", mission)]
     if R > 1:
         one = replace(mission, rounds=1, map="mean")
-        offline = run(one, first_round=_Fixed(result.first_plan) if on_prior else FirstRound(
-            cfg, method, polish_iterations, cache_dir, callbacks, "prior"))
+        offline = run(one, "prior_map", first_round=_Fixed(result.first_plan) if on_prior
+                      else FirstRound(cfg, method, polish_iterations, cache_dir, callbacks,
+                                      "prior"))
         frames.append(mission_rows(cell, offline, "offline", one))
         if "replan_prior" in mission.controls:
             frames.append(mission_rows(cell, run(mission, "prior", False, _Fixed(
-                offline.first_plan)), "replan_prior", mission))
+                result.first_plan)), "replan_prior", mission))
         if "oracle" in mission.controls:
             oracle = run(mission, "truth", False, FirstRound(
                 cfg, method, polish_iterations, cache_dir, callbacks, "truth"))

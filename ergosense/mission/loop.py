@@ -83,7 +83,7 @@ class Mission:
     prior_rmse: np.ndarray | None = None
 
 
-PLAN_ON = ("belief", "prior", "truth")
+PLAN_ON = ("belief", "prior", "prior_map", "truth")
 
 
 def past_statistics(problem: Problem, positions: torch.Tensor,
@@ -211,9 +211,15 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
             from a cache: round 0 depends neither on ``R`` nor on the replanning settings, so
             missions that differ only in those share it); ``None``: solve it.
         plan_on: what every round plans on: ``belief`` (the closed loop: the belief's planning
-            maps, :meth:`MapBelief.planning_maps`), ``prior`` (the belief held at the prior:
-            re-optimisation without learning, the ``replan_prior`` control) or ``truth`` (the
+            maps, :meth:`MapBelief.planning_maps`), ``prior`` (the belief held at what it is
+            before the mission's samples: re-optimisation without learning, the
+            ``replan_prior`` control; its round 0 is the closed loop's), ``prior_map`` (the
+            prior map itself: with ``R = 1`` the offline plan on the prior) or ``truth`` (the
             true maps, the ``oracle`` control; with ``R = 1`` the offline plan on the truth).
+            The belief before any sample is the prior map itself unless its trend has a
+            non-zero prior mean (:attr:`MapBelief.prior_differs`; ``closed_loop.trend_mean``,
+            e.g. the default's flattened prior); round 0 of ``belief`` and ``prior`` then plans
+            on it.
         learn: update the belief after every round (``False``: its rows are NaN; the controls
             do not need it).
     """
@@ -235,8 +241,9 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
     if mission.prior_samples:
         known = prior_observations(seed, setup_ids, element_setup, mission.prior_samples,
                                    true_t, scale, noise, lengths)
-    mean, sd = (belief.posterior(known) if known.mask.any()
-                else (prior_t.clone(), belief.prior_sd()))
+    informed = bool(known.mask.any()) or belief.prior_differs  # the belief is not the prior map
+    mean, sd = belief.posterior(known) if informed else (prior_t.clone(), belief.prior_sd())
+    held = (mean, sd, informed)  # the belief before the mission's samples (plan_on="prior")
     truth_problem = problem.with_maps(true_t.numpy())
     positions = problem.starts[:, :, None, :].expand(E, M, T, 2).clone()
     samples = torch.zeros(E, M, T, N, dtype=torch.bool, device=problem.device)
@@ -250,10 +257,12 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
         used = samples[:, :, :t0].sum(dim=(1, 2, 3))
         if plan_on == "truth":
             planning = true_t.numpy()
-        elif plan_on == "belief" and (known.mask.any() or mission.map != "mean"):
-            planning = belief.planning_maps(mean, sd, r).numpy()
-        else:  # nothing observed yet: the prior itself (R = 1 is exactly the offline plan)
+        elif plan_on == "prior_map":
             planning = prior_t.numpy()
+        else:
+            m, s, known_more = (mean, sd, informed) if plan_on == "belief" else held
+            planning = (belief.planning_maps(m, s, r).numpy() if known_more or mission.map != "mean"
+                        else prior_t.numpy())  # the belief is the prior map: plan on it as is
         sub = replace(problem.with_maps(planning), T=T - t0, start_states=states)
         if t0 > 0:
             sub = replace(sub, past=past_statistics(problem, positions[:, :, :t0],
@@ -292,6 +301,7 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
         ev = evaluate(truth_problem, positions[:, :, :t1], samples[:, :, :t1])
         if learn:
             mean, sd = belief.posterior(known)
+            informed = True
             rmse, mean_sd = belief.errors(mean, sd, true_t)
         else:
             rmse = mean_sd = torch.full((E, N), torch.nan, dtype=torch.float64)

@@ -34,10 +34,14 @@ class MissionSettings:
             (:mod:`ergosense.mission.belief`).
         kappa: the ``ucb`` weight; explore_weight: the ``explore`` mixture's first weight.
         controls: control missions run beside the closed loop on the same elements and round-0
-            plan: ``replan_prior`` (R rounds planned on the prior: re-optimisation without
-            learning) and ``oracle`` (R rounds planned on the true maps, and its round 0 executed
-            whole: the offline plan on the truth). The offline plan on the prior (round 0
-            executed whole) is always reported with ``R > 1``.
+            plan: ``replan_prior`` (R rounds planned on the belief held at what it is before
+            any sample: re-optimisation without learning, its round 0 the closed loop's) and
+            ``oracle`` (R rounds planned on the true maps, and its round 0 executed whole: the
+            offline plan on the truth). The offline plan on the prior map itself (round 0
+            executed whole) is always reported with ``R > 1``. The belief before any sample is
+            the prior map unless the trend's prior mean flattens it (``trend_mean``, the
+            default; :attr:`prior_differs`): the closed loop's round 0 and ``replan_prior``
+            then plan on that flattened map, the offline plan on the prior map as given.
         prior_samples: seeded sample sites per (setup, sensor) measured before the mission
             (prior knowledge; not counted in the budget).
         replan_iterations: Adam steps of every round after the first (``None``: ``iterations``);
@@ -181,6 +185,12 @@ class MissionSettings:
             for v in values:
                 check_positive(v, name=f"closed_loop.{name}")
             object.__setattr__(self, name, values)
+
+    @property
+    def prior_differs(self) -> bool:
+        """Whether the belief before any sample differs from the prior map: the (exact)
+        belief's trend has a non-zero prior mean (``trend_mean``)."""
+        return bool(self.trend and self.belief == "exact" and any(self.trend_mean))
 
     def noise_of(self, n_sensors: int) -> tuple[float, ...]:
         """The relative noise std of each of ``n_sensors`` sensors."""
