@@ -23,8 +23,10 @@ class FirstRound:
     not depend on, so jobs that differ only in those plan it once. ``planning``: what round 0
     plans on: ``prior`` or ``truth`` (then no ``closed_loop`` key matters: a sweep's missions,
     whatever their rounds, belief or planning mode, and their offline plans share it) or
-    ``belief`` (a planning map derived from the belief before any sample, e.g. ``ucb``: only
-    ``closed_loop.rounds`` and ``closed_loop.replan_iterations`` do not matter).
+    ``belief`` (a planning map derived from the belief before any sample: ``ucb``, or the
+    prior flattened by the trend's prior mean, ``closed_loop.trend_mean``; only
+    ``closed_loop.rounds``, ``closed_loop.replan_iterations`` and ``closed_loop.controls`` do
+    not matter).
     ``computed``: this job planned round 0 itself rather than read it."""
 
     def __init__(self, cfg: dict, method: str, polish_iterations, cache_dir, callbacks,
