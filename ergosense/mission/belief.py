@@ -120,12 +120,6 @@ class MapBelief:
         self._feature_mean = self._feature(self.prior.reshape(E * N, G1, G2),
                                            torch.arange(E * N)).mean(dim=(-2, -1))
 
-    @property
-    def prior_differs(self) -> bool:
-        """Whether the belief before any sample differs from the prior map
-        (:attr:`MissionSettings.prior_differs`)."""
-        return self.settings.prior_differs
-
     # residuals in the GP's units ------------------------------------------------------------
     def _offset(self, index):
         return self.settings.log_offset * self.scale.reshape(-1)[index]

@@ -217,7 +217,7 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
             prior map itself: with ``R = 1`` the offline plan on the prior) or ``truth`` (the
             true maps, the ``oracle`` control; with ``R = 1`` the offline plan on the truth).
             The belief before any sample is the prior map itself unless its trend has a
-            non-zero prior mean (:attr:`MapBelief.prior_differs`; ``closed_loop.trend_mean``,
+            non-zero prior mean (:attr:`MissionSettings.prior_differs`; ``closed_loop.trend_mean``,
             e.g. the default's flattened prior); round 0 of ``belief`` and ``prior`` then plans
             on it.
         learn: update the belief after every round (``False``: its rows are NaN; the controls
@@ -241,9 +241,11 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
     if mission.prior_samples:
         known = prior_observations(seed, setup_ids, element_setup, mission.prior_samples,
                                    true_t, scale, noise, lengths)
-    informed = bool(known.mask.any()) or belief.prior_differs  # the belief is not the prior map
-    mean, sd = belief.posterior(known) if informed else (prior_t.clone(), belief.prior_sd())
-    held = (mean, sd, informed)  # the belief before the mission's samples (plan_on="prior")
+    def informed() -> bool:  # whether the belief is no longer the prior map itself
+        return bool(known.mask.any()) or mission.prior_differs
+
+    mean, sd = belief.posterior(known) if informed() else (prior_t.clone(), belief.prior_sd())
+    held = (mean, sd, informed())  # the belief before the mission's samples (plan_on="prior")
     truth_problem = problem.with_maps(true_t.numpy())
     positions = problem.starts[:, :, None, :].expand(E, M, T, 2).clone()
     samples = torch.zeros(E, M, T, N, dtype=torch.bool, device=problem.device)
@@ -260,7 +262,7 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
         elif plan_on == "prior_map":
             planning = prior_t.numpy()
         else:
-            m, s, known_more = (mean, sd, informed) if plan_on == "belief" else held
+            m, s, known_more = (mean, sd, informed()) if plan_on == "belief" else held
             planning = (belief.planning_maps(m, s, r).numpy() if known_more or mission.map != "mean"
                         else prior_t.numpy())  # the belief is the prior map: plan on it as is
         sub = replace(problem.with_maps(planning), T=T - t0, start_states=states)
@@ -301,7 +303,6 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
         ev = evaluate(truth_problem, positions[:, :, :t1], samples[:, :, :t1])
         if learn:
             mean, sd = belief.posterior(known)
-            informed = True
             rmse, mean_sd = belief.errors(mean, sd, true_t)
         else:
             rmse = mean_sd = torch.full((E, N), torch.nan, dtype=torch.float64)

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-
-import numpy as np
 
 from ..core.validation import check_choice, check_non_negative, check_positive, check_positive_int
 
@@ -166,7 +165,7 @@ class MissionSettings:
             check_positive(v, name="closed_loop.trend_sd")
         object.__setattr__(self, "trend_sd", trend_sd)
         trend_mean = tuple(float(v) for v in self.trend_mean)
-        if len(trend_mean) != 2 or not all(np.isfinite(trend_mean)):
+        if len(trend_mean) != 2 or not all(map(math.isfinite, trend_mean)):
             raise ValueError(f"closed_loop.trend_mean must be two finite values (offset, slope "
                              f"deviation), got {self.trend_mean!r}")
         object.__setattr__(self, "trend_mean", trend_mean)
