@@ -401,8 +401,11 @@ def test_compiled_divergence_guard_and_callbacks_equal_the_solver():
     state = step.run(poked[1], 4)
     assert eager.diverged.tolist() == state.diverged.tolist() == [False, True, False]
     assert eager.diverged_at.tolist() == state.diverged_at.tolist() == [-1, 5, -1]
+    # the loop carries neither Adam's step counts nor the held flags: both restored after it
+    assert state.stopped.tolist() == eager.step.stopped.tolist() == [False] * 3
     for k in init:
         torch.testing.assert_close(state.params[k], eager.params[k], atol=1e-12, rtol=0)
+        assert float(state.adam_steps[k]) == float(eager.step.adam_steps[k]) == 9.0
     assert torch.isfinite(state.params["v"]).all()
     records = []
     for mode in ("false", "true"):

@@ -103,26 +103,54 @@ def reset_caches(torch_caches: bool = False) -> None:
 
 
 # ------------------------------------------------------------------------------ the graph
+def _carried(state: StepState) -> tuple:
+    """What the compiled loop carries of ``state``: all but what follows from the rest (see
+    :func:`_restored`)."""
+    return (state.params, state.exp_avg, state.exp_avg_sq, state.held, state.diverged_at,
+            state.stopped_at, state.rules, state.iteration, state.loss)
+
+
+def _restored(carried: tuple, steps0: dict, iteration0: torch.Tensor) -> StepState:
+    """The :class:`StepState` of a :func:`_carried` tuple: every step updates every parameter,
+    so Adam's step counts are ``steps0 + (iteration - iteration0)``; a setup is held by the
+    guard (a stopping rule) exactly when ``diverged_at >= 0`` (``stopped_at >= 0``)."""
+    params, exp_avg, exp_avg_sq, held, diverged_at, stopped_at, rules, iteration, loss = carried
+    steps = {k: t + (iteration - iteration0).to(t.dtype) for k, t in steps0.items()}
+    return StepState(params, exp_avg, exp_avg_sq, steps, held, diverged_at >= 0,
+                     stopped_at >= 0, diverged_at, stopped_at, rules, iteration, loss)
+
+
 def _loop_fn(objective: Objective, config: StepConfig, spec):
     """``(leaves, data, limit, ramp_steps, bias) -> leaves``: steps until ``iteration ==
     limit`` or every setup is held, as one ``while_loop`` whose body is one :func:`step`
-    (``bias``: Adam's bias-correction table, :func:`~ergosense.core.step.bias_table`)."""
+    (``bias``: Adam's bias-correction table, :func:`~ergosense.core.step.bias_table`).
+
+    The loop carries the state less what follows from the rest (:func:`_carried`): Adam's step
+    counts and the held flags, six buffers fewer for the body to allocate on every iteration
+    (at batch 1 a compiled iteration is mostly allocation: ``benchmarks/README.md``)."""
     from torch._higher_order_ops.while_loop import while_loop
 
     def run(leaves, data: ObjectiveData, limit, ramp_steps, bias):
         obj = objective.with_data(data, ramp_steps)
+        start = pytree.tree_unflatten(list(leaves), spec)
+        # copies: a loop's inputs may not alias what it carries
+        steps0 = {k: t.clone() for k, t in start.adam_steps.items()}
+        iteration0 = start.iteration.clone()
+        carry, carry_spec = pytree.tree_flatten(_carried(start))
+
+        def state_of(carry) -> StepState:
+            return _restored(pytree.tree_unflatten(list(carry), carry_spec), steps0, iteration0)
 
         def cond(*carry):
-            st = pytree.tree_unflatten(list(carry), spec)
+            st = state_of(carry)
             return (st.iteration < limit) & ~st.frozen.all()
 
         def body(*carry):
-            out = pytree.tree_leaves(step(pytree.tree_unflatten(list(carry), spec), obj, config,
-                                            bias))
+            out = pytree.tree_leaves(_carried(step(state_of(carry), obj, config, bias)))
             # a loop body may not return its inputs unchanged: copy those (e.g. unused rules)
             return tuple(o.clone() if o is c else o for o, c in zip(out, carry, strict=True))
 
-        return list(while_loop(cond, body, tuple(leaves)))
+        return pytree.tree_leaves(state_of(while_loop(cond, body, tuple(carry))))
 
     return run
 
