@@ -126,8 +126,8 @@ def _loop_fn(objective: Objective, config: StepConfig, spec):
     (``bias``: Adam's bias-correction table, :func:`~ergosense.core.step.bias_table`).
 
     The loop carries the state less what follows from the rest (:func:`_carried`): Adam's step
-    counts and the held flags, six buffers fewer for the body to allocate on every iteration
-    (at batch 1 a compiled iteration is mostly allocation: ``benchmarks/README.md``)."""
+    counts and the held flags (MO-SS-E's body allocates 45 buffers per iteration instead of 48;
+    at batch 1 a compiled iteration is mostly allocation: ``benchmarks/README.md``)."""
     from torch._higher_order_ops.while_loop import while_loop
 
     def run(leaves, data: ObjectiveData, limit, ramp_steps, bias):
