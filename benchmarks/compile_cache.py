@@ -167,7 +167,7 @@ def _loop_function(step, state):
     from torch.utils import _pytree as pytree
 
     _, spec = pytree.tree_flatten(state)
-    return cc._loop_fn(step.objective, step.config, spec)
+    return cc.loop_fn(step.objective, step.config, spec)
 
 
 def _aot_compile(fn, args: tuple, out: dict):
@@ -445,9 +445,9 @@ def child_export(job: dict) -> dict:
     step, state0 = _step(job["kind"], cc.CompileOptions())
     leaves, spec = pytree.tree_flatten(state0)
     dleaves, dspec = pytree.tree_flatten(step.data)
-    graphs = [("while_loop of the step", cc._loop_fn(step.objective, step.config, spec))]
+    graphs = [("while_loop of the step", cc.loop_fn(step.objective, step.config, spec))]
     if not job.get("plain_autograd"):
-        graphs.append(("one step", cc._chunk_fn(step.objective, step.config, spec, 1)))
+        graphs.append(("one step", cc.chunk_fn(step.objective, step.config, spec, 1)))
     args = (*leaves, *dleaves, torch.tensor(ITERATIONS, dtype=torch.long), _ramp(step),
             step.bias)
     for name, fn in graphs:

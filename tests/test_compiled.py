@@ -178,8 +178,8 @@ def test_a_failing_compile_falls_back_once_and_is_not_retried(monkeypatch):
         calls.append(1)
         raise RuntimeError("no compiler here")
 
-    monkeypatch.setattr(cc, "_loop_fn", broken)
-    monkeypatch.setattr(cc, "_chunk_fn", broken)
+    monkeypatch.setattr(cc, "loop_fn", broken)
+    monkeypatch.setattr(cc, "chunk_fn", broken)
     cc.reset_caches()
     problem = _problem()
     settings = _settings(iterations=5, compile="true")
@@ -203,8 +203,8 @@ def test_a_compile_failing_at_its_first_call_starts_the_callbacks_once(monkeypat
             raise RuntimeError("inductor failed")
         return first_call
 
-    monkeypatch.setattr(cc, "_loop_fn", compiles_lazily)
-    monkeypatch.setattr(cc, "_chunk_fn", compiles_lazily)
+    monkeypatch.setattr(cc, "loop_fn", compiles_lazily)
+    monkeypatch.setattr(cc, "chunk_fn", compiles_lazily)
     monkeypatch.setattr(cc.torch, "compile", lambda fn, **kw: fn)
     cc.reset_caches()
     events = _Recorder()

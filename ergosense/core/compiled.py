@@ -3,14 +3,15 @@
 At small batches an eager iteration is mostly fixed work (operator dispatch, autograd
 bookkeeping, Python), whatever the batch holds. This driver hands the very step the eager
 :class:`~ergosense.core.solver.Solver` takes (:func:`~ergosense.core.step.step`: value and
-gradient of the same :class:`~ergosense.core.losses.Objective`, divergence guard, stopping rules,
-torch's Adam) to ``torch.compile`` and runs all the iterations of a solve inside one compiled
-``while_loop``: no host work between iterations (``benchmarks/compile_step.py``,
-``benchmarks/README.md``). The objective's tensors (:class:`~ergosense.core.objective.
-ObjectiveData`) are graph inputs, so one graph serves every problem of its shape; what the
-graph bakes in is the objective's :class:`~ergosense.core.losses.LossSpec` (less the entropy
-ramp's length, an input too, so one graph serves every iteration count), the dynamics model, the
-learning rates and stopping rules, and the shapes.
+gradient of the same :class:`~ergosense.core.losses.Objective`, divergence guard, stopping
+rules, torch's Adam) to ``torch.compile`` and runs all the iterations of a solve inside one
+compiled ``while_loop`` (:mod:`.graphs`): no host work between iterations
+(``benchmarks/compile_step.py``, ``benchmarks/README.md``). The objective's tensors
+(:class:`~ergosense.core.objective.ObjectiveData`) are graph inputs, so one graph serves every
+problem of its shape; what the graph bakes in is the objective's
+:class:`~ergosense.core.losses.LossSpec` (less the entropy ramp's length, an input too, so one
+graph serves every iteration count), the dynamics model, the learning rates and stopping rules,
+and the shapes.
 
 Entry point: :func:`minimise` (what every optimiser calls) solves through the compiled step
 when ``settings.compile`` asks for it (:func:`wanted`) and it applies (:func:`unsupported`: one
@@ -50,9 +51,10 @@ from .compile_options import (  # noqa: F401 - the driver's settings, importable
     wanted,
     wanted_for_points,
 )
+from .graphs import chunk_fn, loop_available, loop_fn
 from .losses import KINDS, Objective
 from .objective import SHARED, ObjectiveData
-from .step import StepConfig, StepState, bias_table, init_state, rules_compile, step
+from .step import StepConfig, StepState, bias_table, init_state, rules_compile
 from .symbolic import shape_key, symbolic_dims
 
 # with callbacks, the compiled solve hands back to the host every this many iterations (the
@@ -100,87 +102,6 @@ def reset_caches(torch_caches: bool = False) -> None:
     _WARNED.clear()
     if torch_caches:
         torch.compiler.reset()
-
-
-# ------------------------------------------------------------------------------ the graph
-def _carried(state: StepState) -> tuple:
-    """What the compiled loop carries of ``state``: all but what follows from the rest (see
-    :func:`_restored`)."""
-    return (state.params, state.exp_avg, state.exp_avg_sq, state.held, state.diverged_at,
-            state.stopped_at, state.rules, state.iteration, state.loss)
-
-
-def _restored(carried: tuple, steps0: dict, iteration0: torch.Tensor) -> StepState:
-    """The :class:`StepState` of a :func:`_carried` tuple: every step updates every parameter,
-    so Adam's step counts are ``steps0 + (iteration - iteration0)``; a setup is held by the
-    guard (a stopping rule) exactly when ``diverged_at >= 0`` (``stopped_at >= 0``)."""
-    params, exp_avg, exp_avg_sq, held, diverged_at, stopped_at, rules, iteration, loss = carried
-    steps = {k: t + (iteration - iteration0).to(t.dtype) for k, t in steps0.items()}
-    return StepState(params, exp_avg, exp_avg_sq, steps, held, diverged_at >= 0,
-                     stopped_at >= 0, diverged_at, stopped_at, rules, iteration, loss)
-
-
-def _loop_fn(objective: Objective, config: StepConfig, spec):
-    """``(leaves, data, limit, ramp_steps, bias) -> leaves``: steps until ``iteration ==
-    limit`` or every setup is held, as one ``while_loop`` whose body is one :func:`step`
-    (``bias``: Adam's bias-correction table, :func:`~ergosense.core.step.bias_table`).
-
-    The loop carries the state less what follows from the rest (:func:`_carried`): Adam's step
-    counts and the held flags (MO-SS-E's body allocates 45 buffers per iteration instead of 48;
-    at batch 1 a compiled iteration is mostly allocation: ``benchmarks/README.md``)."""
-    from torch._higher_order_ops.while_loop import while_loop
-
-    def run(leaves, data: ObjectiveData, limit, ramp_steps, bias):
-        obj = objective.with_data(data, ramp_steps)
-        start = pytree.tree_unflatten(list(leaves), spec)
-        # copies: a loop's inputs may not alias what it carries
-        steps0 = {k: t.clone() for k, t in start.adam_steps.items()}
-        iteration0 = start.iteration.clone()
-        carry, carry_spec = pytree.tree_flatten(_carried(start))
-
-        def state_of(carry) -> StepState:
-            return _restored(pytree.tree_unflatten(list(carry), carry_spec), steps0, iteration0)
-
-        def cond(*carry):
-            st = state_of(carry)
-            return (st.iteration < limit) & ~st.frozen.all()
-
-        def body(*carry):
-            out = pytree.tree_leaves(_carried(step(state_of(carry), obj, config, bias)))
-            # a loop body may not return its inputs unchanged: copy those (e.g. unused rules)
-            return tuple(o.clone() if o is c else o for o, c in zip(out, carry, strict=True))
-
-        return pytree.tree_leaves(state_of(while_loop(cond, body, tuple(carry))))
-
-    return run
-
-
-def _chunk_fn(objective: Objective, config: StepConfig, spec, chunk: int):
-    """``(leaves, data, limit, ramp_steps, bias) -> leaves``: ``chunk`` steps unrolled, each
-    masked out once ``iteration >= limit`` or every setup is held (where the eager solver
-    stops)."""
-
-    def run(leaves, data: ObjectiveData, limit, ramp_steps, bias):
-        obj = objective.with_data(data, ramp_steps)
-        for _ in range(chunk):
-            st = pytree.tree_unflatten(list(leaves), spec)
-            active = (st.iteration < limit) & ~st.frozen.all()
-            if not torch.compiler.is_compiling():  # eagerly the step updates in place: stop
-                if not bool(active):
-                    break
-                leaves = pytree.tree_leaves(step(st, obj, config, bias))
-                continue
-            out = pytree.tree_leaves(step(st, obj, config, bias))
-            leaves = [torch.where(active, a, b) for a, b in zip(out, leaves, strict=True)]
-        return leaves
-
-    return run
-
-
-def _loop_available() -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec("torch._higher_order_ops.while_loop") is not None
 
 
 def _dynamics_key(dynamics) -> tuple:
@@ -258,7 +179,7 @@ class CompiledStep:
         self.bias = bias_table(self.data.start_states.device)
         self.compiled = compile
         # dynamic shapes inside a while_loop body fail to lower in torch 2.13
-        self.loop = compile and options.loop and not options.dynamic and _loop_available()
+        self.loop = compile and options.loop and not options.dynamic and loop_available()
         # whether the solve runs from a package (.artifacts): the loop's, or the any-shape step's
         self.persisted = self.any_shape or (can_persist and self.loop)
         self.artifact = None  # the package's build / load record
@@ -268,8 +189,8 @@ class CompiledStep:
         if self._fn is not None:
             return self._fn
         leaves, spec = pytree.tree_flatten(state)
-        fn = (_loop_fn(self.objective, self.config, spec) if self.loop
-              else _chunk_fn(self.objective, self.config, spec, self.options.chunk))
+        fn = (loop_fn(self.objective, self.config, spec) if self.loop
+              else chunk_fn(self.objective, self.config, spec, self.options.chunk))
         if self.compiled:
             shapes = tuple((tuple(t.shape), t.dtype) for t in leaves)
             key = (self.objective.spec.graph_key, _dynamics_key(self.objective.dynamics),

@@ -1,0 +1,95 @@
+"""The package's shape: module sizes and an import graph without circles."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "ergosense"
+MAX_LINES, MAX_CORE_LINES = 600, 450
+
+
+def _modules() -> dict[str, Path]:
+    """Dotted module name -> file, for every module of the package."""
+    out = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(parts)] = path
+    return out
+
+
+def _imported(name: str, path: Path, modules: dict) -> set[str]:
+    """The package modules ``name`` imports at import time (statements at module level, not
+    under ``if TYPE_CHECKING``), each resolved to the module it names (``from .x import y``:
+    ``x.y`` where that is a module, else ``x``)."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    out = set()
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = package
+            for _ in range(node.level - 1):
+                base = base.rpartition(".")[0]
+            base = (f"{base}.{node.module}" if node.module else base) if node.level \
+                else node.module
+            targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base
+                       for a in node.names]
+        else:
+            continue
+        out |= {t for t in targets if t in modules and t != name}
+    return out
+
+
+def _cycle(graph: dict) -> list | None:
+    """One import circle of ``graph`` (module -> imported modules), or ``None``."""
+    state, stack = {}, []
+
+    def visit(m):
+        state[m] = "open"
+        stack.append(m)
+        for n in sorted(graph[m]):
+            if state.get(n) == "open":
+                return stack[stack.index(n):] + [n]
+            if n not in state and (found := visit(n)):
+                return found
+        stack.pop()
+        state[m] = "done"
+        return None
+
+    for m in sorted(graph):
+        if m not in state and (found := visit(m)):
+            return found
+    return None
+
+
+def test_no_module_is_over_its_line_limit():
+    long = {}
+    for name, path in _modules().items():
+        limit = MAX_CORE_LINES if name.startswith("ergosense.core.") else MAX_LINES
+        n = len(path.read_text().splitlines())
+        if n > limit:
+            long[name] = (n, limit)
+    assert not long, f"modules over their line limit (lines, limit): {long}"
+
+
+def test_no_import_circle_between_modules():
+    """Edges into a package's ``__init__`` are left out (a package re-exporting its modules
+    is not a circle); every module-to-module import is kept."""
+    modules = _modules()
+    packages = {n for n, p in modules.items() if p.name == "__init__.py"}
+    graph = {n: {m for m in _imported(n, p, modules) if m not in packages}
+             for n, p in modules.items() if n not in packages}
+    assert _cycle(graph) is None, f"import circle: {' -> '.join(_cycle(graph))}"
+
+
+@pytest.mark.parametrize("graph, expected", [
+    ({"a": {"b"}, "b": {"c"}, "c": set()}, None),
+    ({"a": {"b"}, "b": {"c"}, "c": {"a"}}, ["a", "b", "c", "a"]),
+])
+def test_the_circle_finder_finds_circles(graph, expected):
+    assert _cycle(graph) == expected
