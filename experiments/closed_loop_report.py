@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from _compare import holm, holm_significance, paired, wilcoxon
+from _compare import holm, holm_significance, paired, wilcoxon, wilcoxon_rows
 
 from ergosense.experiment.io import read_npz
 from ergosense.report.mission import animate_mission, plot_mission_rounds
@@ -34,6 +34,7 @@ SCENARIOS = ("single", "homogeneous", "heterogeneous")
 CELL = ["dataset", "scenario", "prior_noise", "budget"]
 MODES = ("offline", "closed_loop", "replan_prior", "oracle", "offline_truth")
 GAP_REPS, GAP_SEED = 2000, 0  # the gap's bootstrap: resamples and the seed of their draws
+POWER_REPS, POWER_SEED = 1000, 0  # the significance counts' bootstrap: draws and their seed
 HOLM = ("paired Wilcoxon over setups, Holm-corrected within each family (method x comparison), "
         "p < 0.05")
 
@@ -139,10 +140,10 @@ def replanning_cost(sm: pd.DataFrame) -> tuple[str, pd.DataFrame]:
     return "\n".join(lines), r
 
 
-def versus_uniform(sm: pd.DataFrame) -> tuple[str, pd.DataFrame]:
-    """Per (cell, noise, budget): each method's better mode of offline and closed loop (by the
-    mean over setups), MO-SS-E against uniform sampling, paired over setups."""
-    rows = []
+def _uniform_picks(sm: pd.DataFrame):
+    """Per (cell, noise, budget): ``(key, w)``, ``w`` the setups' metrics of MO-SS-E and of
+    uniform sampling, each at its better mode of offline and closed loop (by the mean over
+    setups)."""
     best_mode = sm[sm["mode"].isin(["offline", "closed_loop"])].groupby(
         ["method", *CELL, "mode"])["metric"].mean().unstack("mode").idxmin(axis=1)
     for key, g in sm.groupby(CELL):
@@ -152,19 +153,93 @@ def versus_uniform(sm: pd.DataFrame) -> tuple[str, pd.DataFrame]:
             if mode is None:
                 break
             picks[m] = g[(g.method == m) & (g["mode"] == mode)].set_index("setup")["metric"]
-        if len(picks) < 2:
-            continue
-        w = pd.DataFrame(picks).dropna()
-        rows.append({**dict(zip(CELL, key, strict=True)), "mosse": w[BEST].mean(),
-                     "uniform": w["uniform"].mean(),
-                     "rel_change": (w[BEST].mean() - w["uniform"].mean()) / w["uniform"].mean(),
-                     "p_value": wilcoxon(w[BEST], w["uniform"])})
+        if len(picks) == 2:
+            yield key, pd.DataFrame(picks).dropna()
+
+
+def versus_uniform(sm: pd.DataFrame) -> tuple[str, pd.DataFrame]:
+    """Per (cell, noise, budget): each method's better mode of offline and closed loop (by the
+    mean over setups), MO-SS-E against uniform sampling, paired over setups."""
+    rows = [{**dict(zip(CELL, key, strict=True)), "mosse": w[BEST].mean(),
+             "uniform": w["uniform"].mean(),
+             "rel_change": (w[BEST].mean() - w["uniform"].mean()) / w["uniform"].mean(),
+             "p_value": wilcoxon(w[BEST], w["uniform"])} for key, w in _uniform_picks(sm)]
     comp = pd.DataFrame(rows)
     better, worse = holm_significance(comp)
     lines = [f"| comparisons | {BEST} significantly better | significantly worse | "
              "median ratio MO-SS-E / uniform |", "|---|---|---|---|",
              f"| {len(comp)} | {better} | {worse} | {(1 + comp.rel_change).median():.2f} |"]
     return "\n".join(lines), comp
+
+
+def mode_pairs(sm: pd.DataFrame, method: str, new: str, old: str) -> list:
+    """Per (cell, noise, budget) of ``method``: ``(a, b)``, the setups' metrics at mode ``new``
+    and at ``old`` (setups with both, in setup order): the family of :func:`compare`."""
+    out = []
+    for _, g in sm[(sm.method == method) & sm["mode"].isin([new, old])].groupby(CELL):
+        w = g.pivot_table(index="setup", columns="mode", values="metric").dropna()
+        if new in w and old in w:
+            out.append((w[new].to_numpy(), w[old].to_numpy()))
+    return out
+
+
+def uniform_pairs(sm: pd.DataFrame) -> list:
+    """The family of :func:`versus_uniform` as ``(MO-SS-E, uniform)`` metric arrays."""
+    return [(w[BEST].to_numpy(), w["uniform"].to_numpy()) for _, w in _uniform_picks(sm)]
+
+
+def significant_counts(pairs: list) -> tuple[int, int]:
+    """``(better, worse)``: the comparisons of a family where the first of each pair is
+    significantly lower (higher) than the second, paired Wilcoxon, Holm within the family."""
+    p = np.array([wilcoxon(a, b) for a, b in pairs])
+    diff = np.array([a.mean() - b.mean() for a, b in pairs])
+    significant = holm(p) < 0.05
+    return int((significant & (diff < 0)).sum()), int((significant & (diff > 0)).sum())
+
+
+def count_bootstrap(pairs: list, size: int | None = None, reps: int = POWER_REPS,
+                    seed: int = POWER_SEED) -> np.ndarray:
+    """``(reps, 2)``: :func:`significant_counts` of the family with its setups drawn with
+    replacement, ``size`` per comparison (default: as many as there are), the same draw for
+    every comparison (the setups are the independent units; every comparison of a family holds
+    the same setups). How often a count would reach a target at these effects and this many
+    setups, and how it would change with more (the tests of all draws at once:
+    :func:`wilcoxon_rows`)."""
+    n = len(pairs[0][0])
+    if any(len(a) != n or len(b) != n for a, b in pairs):
+        raise ValueError("every comparison of the family must hold the same setups")
+    draws = np.random.default_rng(seed).integers(0, n, size=(reps, size or n))
+    p = np.ones((reps, len(pairs)))
+    diff = np.empty((reps, len(pairs)))
+    for j, (a, b) in enumerate(pairs):
+        x, y = a[draws], b[draws]
+        p[:, j] = wilcoxon_rows(x, y)
+        diff[:, j] = x.mean(1) - y.mean(1)
+    significant = np.array([holm(row) for row in p]) < 0.05
+    return np.stack([(significant & (diff < 0)).sum(1), (significant & (diff > 0)).sum(1)], 1)
+
+
+POWER_MIN_SETUPS = 14  # below, scipy's test of a draw with ties is a permutation test (~1 s)
+
+
+def power_line(pairs: list, target: int, held: str = "") -> str | None:
+    """One line on how sure a family's count is: :func:`count_bootstrap` at the sweep's number
+    of setups and at twice it, against ``target`` significantly better comparisons (``None``
+    for families of fewer than :data:`POWER_MIN_SETUPS` setups; ``held``: what the draws keep
+    fixed besides, said in the line)."""
+    n = len(pairs[0][0]) if pairs else 0
+    if n < POWER_MIN_SETUPS:
+        return None
+    here, double = count_bootstrap(pairs), count_bootstrap(pairs, 2 * n)
+    lo, hi = np.percentile(here[:, 0], [5, 95])
+    return (f"How sure the count is (the {n} setups drawn with replacement, {POWER_REPS} draws, "
+            f"the same draw for every comparison, seed {POWER_SEED}{held}): "
+            f"significantly better in a median {np.median(here[:, 0]):.0f} of {len(pairs)} "
+            f"[5-95 %: {lo:.0f}-{hi:.0f}], at least {target} in {(here[:, 0] >= target).mean():.0%}"
+            f" of the draws, any significantly worse in {(here[:, 1] > 0).mean():.0%}; with "
+            f"{2 * n} setups a comparison: median {np.median(double[:, 0]):.0f}, at least "
+            f"{target} in {(double[:, 0] >= target).mean():.0%}, any worse in "
+            f"{(double[:, 1] > 0).mean():.0%}.")
 
 
 def belief_groups(df: pd.DataFrame, method: str) -> pd.DataFrame:
@@ -412,6 +487,7 @@ def main():
     s = summary(df)
     sm = s["sm"]
     s["closed_vs_offline"].to_csv(out / "closed_vs_offline.csv", index=False)
+    offline_pairs = mode_pairs(sm, BEST, "closed_loop", "offline")
     text = [f"# {args.title} (generated by experiments/closed_loop_report.py)", "",
             "Regenerate with `bash experiments/reproduce_closed_loop.sh` (from a committed "
             "tree; the rows' `code_version` names it).", "", args.design, "",
@@ -427,10 +503,15 @@ def main():
             "on the true maps, the floor). Lower is better.", "",
             mode_means(sm), "",
             f"## Closed loop vs offline ({HOLM})", "",
-            verdicts(s["closed_vs_offline"], "closed loop"), ""]
+            verdicts(s["closed_vs_offline"], "closed loop"), "",
+            *([f"{BEST}: {line}", ""] if (line := power_line(
+                offline_pairs, _share(2, 3, len(offline_pairs)))) else [])]
     if "closed_vs_replan_prior" in s:
+        pairs = mode_pairs(sm, BEST, "closed_loop", "replan_prior")
         text += [f"## The value of information: closed loop vs replan_prior ({HOLM})", "",
-                 verdicts(s["closed_vs_replan_prior"], "closed loop"), ""]
+                 verdicts(s["closed_vs_replan_prior"], "closed loop"), "",
+                 *([f"{BEST}: {line}", ""] if (line := power_line(
+                     pairs, _share(2, 3, len(pairs)))) else [])]
     if "gaps" in s:
         table, _ = s["replanning_cost"]
         text += ["## The share of the wrong-prior gap closed", "",
@@ -450,9 +531,13 @@ def main():
                  "", table, ""]
     if s["vs_uniform"] is not None:
         table, _ = s["vs_uniform"]
+        pairs = uniform_pairs(sm)
         text += [f"## {BEST} vs uniform sampling, each at its better mode of offline and closed "
                  f"loop per comparison ({HOLM.replace('(method x comparison)', '(one family)')})",
-                 "", table, ""]
+                 "", table, "",
+                 *([line, ""] if (line := power_line(pairs, _share(5, 6, len(pairs)),
+                                                     "; each method's mode held as chosen above"))
+                   else [])]
     text += ["## The belief (closed loop)", "",
              "Belief RMSE of the posterior map against the true map, relative to the prior "
              "map's maximum, mean over setups and sensors.", "", belief_summary(df), "",

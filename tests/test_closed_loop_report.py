@@ -111,3 +111,49 @@ def test_belief_rises_are_listed_with_their_paired_test():
     assert "round 3" in report.belief_rise_lines(df)
     # Holm over all 4 round-to-round comparisons: adjusted p >= raw p
     assert (rises.p_holm >= rises.p_value).all()
+
+
+def _family(n_cells=4, setups=16, effect=-0.1, seed=3):
+    g = np.random.default_rng(seed)
+    out = []
+    for _ in range(n_cells):
+        b = 1 + 0.1 * g.standard_normal(setups)
+        out.append((b * (1 + effect) + 0.02 * g.standard_normal(setups), b))
+    return out
+
+
+def test_the_count_bootstrap_equals_one_test_per_draw():
+    pairs = _family(effect=-0.02)  # a small effect: counts vary from draw to draw
+    got = report.count_bootstrap(pairs, reps=40, seed=5)
+    draws = np.random.default_rng(5).integers(0, 16, size=(40, 16))
+    ref = np.array([report.significant_counts([(a[d], b[d]) for a, b in pairs])
+                    for d in draws])
+    np.testing.assert_array_equal(got, ref)
+    assert len(set(map(tuple, got))) > 1
+    twice = report.count_bootstrap(pairs, size=32, reps=40, seed=5)
+    assert twice[:, 0].mean() >= got[:, 0].mean()  # more setups, more power
+
+
+def test_the_count_bootstrap_of_a_clear_effect_and_of_none():
+    clear = report.count_bootstrap(_family(effect=-0.3), reps=30)
+    assert (clear[:, 0] == 4).all() and (clear[:, 1] == 0).all()
+    same = [(b.copy(), b) for _, b in _family()]  # no difference at all: never significant
+    assert (report.count_bootstrap(same, reps=10) == 0).all()
+    line = report.power_line(_family(effect=-0.3), target=3)
+    assert "at least 3 in 100%" in line and "with 32 setups a comparison" in line
+    assert report.power_line(_family(setups=13), target=3) is None  # too few for the bootstrap
+    with pytest.raises(ValueError, match="same setups"):
+        report.count_bootstrap([(np.ones(3), np.ones(3)), (np.ones(4), np.ones(4))])
+
+
+def test_wilcoxon_rows_equal_one_test_per_row():
+    from _compare import wilcoxon, wilcoxon_rows
+
+    g = np.random.default_rng(0)
+    for n in (1, 2, 5, 14, 25, 51):
+        a = np.round(g.normal(0, 1, (12, n)), 1)  # ties and zeros
+        b = np.round(g.normal(0.3, 1, (12, n)), 1)
+        a[:2] = b[:2]  # no difference at all
+        a[2:5] = b[2:5] + g.normal(0, 1, (3, n))  # no ties
+        ref = np.array([wilcoxon(x, y) for x, y in zip(a, b, strict=True)])
+        np.testing.assert_array_equal(wilcoxon_rows(a, b), ref)
