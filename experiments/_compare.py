@@ -42,15 +42,21 @@ def wilcoxon_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return p
 
 
+def paired_frames(sm: pd.DataFrame, factor: str, new, old, by: list[str]):
+    """Per group of ``by`` holding both levels: ``(key, w)``, ``w`` the setups' ``metric`` with
+    one column per level of ``factor`` (setups with both ``new`` and ``old``, in setup order)."""
+    for key, g in sm.groupby(by):
+        w = g.pivot_table(index="setup", columns=factor, values="metric").dropna()
+        if new in w and old in w:
+            yield key, w
+
+
 def paired(sm: pd.DataFrame, factor: str, new, old, by: list[str]) -> pd.DataFrame:
     """One row per group of ``by``: the setups' mean ``metric`` at ``factor == old`` and
     ``== new`` (setups with both), ``rel_change = (new - old) / old`` of the means, the largest
     per-setup ``|new - old| / old``, the win rate of ``new`` and the Wilcoxon p-value."""
     rows = []
-    for key, g in sm.groupby(by):
-        w = g.pivot_table(index="setup", columns=factor, values="metric").dropna()
-        if new not in w or old not in w:
-            continue
+    for key, w in paired_frames(sm, factor, new, old, by):
         rows.append({**dict(zip(by, key, strict=True)),
                      "old": w[old].mean(), "new": w[new].mean(),
                      "rel_change": (w[new].mean() - w[old].mean()) / w[old].mean(),

@@ -26,12 +26,14 @@ from __future__ import annotations
 
 import argparse
 import glob
+import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import torch
 
+from ergosense.core.basis import Domain
 from ergosense.experiment.io import read_npz
 from ergosense.mission.measurement import map_values
 
@@ -39,6 +41,10 @@ LENGTH_SCALES = (0.02, 0.04, 0.06, 0.08, 0.12, 0.16, 0.24, 0.32)
 NOISE_RATIOS = (1e-4, 1e-3, 1e-2, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 100.0)
 LOG_OFFSET = 0.05
 MODELS = ("samples", "scaled prior", "log ratio")
+
+
+def rmse(estimate: np.ndarray, truth: np.ndarray) -> float:
+    return float(np.sqrt(((estimate - truth) ** 2).mean()))
 
 
 def oracle_gp(xs, r, grid, mean_grid, truth, back=lambda z: z) -> float:
@@ -52,8 +58,7 @@ def oracle_gp(xs, r, grid, mean_grid, truth, back=lambda z: z) -> float:
         k_ss, k_gs = np.exp(-d_ss / (2 * length ** 2)), np.exp(-d_gs / (2 * length ** 2))
         for ratio in NOISE_RATIOS:
             alpha = np.linalg.solve(k_ss + ratio * np.eye(len(xs)), r)
-            best = min(best, float(np.sqrt(((back(mean_grid + k_gs @ alpha) - truth) ** 2)
-                                           .mean())))
+            best = min(best, rmse(back(mean_grid + k_gs @ alpha), truth))
     return best
 
 
@@ -75,15 +80,13 @@ def element_bounds(xs, y, prior_at, prior, truth, grid) -> dict:
     }
 
 
-def job_rows(folder: str, budget: float, noise: float, rng) -> list[dict]:
+def job_rows(folder: Path, budget: float, noise: float, rng) -> list[dict]:
     """One row per (element at ``budget``, sensor with at least 3 samples) of one job."""
     a = read_npz(Path(folder) / "plan.npz")
-    cfg = dict(part.split("=", 1) for part in Path(folder).name.split(","))
+    cfg = json.loads((Path(folder) / "job.json").read_text())["config"]
     truth_maps, prior_maps, lengths = a["maps"], a["prior_maps"], tuple(a["domain"])
-    G = truth_maps.shape[-1]
-    centres = (np.arange(G) + 0.5) / G
-    grid = np.stack(np.meshgrid(centres * lengths[0], centres * lengths[1], indexing="ij"),
-                    -1).reshape(-1, 2)
+    x1, x2 = Domain(*lengths).cell_centres(truth_maps.shape[-2:])
+    grid = np.stack(np.meshgrid(x1, x2, indexing="ij"), -1).reshape(-1, 2)
     rows = []
     for e in np.flatnonzero(np.isclose(a["element_budget"], budget)):
         s = a["element_setup"][e]
@@ -100,11 +103,10 @@ def job_rows(folder: str, budget: float, noise: float, rng) -> list[dict]:
                 y = y + noise * prior.max() * rng.standard_normal(len(y))
             bounds = element_bounds(xs.astype(np.float64), y, prior_at, prior, truth, grid)
             belief = a["belief_mean"][-1, e, i].reshape(-1).astype(np.float64)
-            rows.append({"dataset": cfg["dataset"], "scenario": cfg["scenario"],
-                         "prior noise": cfg.get("prior.noise", "-"), "method": cfg["method"],
-                         "samples_per_map": len(xs),
-                         "prior": float(np.sqrt(((prior - truth) ** 2).mean())),
-                         "belief": float(np.sqrt(((belief - truth) ** 2).mean())),
+            rows.append({"dataset": cfg["dataset"]["name"], "scenario": cfg["scenario"]["name"],
+                         "prior noise": cfg["prior"]["noise"], "method": cfg["method"]["name"],
+                         "samples_per_map": len(xs), "prior": rmse(prior, truth),
+                         "belief": rmse(belief, truth),
                          **bounds, "best": min(bounds.values())})
     return rows
 
@@ -124,7 +126,7 @@ def markdown(table: pd.DataFrame) -> str:
     lines = ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
     for key, row in table.iterrows():
         values = [f"{row.iloc[0]:.0f}", *(f"{v:.3f}" for v in row.iloc[1:])]
-        lines.append("| " + " | ".join([*key, *values]) + " |")
+        lines.append("| " + " | ".join([*map(str, key), *values]) + " |")
     return "\n".join(lines)
 
 
@@ -140,11 +142,11 @@ def main():
     parser.add_argument("--out")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
-    rows = [r for folder in sorted(glob.glob(f"{args.sweep}/dataset=*"))
-            if args.only in Path(folder).name
-            for r in job_rows(folder, args.budget, args.noise, rng)]
+    rows = [r for plan in sorted(glob.glob(f"{args.sweep}/*/plan.npz"))
+            if args.only in Path(plan).parent.name
+            for r in job_rows(Path(plan).parent, args.budget, args.noise, rng)]
     if not rows:
-        raise SystemExit(f"no job folders with plan.npz under {args.sweep!r}")
+        raise SystemExit(f"no job folder with a plan.npz under {args.sweep!r}")
     table = markdown(bound_table(pd.DataFrame(rows)))
     text = (f"Mean RMSE / the prior's mean RMSE at budget {args.budget}, measurement noise "
             f"{args.noise} (oracle hyperparameters; the target is <= 0.6)\n\n{table}\n")

@@ -24,7 +24,14 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from _compare import holm, holm_significance, paired, wilcoxon, wilcoxon_rows
+from _compare import (
+    holm,
+    holm_significance,
+    paired,
+    paired_frames,
+    wilcoxon,
+    wilcoxon_rows,
+)
 
 from ergosense.experiment.io import read_npz
 from ergosense.report.mission import animate_mission, plot_mission_rounds
@@ -175,12 +182,8 @@ def versus_uniform(sm: pd.DataFrame) -> tuple[str, pd.DataFrame]:
 def mode_pairs(sm: pd.DataFrame, method: str, new: str, old: str) -> list:
     """Per (cell, noise, budget) of ``method``: ``(a, b)``, the setups' metrics at mode ``new``
     and at ``old`` (setups with both, in setup order): the family of :func:`compare`."""
-    out = []
-    for _, g in sm[(sm.method == method) & sm["mode"].isin([new, old])].groupby(CELL):
-        w = g.pivot_table(index="setup", columns="mode", values="metric").dropna()
-        if new in w and old in w:
-            out.append((w[new].to_numpy(), w[old].to_numpy()))
-    return out
+    return [(w[new].to_numpy(), w[old].to_numpy()) for _, w in paired_frames(
+        sm[(sm.method == method) & sm["mode"].isin([new, old])], "mode", new, old, CELL)]
 
 
 def uniform_pairs(sm: pd.DataFrame) -> list:
@@ -188,23 +191,15 @@ def uniform_pairs(sm: pd.DataFrame) -> list:
     return [(w[BEST].to_numpy(), w["uniform"].to_numpy()) for _, w in _uniform_picks(sm)]
 
 
-def significant_counts(pairs: list) -> tuple[int, int]:
-    """``(better, worse)``: the comparisons of a family where the first of each pair is
-    significantly lower (higher) than the second, paired Wilcoxon, Holm within the family."""
-    p = np.array([wilcoxon(a, b) for a, b in pairs])
-    diff = np.array([a.mean() - b.mean() for a, b in pairs])
-    significant = holm(p) < 0.05
-    return int((significant & (diff < 0)).sum()), int((significant & (diff > 0)).sum())
-
-
 def count_bootstrap(pairs: list, size: int | None = None, reps: int = POWER_REPS,
                     seed: int = POWER_SEED) -> np.ndarray:
-    """``(reps, 2)``: :func:`significant_counts` of the family with its setups drawn with
-    replacement, ``size`` per comparison (default: as many as there are), the same draw for
-    every comparison (the setups are the independent units; every comparison of a family holds
-    the same setups). How often a count would reach a target at these effects and this many
-    setups, and how it would change with more (the tests of all draws at once:
-    :func:`wilcoxon_rows`)."""
+    """``(reps, 2)``: ``(better, worse)``, the family's comparisons where the first of each pair
+    is significantly lower (higher) than the second (Holm within the family, as
+    :func:`_compare.holm_significance`), with its setups drawn with replacement, ``size`` per
+    comparison (default: as many as there are), the same draw for every comparison (the setups
+    are the independent units; every comparison of a family holds the same setups). How often a
+    count would reach a target at these effects and this many setups, and how it would change
+    with more (the tests of all draws at once: :func:`wilcoxon_rows`)."""
     n = len(pairs[0][0])
     if any(len(a) != n or len(b) != n for a, b in pairs):
         raise ValueError("every comparison of the family must hold the same setups")

@@ -13,7 +13,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
 import closed_loop_report as report  # noqa: E402
-from _compare import holm, holm_significance  # noqa: E402
+from _compare import holm, holm_significance, wilcoxon  # noqa: E402
 
 
 def test_holm_equals_its_step_down_definition():
@@ -126,8 +126,9 @@ def test_the_count_bootstrap_equals_one_test_per_draw():
     pairs = _family(effect=-0.02)  # a small effect: counts vary from draw to draw
     got = report.count_bootstrap(pairs, reps=40, seed=5)
     draws = np.random.default_rng(5).integers(0, 16, size=(40, 16))
-    ref = np.array([report.significant_counts([(a[d], b[d]) for a, b in pairs])
-                    for d in draws])
+    ref = np.array([holm_significance(pd.DataFrame(
+        {"p_value": [wilcoxon(a[d], b[d]) for a, b in pairs],
+         "rel_change": [a[d].mean() / b[d].mean() - 1 for a, b in pairs]})) for d in draws])
     np.testing.assert_array_equal(got, ref)
     assert len(set(map(tuple, got))) > 1
     twice = report.count_bootstrap(pairs, size=32, reps=40, seed=5)
