@@ -93,3 +93,21 @@ def test_no_import_circle_between_modules():
 ])
 def test_the_circle_finder_finds_circles(graph, expected):
     assert _cycle(graph) == expected
+
+
+def test_importing_the_package_leaves_its_slow_optional_imports_for_first_use():
+    """pymoo (NSGA-II candidates) and scipy.optimize (quota assignment) cost about a second of
+    every process start together; ``import ergosense`` must not load them, and using them still
+    works."""
+    import subprocess
+    import sys
+
+    code = ("import sys, ergosense\n"
+            "print(sorted(m for m in ('pymoo', 'scipy.optimize') if m in sys.modules))\n"
+            "from ergosense.combine import hypervolume\n"
+            "from ergosense.sampling.quotas import assign_quotas\n"
+            "import numpy as np\n"
+            "print(assign_quotas(np.ones((1, 2, 1)), np.array([1])).sum())\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["[]", "1"]

@@ -32,7 +32,6 @@ from ..core.problem import Problem
 from ..core.seeding import setup_seed
 from ..core.solver import SolverSettings
 from ..core.validation import check_choice, check_positive_int
-from .nsga2 import nsga2_candidates
 from .pareto import dirichlet_weights, simplex_lattice
 from .topsis import select_weights
 
@@ -160,7 +159,10 @@ def nsga2_search(problem: Problem, settings: SolverSettings, *, pop_size: int = 
                  generations: int = 5, criteria_weights=None, callbacks=()) -> Combination:
     """MO-ES with NSGA-II candidates (:func:`ergosense.combine.nsga2.nsga2_candidates`): each
     setup's search is seeded by its own seed, every generation of every setup one batched
-    evaluation; TOPSIS then chooses among every distinct weight evaluated."""
+    evaluation; TOPSIS then chooses among every distinct weight evaluated. (pymoo is imported
+    here, on first use, not with the package: it costs about a second of every process start.)"""
+    from .nsga2 import nsga2_candidates
+
     seeds = [setup_seed(settings.seed, int(s), "nsga2") for s in problem.seeds.tolist()]
     result = nsga2_candidates(
         lambda w: candidate_costs(problem, w, settings, callbacks=callbacks),

@@ -53,15 +53,19 @@ def write_table(df: pd.DataFrame, path_stem: str | Path) -> tuple[Path, Path]:
 
 
 def write_npz(path: str | Path, arrays: dict) -> Path:
+    """Write ``arrays`` to an uncompressed ``.npz`` (atomically). Uncompressed because the
+    bulk of a job's arrays are float maps and plans that deflate shrinks by ~15 % only, at
+    ~1.4 s per closed-loop job's 33 MB ``plan.npz`` (0.04 s stored); ``np.load`` reads both."""
+
     def write(p: Path):
         with open(p, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
+            np.savez(fh, **arrays)
 
     return atomic_write(path, write)
 
 
 def read_npz(path: str | Path, keys=None) -> dict:
-    """The arrays of an ``.npz`` file by name; only ``keys`` (decompressing only those) if
+    """The arrays of an ``.npz`` file by name; only ``keys`` (reading only those) if
     given."""
     with np.load(path, allow_pickle=False) as data:
         return {k: data[k] for k in (data.files if keys is None else keys)}

@@ -12,7 +12,6 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 ALLOCATIONS = ("free", "equal", "weights")
 
@@ -67,6 +66,8 @@ def quotas_feasible(onboard: np.ndarray, T: int, quota: np.ndarray) -> bool:
 def assign_quotas(score: np.ndarray, quota: np.ndarray) -> np.ndarray:
     """Max-score assignment of quota units to (agent, time) slots, one sensor per slot
     (``scipy.optimize.linear_sum_assignment``); ``score`` ``(M, T, N)``, ``-inf`` off-board."""
+    from scipy.optimize import linear_sum_assignment  # on first use: ~1 s to import
+
     M, T, N = score.shape
     units = np.repeat(np.arange(N), quota.astype(np.int64))  # one column per quota unit
     flat = score.reshape(M * T, N)[:, units]
