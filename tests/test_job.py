@@ -10,6 +10,7 @@ import random
 import shutil
 import signal
 import time
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -273,6 +274,35 @@ def test_unreadable_results_file_means_not_finished(jobs, tmp_path):
     assert not finished(d, job_hash(jobs["uniform"]["cfg"]))
 
 
+def test_a_rerun_removes_the_temporary_files_a_killed_write_left(jobs, tmp_path):
+    d = tmp_path / "job"
+    shutil.copytree(jobs["uniform"]["dir"], d)
+    (d / "results.parquet").unlink()  # the kill came before the job finished
+    left = [d / ".plan.npz.k1l2.tmp", d / ".results.parquet.x9.tmp"]
+    for p in left:
+        p.write_bytes(b"half a file")
+    assert run_job(jobs["uniform"]["cfg"], d, cache_dir=jobs["cache"]) == "done"
+    assert not any(p.exists() for p in left) and not list(d.glob(".*.tmp"))
+
+
+def _damage_the_deflate_stream(path: Path):
+    """Rewrite the ``.npz`` at ``path`` deflated, then overwrite 8 of its bytes where that makes
+    reading it raise ``zlib.error`` (a zip whose directory is intact, its data not)."""
+    arrays = io.read_npz(path)
+    with open(path, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+    data = path.read_bytes()
+    for offset in range(64, len(data) - 64, 5):
+        path.write_bytes(data[:offset] + b"\xff" * 8 + data[offset + 8:])
+        try:
+            io.read_npz(path)
+        except zlib.error:
+            return
+        except Exception:  # noqa: BLE001 - another damage: try the next offset
+            continue
+    raise AssertionError(f"no offset of {path} gives a zlib error")
+
+
 def test_equal_combination_writes_no_moes(tmp_path):
     cfg = job_cfg("method=uniform", "combine.strategy=equal")
     assert run_job(cfg, tmp_path / "job", cache_dir=tmp_path / "cache") == "done"
@@ -283,7 +313,7 @@ def test_equal_combination_writes_no_moes(tmp_path):
     assert set(rows["combine_strategy"]) == {"equal"}
 
 
-@pytest.mark.parametrize("damage", ["empty", "truncated"])
+@pytest.mark.parametrize("damage", ["empty", "truncated", "deflate"])
 def test_damaged_cache_entry_is_recomputed(jobs, tmp_path, damage):
     cache = tmp_path / "cache"
     shutil.copytree(jobs["cache"], cache)
@@ -291,7 +321,10 @@ def test_damaged_cache_entry_is_recomputed(jobs, tmp_path, damage):
     assert entries
     for p in entries:
         data = p.read_bytes()
-        p.write_bytes(b"" if damage == "empty" else data[: len(data) // 2])
+        if damage == "deflate":
+            _damage_the_deflate_stream(p)
+        else:
+            p.write_bytes(b"" if damage == "empty" else data[: len(data) // 2])
     cfg = jobs["uniform"]["cfg"]
     assert run_job(cfg, tmp_path / "job", cache_dir=cache) == "done"
     rows = pd.read_parquet(tmp_path / "job" / "results.parquet")

@@ -13,10 +13,14 @@ def main(argv=None) -> int:
     parser.add_argument("sweep_dirs", nargs="+", help="sweep or job folders (searched recursively)")
     parser.add_argument("--out", required=True, help="folder for the collected files")
     parser.add_argument("--no-figures", action="store_true", help="tables only")
+    parser.add_argument("--factor", action="append", default=[], metavar="COLUMN",
+                        help="a column of the rows to label and compare methods by, beside "
+                             "the built-in study factors (repeatable)")
     args = parser.parse_args(argv)
     try:
-        written = collect(args.sweep_dirs, args.out, figures=not args.no_figures)
-    except (FileNotFoundError, ValueError) as err:
+        written = collect(args.sweep_dirs, args.out, figures=not args.no_figures,
+                          factors=args.factor)
+    except (OSError, ValueError) as err:  # a missing or unwritable folder, a bad table
         print(f"ergosense-collect: {err}", file=sys.stderr)
         return 2
     for name, path in written.items():

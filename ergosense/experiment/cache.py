@@ -9,7 +9,6 @@ content).
 from __future__ import annotations
 
 import contextlib
-import zipfile
 from pathlib import Path
 
 from .config import config_hash
@@ -21,7 +20,8 @@ def cached(cache_dir: Path | None, name: str, key: dict, compute) -> dict:
 
     An advisory lock (``fcntl.flock`` on ``<entry>.lock``) makes concurrent jobs of a sweep that
     need the same entry compute it once: the others wait, then read it. Where locking is not
-    available the jobs compute it independently (same content, atomic replace).
+    available the jobs compute it independently (same content, atomic replace). An entry
+    that cannot be read, whatever the error, is computed again and replaced.
     """
     if cache_dir is None:
         return compute()
@@ -31,8 +31,8 @@ def cached(cache_dir: Path | None, name: str, key: dict, compute) -> dict:
         if path.exists():
             try:
                 return read_npz(path)
-            except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
-                pass  # unreadable (e.g. a damaged copy): recompute and replace
+            except Exception:  # noqa: BLE001 - unreadable (a damaged copy: zip, zlib, format
+                pass  # errors alike): recompute and replace
         arrays = compute()
         write_npz(path, arrays)
     return arrays

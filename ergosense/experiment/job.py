@@ -79,6 +79,8 @@ def run_job(cfg: dict, output_dir: Path, *, cache_dir: Path | None = None, callb
     # run, or a config that writes fewer files): remove them before anything else is written
     for stale in ("results.parquet", "results.csv", "plan.npz", "moes.npz"):
         (output_dir / stale).unlink(missing_ok=True)
+    for temporary in output_dir.glob(".*.tmp"):  # writes a kill interrupted (never read)
+        temporary.unlink(missing_ok=True)
     provenance = {"config_hash": digest, "code_version": code_version(),
                   "torch_version": torch.__version__, "host": platform.node()}
     result = run_cell(cfg, cache_dir=cache_dir, callbacks=callbacks, provenance=provenance)

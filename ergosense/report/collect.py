@@ -6,6 +6,8 @@ of an interrupted write are never read.
 
 from __future__ import annotations
 
+import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -23,9 +25,16 @@ ROW_KEY = ["dataset", "scenario", "method", "mode", "budget", "setup", "objectiv
 # keeps its newest copy
 DEDUP_KEY = ["config_hash", "mode", "budget", "setup", "objective_index", "round"]
 BASELINES = ("uniform", "heuristic", "lawnmower", "random")
-# study factors: when one varies across the collected jobs, the tables label methods with it
+# the columns every job's rows have (``round`` and ``mode`` default to an offline plan's)
+REQUIRED_COLUMNS = tuple(c for c in dict.fromkeys(ROW_KEY + DEDUP_KEY)
+                         if c not in ("round", "mode"))
+# study factors: when one varies across the collected jobs, the tables label methods with it.
+# ``seed`` is one: the setups of two seeds are different setups that share their indices, so
+# pooling them would pair setup 0 of one seed with setup 0 of the other.
 FACTORS = ("prior_noise", "one_sensor_at_a_time", "normalisation", "beta", "combine_candidates",
-           "rounds", "mode")
+           "rounds", "mode", "seed")
+# the values that tell two copies of a row apart
+RESULT_COLUMNS = ("metric", "combined_metric")
 
 
 def job_dirs(sweep_dirs) -> list[Path]:
@@ -44,18 +53,37 @@ def job_dirs(sweep_dirs) -> list[Path]:
     return sorted(found)
 
 
-def gather(sweep_dirs) -> pd.DataFrame:
-    """All finished jobs' rows; a cell found twice keeps its newest copy."""
+def gather(sweep_dirs, factors=FACTORS) -> pd.DataFrame:
+    """All finished jobs' rows; a cell found twice keeps its newest copy.
+
+    A ``results.parquet`` that cannot be read is left out with a warning (the job runner treats
+    it as unfinished; re-running the sweep redoes that job). Rows of different jobs (configs)
+    for the same cell, budget, setup, objective, round and ``factors`` values must agree (the
+    same computation in two jobs, e.g. the offline plan of missions that differ only in their
+    rounds: one copy is kept); where they differ, a config key that no factor names varies,
+    and a ``ValueError`` names it (collect those jobs apart, or name the key as a factor).
+    """
     dirs = job_dirs(sweep_dirs)
     if not dirs:
         raise FileNotFoundError(f"no finished job (results.parquet) under {list(sweep_dirs)}")
     frames = []
     for d in dirs:
-        df = pd.read_parquet(d / "results.parquet")
+        try:
+            df = pd.read_parquet(d / "results.parquet")
+        except Exception as err:  # noqa: BLE001 - a damaged file: that job is not finished
+            warnings.warn(f"left out {d / 'results.parquet'}: unreadable ({err}); re-run the "
+                          "sweep to redo that job", stacklevel=2)
+            continue
+        missing = [c for c in REQUIRED_COLUMNS if c not in df]
+        if missing:
+            raise ValueError(f"{d / 'results.parquet'} is not an ergosense results table: it "
+                             f"has no column {missing} (expected {list(REQUIRED_COLUMNS)})")
         df["job_dir"] = str(d)
         df["_mtime"] = (d / "results.parquet").stat().st_mtime
         frames.append(df)
-    df = pd.concat(frames, ignore_index=True).sort_values("_mtime")
+    if not frames:
+        raise FileNotFoundError(f"no readable results.parquet under {list(sweep_dirs)}")
+    df = pd.concat(frames, ignore_index=True).sort_values("_mtime", kind="stable")
     if "round" not in df:  # files written before missions existed: one offline round
         df["round"] = 0
     df["round"] = df["round"].fillna(0).astype(int)
@@ -63,12 +91,57 @@ def gather(sweep_dirs) -> pd.DataFrame:
         df["mode"] = "offline"
     df["mode"] = df["mode"].fillna("offline")
     df = df.drop_duplicates(DEDUP_KEY, keep="last").drop(columns="_mtime")
+    df = _one_copy_per_row(df, factors)
     return df.sort_values(ROW_KEY).reset_index(drop=True)
 
 
-def label_factors(df: pd.DataFrame) -> pd.DataFrame:
+def _one_copy_per_row(df: pd.DataFrame, factors) -> pd.DataFrame:
+    """Drop the copies of a row that other jobs computed alike; raise where they disagree."""
+    identity = ROW_KEY + [f for f in factors if f in df and f not in ROW_KEY]
+    copies = df[df.duplicated(identity, keep=False)]
+    if copies.empty:
+        return df
+    values = [c for c in RESULT_COLUMNS if c in df]
+    groups = copies.groupby(identity, dropna=False)
+    differ = (groups[values].nunique(dropna=False) > 1).any(axis=1).to_numpy()
+    if differ.any():
+        first = copies[groups.ngroup().to_numpy() == np.flatnonzero(differ)[0]]
+        key = first.iloc[0][identity].to_dict()
+        jobs = list(first["job_dir"].unique())[:2]
+        raise ValueError(
+            f"jobs {' and '.join(jobs)} give different results for the same row {key} "
+            f"({int(differ.sum())} such rows); their configs differ in "
+            f"{_config_difference(jobs)}, which no study factor names: collect them apart, or "
+            "name that key as a factor (ergosense-collect --factor KEY, a column of the rows)")
+    return df.drop_duplicates(identity, keep="last")
+
+
+def _config_difference(jobs) -> list[str]:
+    """The config keys (dotted) whose values differ between two jobs' ``job.json``."""
+    if len(jobs) < 2:
+        return ["(one job)"]
+    configs = []
+    for job in jobs:
+        try:
+            configs.append(_flat(json.loads((Path(job) / "job.json").read_text())["config"]))
+        except (OSError, ValueError, KeyError, TypeError):
+            return ["(unknown: a job.json without its config)"]
+    a, b = configs
+    return sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+
+
+def _flat(cfg, prefix: str = "") -> dict:
+    if not isinstance(cfg, dict):
+        return {prefix[:-1]: cfg}
+    out = {}
+    for k, v in cfg.items():
+        out.update(_flat(v, f"{prefix}{k}."))
+    return out
+
+
+def label_factors(df: pd.DataFrame, factors=FACTORS) -> pd.DataFrame:
     """Append ``[factor=value]`` to method names for every study factor that varies."""
-    varying = [f for f in FACTORS if f in df and df[f].nunique() > 1]
+    varying = [f for f in factors if f in df and df[f].nunique() > 1]
     if not varying:
         return df
     out = df.copy()
@@ -94,16 +167,19 @@ def method_pairs(methods) -> list[tuple[str, str]]:
     return pairs
 
 
-def collect(sweep_dirs, out_dir, *, figures: bool = True) -> dict[str, Path]:
-    """Write ``results.*``, ``tables.md``, ``tables.tex``, ``comparisons.csv`` and figures."""
+def collect(sweep_dirs, out_dir, *, figures: bool = True, factors=()) -> dict[str, Path]:
+    """Write ``results.*``, ``tables.md``, ``tables.tex``, ``comparisons.csv`` and figures.
+
+    ``factors``: columns of the rows to treat as study factors beside :data:`FACTORS`."""
     out = Path(out_dir)
-    df = gather(sweep_dirs)
+    factors = study_factors(sweep_dirs, factors)
+    df = gather(sweep_dirs, factors)
     written = {}
     pq, csv = write_table(df.drop(columns="job_dir"), out / "results")
     written.update(results_parquet=pq, results_csv=csv)
     # a mission reports every round; the tables and comparisons are of the whole mission
     final = df[df["final"].astype(bool)] if "final" in df else df
-    labelled = label_factors(final)
+    labelled = label_factors(final, factors)
     methods = sorted(labelled["method"].unique(), key=_method_order)
     md, tex = render_all(labelled, methods)
     written["tables_md"] = atomic_write(out / "tables.md", lambda p: p.write_text(md))
@@ -114,6 +190,20 @@ def collect(sweep_dirs, out_dir, *, figures: bool = True) -> dict[str, Path]:
     if figures:  # of the whole mission too, each study factor a line of its own
         written.update(_figures(final, labelled, out, methods))
     return written
+
+
+def study_factors(sweep_dirs, extra) -> tuple[str, ...]:
+    """:data:`FACTORS` and the columns ``extra``, each checked against a finished job's rows."""
+    extra = tuple(extra)
+    if not extra:
+        return FACTORS
+    dirs = job_dirs(sweep_dirs)
+    columns = set(pd.read_parquet(dirs[0] / "results.parquet").columns) if dirs else set()
+    unknown = [f for f in extra if f not in columns]
+    if dirs and unknown:
+        raise ValueError(f"factor {unknown[0]!r} is not a column of the rows "
+                         f"({dirs[0] / 'results.parquet'}); expected one of {sorted(columns)}")
+    return FACTORS + tuple(f for f in extra if f not in FACTORS)
 
 
 def _method_order(label: str):
