@@ -264,3 +264,22 @@ def test_layer_names_from_files(tmp_path):
     assert names == ("heat", "stack_1", "stack_2", "gas_day", "gas_night_1", "gas_night_2", "one")
     _, names = file_maps(1, [tmp_path / "heat.npy", tmp_path / "heat.npy"], grid=4)
     assert names == ("heat", "heat_2")
+
+
+def test_a_text_file_named_npy_is_named_as_not_a_npy_file(tmp_path):
+    np.save(tmp_path / "a.npy", np.ones((8, 8)))
+    (tmp_path / "b.npy").write_text("1 2\n3 4\n")
+    with pytest.raises(ValueError, match=r"cannot read .*b\.npy as \.npy: it is not a NumPy "
+                                         r"\.npy file \(no \.npy header\); a text grid is read "
+                                         r"from \.csv or \.txt"):
+        load_maps([tmp_path / "a.npy", tmp_path / "b.npy"])
+
+
+def test_a_range_of_one_value_is_named(tmp_path):
+    from ergosense.maps import synthetic_maps
+
+    with pytest.raises(ValueError, match=r"n_peaks must be a number or a range \[lo, hi\], got "
+                                         r"\[2\]"):
+        synthetic_maps([0], n_peaks=[2])
+    with pytest.raises(ValueError, match=r"sun_azimuth must be a number or a range \[lo, hi\]"):
+        terrain_maps([0], sun_azimuth=[10.0, 20.0, 30.0])

@@ -153,6 +153,16 @@ BAD = [
     (["method=mosse_nope"], "unknown method 'mosse_nope'; expected one of"),
     (["budget=1.5", "setups=1"], "budget must be a fraction in (0, 1], got 1.5"),
     (["problem.dynamics=car", "setups=1"], "unknown dynamics 'car'"),
+    (["threads=0", "setups=1"], "threads must be an integer >= 1, got 0"),
+    (["memory_limit_gb=-1", "setups=1"], "memory_limit_gb must be a positive number of GB"),
+    (["method.polish_iterations=abc", "setups=1"],
+     "method.polish_iterations (or null: iterations // 3) must be an integer >= 0, got 'abc'"),
+    (["closed_loop.rounds=3", "setups=1"], "closed_loop.rounds=3 needs closed_loop.enabled=true"),
+    (["closed_loop.enabled=true", "closed_loop.rounds=2", "closed_loop.noise=-0.1", "setups=1"],
+     "closed_loop.noise must be a finite number >= 0, got -0.1"),
+    (["dataset.paths=[a.npy]", "setups=1"],
+     "dataset.paths ['a.npy'] is read by dataset 'files' only (add dataset=files)"),
+    (["dataset.n_peaks=[2]", "setups=1"], "n_peaks must be a number or a range [lo, hi], got"),
 ]
 
 
@@ -197,6 +207,23 @@ def test_bad_command_line_prints_one_line(case, bad_command_lines):
     lines = [line for line in run["stderr"].splitlines() if line.strip()]
     assert len(lines) == 1, run["stderr"]
     assert lines[0].startswith("ergosense: error: ") and message in lines[0], lines[0]
+
+
+def test_one_measurement_noise_for_every_sensor_is_a_number_on_the_command_line():
+    cfg = resolved(["closed_loop.enabled=true", "closed_loop.noise=0.02"])
+    assert es.MissionSettings(**cfg["closed_loop"]).noise == (0.02,)
+    cfg = resolved(["closed_loop.enabled=true", "closed_loop.noise=[0.02,0.05,0.1]"])
+    assert es.MissionSettings(**cfg["closed_loop"]).noise == (0.02, 0.05, 0.1)
+
+
+@pytest.mark.slow
+def test_a_plugin_that_cannot_be_imported_is_one_error_line(tmp_path):
+    proc = _cli("progress=false", f"hydra.run.dir={tmp_path}",
+                env={"ERGOSENSE_PLUGINS": "no_such_plugin_module"})
+    assert proc.returncode == 2
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("ergosense: error: ")
+    assert "plugin module 'no_such_plugin_module'" in lines[0]
 
 
 @pytest.mark.slow

@@ -18,6 +18,7 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from ..core.validation import check_positive_int
 from ..experiment.job import run_job
 from ..experiment.schema import register
 from .errors import describe
@@ -25,7 +26,11 @@ from .plugins import load_plugins
 from .progress import TqdmProgress
 from .warmup import warmup_argv
 
-load_plugins()
+try:
+    load_plugins()
+    _PLUGIN_ERROR = None
+except ImportError as err:  # reported as the one error line by main()
+    _PLUGIN_ERROR = err
 register()
 
 
@@ -40,7 +45,7 @@ def app(cfg: DictConfig) -> str:
     # process-wide settings belong to the app, not the library: one intra-op thread per job
     # (parallelism comes from the batch and from parallel jobs) and flush-denormal (softmax tails
     # otherwise slow every step several-fold)
-    torch.set_num_threads(int(cfg.threads))
+    torch.set_num_threads(check_positive_int(cfg.threads, name="threads"))
     torch.set_flush_denormal(True)
     hc = HydraConfig.get()
     output_dir = Path(hc.runtime.output_dir)
@@ -87,6 +92,8 @@ def _main() -> None:
     stderr = sys.stderr
     sys.stderr = filtered = stderr if full else _JobErrorLine(stderr)
     try:
+        if _PLUGIN_ERROR is not None:
+            raise _PLUGIN_ERROR
         app()
     except (SystemExit, KeyboardInterrupt):
         raise

@@ -30,6 +30,7 @@ import os
 import numpy as np
 
 from ..combine import candidate_weights
+from ..core.validation import check_positive
 from ..maps.files import derived_layers
 from .config import budgets_of
 from .setups import setup_plan
@@ -75,6 +76,9 @@ def available_bytes() -> float | None:
 
 def check_memory(estimate: float, limit_gb: float | None) -> None:
     """``ValueError`` if ``estimate`` exceeds ``limit_gb`` (default: the available memory)."""
+    if limit_gb is not None:
+        check_positive(limit_gb, name="memory_limit_gb",
+                       what="a positive number of GB (or null: the available memory)")
     limit = available_bytes() if limit_gb is None else float(limit_gb) * 1e9
     if limit is None or estimate <= limit:
         return

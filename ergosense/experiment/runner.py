@@ -32,7 +32,7 @@ from ..core.evaluate import evaluate
 from ..core.optimise import Trajectory, optimise_mosse
 from ..core.problem import Problem, make_problem
 from ..core.solver import SolverSettings
-from ..core.validation import check_choice
+from ..core.validation import check_choice, check_integer
 from ..methods import MethodSpec, get_method, method_names, plain_trajectory, solve
 from ..methods.solve import joint_settings, sensor_targets
 from ..mission import MissionSettings
@@ -126,7 +126,13 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, callbacks=(),
     spec = get_method(method)
     budgets = budgets_of(cfg)
     settings = solver_settings(cfg)
+    if cfg["method"].get("polish_iterations") is not None:
+        check_integer(cfg["method"]["polish_iterations"],
+                      name="method.polish_iterations (or null: iterations // 3)")
     mission = MissionSettings(**cfg["closed_loop"])
+    if not mission.enabled and mission.rounds != 1:  # else an offline plan, silently
+        raise ValueError(f"closed_loop.rounds={mission.rounds} needs closed_loop.enabled=true "
+                         "(or experiment=closed_loop); without it the job plans offline")
     check_memory(memory_estimate(cfg), cfg.get("memory_limit_gb"))
     setups = make_setups(cfg["dataset"], cfg["scenario"], setups=cfg["setups"], seed=cfg["seed"],
                          domain=cfg["problem"]["domain"])

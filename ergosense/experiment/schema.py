@@ -63,6 +63,10 @@ def from_dataclass(name: str, cls, exclude=()) -> type:
         if f.name in exclude:
             continue
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if f.metadata.get("config") == "number or list":  # one value or one per sensor: the
+            # settings class checks it (a list-typed key would refuse a number)
+            fields.append((f.name, Any, field(default_factory=lambda v=list(default): list(v))))
+            continue
         fields.append((f.name, *_field(f.type, default)))
     return dataclasses.make_dataclass(name, fields)
 

@@ -165,6 +165,10 @@ def dataset_maps_and_prior(dataset, ids: np.ndarray, seed: int, domain):
             f"dataset.prior_paths {prior_paths} needs dataset 'files' (a truth read from "
             f"dataset.paths), got dataset {name!r}"
         )
+    for key in ("paths", "elevation_path"):  # a user's files would be silently left unused
+        if dataset.get(key) and name != "files":
+            raise ValueError(f"dataset.{key} {dataset[key]!r} is read by dataset 'files' only "
+                             f"(add dataset=files), got dataset {name!r}")
     if name == "synthetic":
         maps = synthetic_maps(
             ids, n_maps=dataset["n_maps"], grid=dataset["grid"], n_peaks=tuple(dataset["n_peaks"]),

@@ -80,6 +80,10 @@ def _read_arrays(path: Path) -> list[tuple[str, str | None, np.ndarray]]:
     _check_file(path)
     ext = path.suffix.lower()
     if ext == ".npy":
+        with open(path, "rb") as fh:
+            if fh.read(6) != b"\x93NUMPY":  # else numpy reads it as a pickle and says so
+                raise ValueError(f"cannot read {path} as .npy: it is not a NumPy .npy file "
+                                 "(no .npy header); a text grid is read from .csv or .txt")
         try:
             return [(str(path), None, np.load(path, allow_pickle=False))]
         except (OSError, ValueError, EOFError) as exc:

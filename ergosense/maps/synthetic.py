@@ -73,9 +73,23 @@ def setup_id_list(setups) -> list[int]:
     return [int(s) for s in ids]
 
 
+def range_pair(value, name: str) -> tuple:
+    """``(lo, hi)`` of a number ``v`` (``(v, v)``) or a pair ``[lo, hi]``; anything else (a
+    list of one or three values, say) is a ``ValueError`` naming ``name`` and the value."""
+    if np.isscalar(value):
+        return value, value
+    try:
+        pair = tuple(value)
+    except TypeError:
+        pair = ()
+    if len(pair) != 2 or not all(np.isscalar(v) for v in pair):
+        raise ValueError(f"{name} must be a number or a range [lo, hi], got {value!r}")
+    return pair
+
+
 def _int_range(value, *, name: str, minimum: int) -> tuple[int, int]:
     """An inclusive integer range ``(lo, hi)``; an int ``n`` means ``(n, n)``."""
-    lo, hi = (value, value) if np.isscalar(value) else tuple(value)
+    lo, hi = range_pair(value, name)
     if int(lo) != lo or int(hi) != hi or not minimum <= lo <= hi:
         raise ValueError(f"{name} must be integers lo <= hi with lo >= {minimum}, got {value!r}")
     return int(lo), int(hi)
@@ -85,7 +99,7 @@ def _float_range(
     value, *, name: str, low: float = 0.0, low_open: bool = True
 ) -> tuple[float, float]:
     """A float range ``(lo, hi)`` with ``lo <= hi``; a number ``v`` means ``(v, v)``."""
-    lo, hi = (value, value) if np.isscalar(value) else tuple(value)
+    lo, hi = range_pair(value, name)
     lo, hi = float(lo), float(hi)
     ok_low = lo > low if low_open else lo >= low
     if not (np.isfinite(lo) and np.isfinite(hi) and ok_low and lo <= hi):

@@ -25,7 +25,7 @@ from ergosense.maps.dem import (
 from ergosense.maps.entropy import entropy_map
 from ergosense.maps.shade import cast_shadow
 from ergosense.maps.slope import slope_angle, slope_objective
-from ergosense.maps.synthetic import grid_shape, setup_id_list, setup_rng
+from ergosense.maps.synthetic import grid_shape, range_pair, setup_id_list, setup_rng
 
 
 @dataclass(frozen=True)
@@ -55,7 +55,7 @@ class TerrainInfo:
 
 
 def _angle_range(value, name: str) -> tuple[float, float]:
-    lo, hi = (value, value) if np.isscalar(value) else tuple(value)
+    lo, hi = range_pair(value, name)
     lo, hi = float(lo), float(hi)
     if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
         raise ValueError(f"{name} must be a number or a range (lo, hi), lo <= hi, got {value!r}")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from ..core.validation import check_choice, check_non_negative, check_positive, check_positive_int
 
@@ -97,7 +97,7 @@ class MissionSettings:
 
     enabled: bool = False
     rounds: int = 1
-    noise: tuple = (0.05,)
+    noise: tuple = field(default=(0.05,), metadata={"config": "number or list"})
     length_scale: float = 0.1
     kernel_sd: float = 0.5
     map: str = "mean"
