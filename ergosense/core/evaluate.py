@@ -33,11 +33,15 @@ class Evaluation:
 
 def evaluate(problem: Problem, positions: torch.Tensor, samples: torch.Tensor, *,
              chunk_points: int = 50000) -> Evaluation:
-    """Score binary samples ``(S, M, T, N)`` taken along ``positions`` ``(S, M, T, 2)``.
+    """Score binary samples ``(S, M, T', N)`` taken along ``positions`` ``(S, M, T', 2)``.
 
-    Setups are scored in consecutive chunks of at most ``chunk_points`` agent-steps (at least
-    one setup each; every setup's score is its own), so memory stays bounded for any batch.
+    ``S``, ``M`` and ``N`` are the problem's; ``T' <= T`` (a partial mission scores its executed
+    prefix). Numpy arrays are taken as tensors; ``samples`` must be boolean (round relaxed
+    decisions first). Setups are scored in consecutive chunks of at most ``chunk_points``
+    agent-steps (at least one setup each; every setup's score is its own), so memory stays
+    bounded for any batch.
     """
+    positions, samples = _plan_tensors(problem, positions, samples)
     S, M, T, N = samples.shape
     if positions.shape != (S, M, T, 2):
         raise ValueError(f"positions must have shape {(S, M, T, 2)}, got {tuple(positions.shape)}")
@@ -61,3 +65,31 @@ def evaluate(problem: Problem, positions: torch.Tensor, samples: torch.Tensor, *
         max_excursion=out.amax(dim=(1, 2)).cpu().numpy(),
         total_samples=counts.sum(-1).cpu().numpy().astype(np.int64),
     )
+
+
+def _plan_tensors(problem: Problem, positions, samples) -> tuple[torch.Tensor, torch.Tensor]:
+    """``positions`` and ``samples`` as tensors (numpy arrays converted onto the problem's
+    device), ``samples`` checked to be bool ``(S, M, T', N)`` with ``1 <= T' <= T``."""
+    if not isinstance(problem, Problem):
+        raise TypeError(f"problem must be an ergosense Problem (from make_problem), got "
+                        f"{type(problem).__name__}")
+    out = []
+    for name, value in (("positions", positions), ("samples", samples)):
+        if not isinstance(value, torch.Tensor):
+            arr = np.asarray(value)
+            if arr.dtype.kind not in "biuf":
+                raise TypeError(f"{name} must be a tensor (or numpy array) of numbers, got "
+                                f"{type(value).__name__} of dtype {arr.dtype}")
+            value = torch.as_tensor(arr, device=problem.device)
+        out.append(value)
+    positions, samples = out
+    if samples.dtype != torch.bool:
+        raise TypeError(f"samples must be a bool tensor of 0/1 decisions; got "
+                        f"{str(samples.dtype).removeprefix('torch.')} (round relaxed decisions "
+                        "first, e.g. with a method's projection)")
+    S, M, T, N = problem.n_setups, problem.max_agents, problem.T, problem.n_objectives
+    shape = tuple(samples.shape)
+    if len(shape) != 4 or (shape[0], shape[1], shape[3]) != (S, M, N) or not 1 <= shape[2] <= T:
+        raise ValueError(f"samples must have shape ({S}, {M}, T', {N}) (setups, agents, time "
+                         f"steps T' <= {T}, sensors), got {shape}")
+    return positions, samples

@@ -15,6 +15,7 @@ from .basis import (
     outer_sum_forward,
     traced,
 )
+from .validation import check_maps
 
 
 def ergodic_metric(c: torch.Tensor, xi: torch.Tensor, metric_weights: torch.Tensor) -> torch.Tensor:
@@ -206,8 +207,10 @@ def score_trajectory(
     coefficients of ``map_grid`` normalised to a density (SPEC 1). Computed in float64.
 
     Args:
-        points: ``(P, 2)`` positions in the domain (a team's positions flattened over agents and
-            time are pooled exactly as in SPEC 2).
+        points: ``(P, 2)`` positions (a team's positions flattened over agents and time are
+            pooled exactly as in SPEC 2). A point outside the domain is scored as
+            :func:`~ergosense.core.evaluate.evaluate` scores a plan's excursions: the cosine
+            basis is even about each side, so it counts as its mirror image inside.
         map_grid: ``(G1, G2)`` non-negative map, ``[i, j]`` at cell centre
             ``((i + 0.5) L1 / G1, (j + 0.5) L2 / G2)``.
         domain: a :class:`Domain` or ``(L1, L2)``.
@@ -228,8 +231,11 @@ def score_trajectory(
         raise ValueError(f"weights must have shape ({len(pts)},), got {w.shape}")
     if not np.all(np.isfinite(w)) or np.any(w < 0):
         raise ValueError("weights must be finite and non-negative")
+    grid = check_maps(map_grid, name="map_grid")
+    if grid.ndim != 2:
+        raise ValueError(f"map_grid must be one map of shape (G1, G2), got shape {grid.shape}")
     basis = FourierBasis(K, domain)
-    xi = torch.as_tensor(basis.map_coefficients(map_grid))
+    xi = torch.as_tensor(basis.map_coefficients(grid))
     pos = torch.as_tensor(pts).reshape(1, 1, -1, 2)
     c = basis.trajectory_coefficients(pos, torch.as_tensor(w).reshape(1, 1, -1, 1))[0, 0]
     return float(ergodic_metric(c, xi, basis.metric_weights()))

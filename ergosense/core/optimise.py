@@ -25,6 +25,9 @@ it, else the eager :class:`~ergosense.core.solver.Solver`; both run the same
 
 from __future__ import annotations
 
+import dataclasses
+import reprlib
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -34,6 +37,7 @@ from . import compiled
 from .batching import grouped_solve
 from .initial import channels_first_parameter, initial_controls, logits_view, seeded_logits
 from .losses import Objective, make_objective
+from .objective import ObjectiveSettings
 from .problem import Problem
 from .solver import Solver, SolverResult, SolverSettings
 
@@ -69,13 +73,59 @@ class Trajectory:
                           cut(self.decisions), cut(self.logits))
 
 
+def _from_mapping(cls, values: Mapping, name: str):
+    """``cls(**values)`` for a settings dataclass, unknown keys named in a ``TypeError``."""
+    fields = sorted(f.name for f in dataclasses.fields(cls))
+    unknown = sorted(str(k) for k in values if k not in fields)
+    if unknown:
+        raise TypeError(f"unknown {name} {unknown}; expected some of {fields}")
+    return cls(**values)
+
+
+def settings_of(settings) -> SolverSettings:
+    """``settings`` as :class:`SolverSettings`: ``None`` (the defaults), an instance, or a dict
+    of its fields (``objective`` may itself be a dict of
+    :class:`~ergosense.core.objective.ObjectiveSettings` fields)."""
+    if settings is None:
+        return SolverSettings()
+    if isinstance(settings, SolverSettings):
+        return settings
+    if isinstance(settings, Mapping):
+        values = dict(settings)
+        if isinstance(values.get("objective"), Mapping):
+            values["objective"] = _from_mapping(ObjectiveSettings, values["objective"],
+                                                "objective setting(s)")
+        return _from_mapping(SolverSettings, values, "solver setting(s)")
+    raise TypeError(f"settings must be a SolverSettings, a dict of its fields or None, got "
+                    f"{type(settings).__name__} {reprlib.repr(settings)}")
+
+
+def check_warm_start(init) -> None:
+    """Raise ``TypeError`` unless ``init`` is a warm start :func:`_init_tensor` reads: ``None``,
+    a parameters tensor (or array), a dict holding ``parameters`` and/or ``logits``, or an
+    object with those attributes (a :class:`Trajectory` or plan)."""
+    if init is None or isinstance(init, torch.Tensor | np.ndarray):
+        return
+    if isinstance(init, Mapping):
+        if not {"parameters", "logits"} & set(init):
+            raise TypeError(f"a warm-start dict init must hold 'parameters' and/or 'logits', got "
+                            f"keys {sorted(map(str, init))}")
+        return
+    if hasattr(init, "parameters") or hasattr(init, "logits"):
+        return
+    raise TypeError("init must be None, a Trajectory or Plan (an object with parameters / "
+                    "logits), a dict holding 'parameters' and/or 'logits', or the parameters "
+                    f"tensor (S, M, T-1, C); got {type(init).__name__} {reprlib.repr(init)}")
+
+
 def _init_tensor(init, name: str, problem: Problem) -> torch.Tensor | None:
     """The warm-start tensor ``name`` (``"parameters"`` or ``"logits"``) of ``init``, if any."""
+    check_warm_start(init)
     if init is None:
         return None
-    if isinstance(init, torch.Tensor):
+    if isinstance(init, torch.Tensor | np.ndarray):
         t = init if name == "parameters" else None
-    elif isinstance(init, dict):
+    elif isinstance(init, Mapping):
         t = init.get(name)
     else:
         t = getattr(init, name, None)
@@ -106,6 +156,7 @@ def _warm_start(init, problem: Problem) -> dict:
 
 def select_warm_start(t, idx, agents: int):
     """Setups ``idx`` of a warm start (tensor, dict, or object with tensors), agents trimmed."""
+    check_warm_start(t)
     if t is None:
         return None
     where = torch.as_tensor(idx)
@@ -114,9 +165,9 @@ def select_warm_start(t, idx, agents: int):
         return None if x is None else torch.as_tensor(x)[where.to(torch.as_tensor(x).device)][
             :, :agents]
 
-    if isinstance(t, torch.Tensor):
+    if isinstance(t, torch.Tensor | np.ndarray):
         return cut(t)
-    if isinstance(t, dict):
+    if isinstance(t, Mapping):
         return {k: cut(v) for k, v in t.items()}
     return {k: cut(getattr(t, k, None)) for k in ("parameters", "logits")}
 
@@ -170,7 +221,7 @@ def optimise_plain(problem: Problem, settings: SolverSettings | None = None, *, 
             dict holding ``parameters`` (default the seeded draw).
         callbacks, stopping: handed to the :class:`~ergosense.core.solver.Solver`.
     """
-    settings = settings or SolverSettings()
+    settings = settings_of(settings)
     init = _warm_start(init, problem)
     grouped = _grouped(problem, settings, lambda sub, idx, flat: optimise_plain(
         sub, flat, init=select_warm_start(init, idx, sub.max_agents), callbacks=callbacks,
@@ -200,7 +251,7 @@ def optimise_mosse(problem: Problem, settings: SolverSettings | None = None, *, 
             tensor alone.
         callbacks, stopping: handed to the :class:`~ergosense.core.solver.Solver`.
     """
-    settings = settings or SolverSettings()
+    settings = settings_of(settings)
     init = _warm_start(init, problem)
 
     def chunk(sub, idx, flat):
@@ -239,6 +290,7 @@ def polish(problem: Problem, init, samples: torch.Tensor,
     solver's scaled by :func:`polish_scales` (the unicycle's are smaller and larger; the
     integrators' unscaled).
     """
+    settings = settings_of(settings)
     init = _warm_start(init, problem)
     grouped = _grouped(problem, settings, lambda sub, idx, flat: polish(
         sub, select_warm_start(init, idx, sub.max_agents),
@@ -282,4 +334,5 @@ def polish_scales(problem: Problem, settings: SolverSettings) -> tuple[float, fl
 
 __all__ = ["Trajectory", "channels_first_parameter", "initial_controls", "logits_view",
            "mosse_decisions", "mosse_loss", "optimise_mosse", "optimise_plain", "plain_loss",
-           "polish", "polish_scales", "seeded_logits", "select_warm_start"]
+           "polish", "polish_scales", "seeded_logits", "select_warm_start", "settings_of",
+           "check_warm_start"]

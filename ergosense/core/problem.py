@@ -11,7 +11,16 @@ import torch
 from .basis import Domain, FourierBasis, to_density
 from .dynamics import Dynamics, make_dynamics
 from .sensing import onboard_mask
-from .validation import check_budget, check_maps, check_positive, check_positive_int
+from .validation import (
+    check_budget,
+    check_device,
+    check_dtype,
+    check_in_domain,
+    check_maps,
+    check_positive,
+    check_positive_int,
+    check_sensor_suite,
+)
 
 
 @dataclass
@@ -208,8 +217,12 @@ def _check_weights(w: torch.Tensor, S: int, N: int) -> torch.Tensor:
         raise ValueError(
             f"combine weights must have shape ({S}, {N}) or ({N},), got {tuple(w.shape)}"
         )
-    if not torch.all(torch.isfinite(w)) or torch.any(w < 0):
-        raise ValueError("combine weights must be finite and non-negative")
+    bad = ~torch.isfinite(w).all(-1) | (w < 0).any(-1)
+    if bool(bad.any()):
+        rows = torch.nonzero(bad).flatten().tolist()
+        shown = ", ".join(f"{v:g}" for v in w[rows[0]].tolist())
+        where = "" if len(rows) == S else f" (setup {rows[0]}, of {len(rows)} such setups)"
+        raise ValueError(f"combine weights must be finite and non-negative, got [{shown}]{where}")
     sums = w.sum(-1, keepdim=True)
     if torch.any(sums <= 0):
         raise ValueError("combine weights must have a positive sum for every setup")
@@ -289,8 +302,12 @@ def make_problem(
         domain: a :class:`Domain` or ``(L1, L2)``.
         one_sensor_at_a_time: at most one measurement per agent and time (paper); ``False``
             lets an agent measure with several onboard sensors at once.
-        dtype, device: of every tensor (``float32`` on the CPU by default; nothing needs a GPU).
+        dtype, device: of every tensor (``float32`` on the CPU by default; nothing needs a GPU):
+            ``torch.float32`` / ``torch.float64`` (or ``"float32"`` / ``"float64"``) and a
+            device this machine has (checked before any tensor is made).
     """
+    dtype = check_dtype(dtype)
+    device = check_device(device)
     if not isinstance(domain, Domain):
         domain = Domain(*domain)
     K = check_positive_int(K, name="K (wave numbers per axis)")
@@ -339,8 +356,7 @@ def make_problem(
     for s, (st, m) in enumerate(zip(start_list, sizes, strict=True)):
         if st.shape != (m, 2):
             raise ValueError(f"starts[{s}] must have shape ({m}, 2), got {st.shape}")
-        if not np.all(np.isfinite(st)) or np.any(st < 0) or np.any(st > lengths):
-            raise ValueError(f"starts[{s}] must lie inside the domain [0, L1] x [0, L2]")
+        check_in_domain(st, lengths, name=f"starts[{s}]", what="agent")
 
     sensor_mask = np.zeros((S, M, N), dtype=bool)
     agent_mask = np.zeros((S, M), dtype=bool)
@@ -411,7 +427,7 @@ def _as_team_list(teams, N: int) -> list[np.ndarray]:
             )
         if team.shape[0] < 1:
             raise ValueError(f"team {s} is empty; expected at least one agent")
-        team = team.astype(bool)
+        team = check_sensor_suite(team, name=f"team {s}")
         no_sensor = np.flatnonzero(~team.any(axis=1))
         if no_sensor.size:
             raise ValueError(

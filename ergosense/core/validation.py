@@ -12,6 +12,7 @@ import numbers
 from collections.abc import Iterable
 
 import numpy as np
+import torch
 
 
 def check_maps(maps, *, name: str = "maps", ndim: int | None = None) -> np.ndarray:
@@ -186,3 +187,98 @@ def check_counts(values, S: int, name: str) -> np.ndarray:
 def check_seeds(seeds, S: int) -> list[int]:
     """One non-negative integer seed per setup, ``(S,)``."""
     return [int(s) for s in check_counts(seeds, S, "seeds").tolist()]
+
+
+FLOAT_DTYPES = {"float32": torch.float32, "float64": torch.float64}
+_DTYPES_EXPECTED = "torch.float32 or torch.float64 (or the strings 'float32' / 'float64')"
+
+
+def check_dtype(dtype, *, name: str = "dtype") -> torch.dtype:
+    """The floating dtype of a problem's tensors: ``torch.float32`` or ``torch.float64``, or the
+    config's strings ``"float32"`` / ``"float64"`` (half precision and integer dtypes cannot run
+    the solver)."""
+    if isinstance(dtype, str):
+        if dtype in FLOAT_DTYPES:
+            return FLOAT_DTYPES[dtype]
+        raise ValueError(f"unknown {name} {dtype!r}; expected {_DTYPES_EXPECTED}")
+    if isinstance(dtype, torch.dtype):
+        if dtype in FLOAT_DTYPES.values():
+            return dtype
+        raise ValueError(f"{name} {dtype} is not supported; expected {_DTYPES_EXPECTED}")
+    raise TypeError(f"{name} must be a torch.dtype, got {dtype!r}; expected {_DTYPES_EXPECTED}")
+
+
+def check_device(device, *, name: str = "device") -> torch.device:
+    """A torch device that exists on this machine (a ``torch.device``, a string such as
+    ``"cpu"`` or ``"cuda:0"``, or a CUDA index), checked before any tensor is made on it."""
+    if isinstance(device, torch.device):
+        dev = device
+    elif isinstance(device, str) or (isinstance(device, numbers.Integral)
+                                     and not isinstance(device, bool)):
+        try:
+            dev = torch.device(device)
+        except (RuntimeError, ValueError):
+            raise ValueError(f"{name} {device!r} is not a torch device; expected a device such "
+                             "as 'cpu', 'cuda' or 'cuda:0'") from None
+    else:
+        raise TypeError(f"{name} must be a torch device or a string such as 'cpu' or 'cuda:0', "
+                        f"got {device!r}")
+    shown = device if isinstance(device, str) else str(dev)
+    if dev.type in ("cpu", "meta"):
+        return dev
+    if dev.type == "mps":
+        available, test = torch.backends.mps.is_available(), "torch.backends.mps.is_available()"
+    else:
+        module = getattr(torch, dev.type, None)
+        probe = getattr(module, "is_available", None)
+        if not callable(probe):
+            return dev
+        available, test = bool(probe()), f"torch.{dev.type}.is_available()"
+    if not available:
+        raise ValueError(f"{name} {shown!r} is not available ({test} is False); use 'cpu'")
+    count = getattr(getattr(torch, dev.type, None), "device_count", None)
+    if dev.index is not None and callable(count) and dev.index >= count():
+        raise ValueError(f"{name} {shown!r} is not available: this machine has {count()} "
+                         f"{dev.type} device(s), indices 0 to {count() - 1}")
+    return dev
+
+
+def _listing(rows: np.ndarray, points: np.ndarray, what: str, limit: int = 3) -> str:
+    """``"<what> i at (x, y), ..."`` for the first ``limit`` of ``rows``, then how many more."""
+    shown = ", ".join(f"{what} {i} at ({points[i, 0]:g}, {points[i, 1]:g})" for i in rows[:limit])
+    return shown + (f" and {len(rows) - limit} more" if len(rows) > limit else "")
+
+
+def check_in_domain(points: np.ndarray, lengths, *, name: str, what: str = "point") -> None:
+    """Raise ``ValueError`` unless every row of ``points`` ``(P, 2)`` is finite and inside the
+    domain ``[0, L1] x [0, L2]`` (its boundary included); the message names the rows and
+    values that are not."""
+    L1, L2 = (float(v) for v in lengths)
+    prefix = f"{name} must lie inside the domain [0, L1] x [0, L2] = [0, {L1:g}] x [0, {L2:g}]"
+    finite = np.isfinite(points).all(axis=1)
+    if not finite.all():
+        rows = np.flatnonzero(~finite)
+        raise ValueError(f"{prefix}; {len(rows)} of {len(points)} {what}(s) are NaN/inf (not "
+                         f"finite): {_listing(rows, points, what)}")
+    outside = ((points < 0) | (points > np.array([L1, L2]))).any(axis=1)
+    if outside.any():
+        rows = np.flatnonzero(outside)
+        raise ValueError(f"{prefix} (boundary included); {len(rows)} of {len(points)} "
+                         f"{what}(s) lie outside: {_listing(rows, points, what)}")
+
+
+def check_sensor_suite(team, *, name: str) -> np.ndarray:
+    """A team's sensor suite ``(M, N)`` as a bool array: booleans, or numbers exactly 0 or 1
+    (agent ``m`` carries sensor ``i`` or not)."""
+    arr = np.asarray(team)
+    if arr.dtype == np.bool_:
+        return arr
+    if not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
+        raise TypeError(f"{name} must hold booleans or 0/1, got dtype {arr.dtype}")
+    bad = np.argwhere(~np.isin(arr, (0, 1)))
+    if bad.size:
+        at = tuple(int(i) for i in bad[0])
+        raise ValueError(f"{name} must hold booleans or 0/1 (agent carries the sensor or not), "
+                         f"got {arr[at].item()!r} at [agent {at[0]}, sensor {at[1]}] "
+                         f"({len(bad)} such entr{'y' if len(bad) == 1 else 'ies'})")
+    return arr.astype(bool)

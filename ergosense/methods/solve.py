@@ -18,10 +18,12 @@ import torch
 from ..core.batching import grouped_solve
 from ..core.optimise import (
     Trajectory,
+    check_warm_start,
     optimise_mosse,
     optimise_plain,
     polish,
     select_warm_start,
+    settings_of,
 )
 from ..core.problem import Problem
 from ..core.solver import SolverResult, SolverSettings
@@ -122,6 +124,8 @@ def solve(
     """Plan every setup of ``problem`` with the registered ``method``.
 
     Args:
+        problem: a :class:`~ergosense.core.problem.Problem` (from :func:`make_problem`).
+        settings: :class:`SolverSettings`, a dict of its fields, or ``None`` (the defaults).
         trajectory: a trajectory already optimised on this problem with this method's
             trajectory settings — the shared plain trajectory for ``trajectory="plain"``
             methods, a joint solution for ``"mosse"`` ones (methods that share a joint problem
@@ -133,7 +137,11 @@ def solve(
             :class:`~ergosense.core.optimise.Trajectory`, or a dict of ``parameters`` /
             ``logits``; see :func:`ergosense.core.optimise.optimise_mosse`).
     """
-    settings = settings or SolverSettings()
+    if not isinstance(problem, Problem):
+        raise TypeError(f"problem must be an ergosense Problem (from make_problem), got "
+                        f"{type(problem).__name__}")
+    settings = settings_of(settings)
+    check_warm_start(init)
     entry = get_method(method)
     grouped = _solve_grouped(problem, method, settings, trajectory, polish_iterations,
                              callbacks, init)
