@@ -6,7 +6,8 @@ The architecture, by package:
   :class:`Problem`, relaxed sensing decisions, objectives, the :class:`Solver`, the optimisation
   problems (:func:`optimise_plain`, :func:`optimise_mosse`, :func:`polish`), evaluation;
 - :mod:`ergosense.sampling` — choosing binary samples (uniform, heuristic, greedy, top-lambda,
-  systematic);
+  systematic, random; per-sensor quotas);
+- :mod:`ergosense.paths` — geometric baseline trajectories (lawnmower, random waypoints);
 - :mod:`ergosense.methods` — the method registry and :func:`solve`;
 - :mod:`ergosense.combine` — the combined map (MO-ES, Pareto, TOPSIS;
   :func:`ergosense.combine.combine`);

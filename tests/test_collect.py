@@ -96,6 +96,23 @@ def test_collect_cli(partial_sweep, tmp_path, capsys):
     assert "tables_md" in printed
 
 
+def test_collect_figures_of_a_sweep_with_one_job_per_budget(tmp_path):
+    """Regression: the trajectory figure took the sweep's middle budget but the first job's
+    plan, which (one job per budget) did not hold it, and collect failed."""
+    from _jobs import job_cfg
+
+    from ergosense.experiment.job import run_job
+
+    sweep = tmp_path / "sweep"
+    for method in ("uniform", "mosse_free"):
+        for budget in ("0.25", "0.5"):
+            cfg = job_cfg(f"method={method}", f"budget={budget}", "combine.strategy=equal")
+            run_job(cfg, sweep / f"budget={budget},method={method}", cache_dir=sweep / "cache")
+    written = report_collect.collect([sweep], tmp_path / "out")
+    assert any(k.startswith("trajectories_") for k in written)
+    assert written["trajectories_synthetic"].read_bytes()[:8] == PNG
+
+
 def test_recollect_into_a_folder_inside_the_sweep(partial_sweep):
     """Regression: a previous collect output inside the sweep was read back as a job (its rows
     won the de-duplication) and the re-collect silently dropped the plan/Pareto figures."""

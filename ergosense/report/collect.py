@@ -223,12 +223,14 @@ def _figures(df: pd.DataFrame, labelled: pd.DataFrame, out: Path, methods) -> di
     featured = ranked.idxmin() if len(ranked) else methods[-1]  # the best non-baseline method
     for dataset, sub in df.groupby("dataset"):
         plans = {}
+        # the middle budget, drawn from a job that planned it (a sweep may run one job per budget)
+        budget = float(np.sort(sub["budget"].unique())[len(sub["budget"].unique()) // 2])
         for scenario in SCENARIOS:
-            jobs = sub[(sub["scenario"] == scenario) & (sub["method"] == featured)]["job_dir"]
+            jobs = sub[(sub["scenario"] == scenario) & (sub["method"] == featured)
+                       & np.isclose(sub["budget"], budget)]["job_dir"]
             if len(jobs) and (Path(jobs.iloc[0]) / "plan.npz").exists():
                 plans[scenario] = read_npz(Path(jobs.iloc[0]) / "plan.npz")
         if plans:
-            budget = float(np.sort(sub["budget"].unique())[len(sub["budget"].unique()) // 2])
             path = out / f"trajectories_{dataset}_{featured}.png"
             plot_plans(plans, budget, 0, path)
             written[f"trajectories_{dataset}"] = path
