@@ -313,6 +313,25 @@ def test_equal_combination_writes_no_moes(tmp_path):
     assert set(rows["combine_strategy"]) == {"equal"}
 
 
+def test_a_cache_entry_of_other_code_is_never_served(tmp_path, monkeypatch):
+    from ergosense.core import artifacts
+    from ergosense.experiment.cache import cached
+
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return {"x": np.arange(3) + len(calls)}
+
+    key = {"a": 1}
+    first = cached(tmp_path, "entry", key, compute)
+    assert cached(tmp_path, "entry", key, compute)["x"].tolist() == first["x"].tolist()
+    assert len(calls) == 1  # the same code: served
+    monkeypatch.setattr(artifacts, "code_version", lambda: "another engine")
+    other = cached(tmp_path, "entry", key, compute)
+    assert len(calls) == 2 and other["x"].tolist() != first["x"].tolist()
+
+
 @pytest.mark.parametrize("damage", ["empty", "truncated", "deflate"])
 def test_damaged_cache_entry_is_recomputed(jobs, tmp_path, damage):
     cache = tmp_path / "cache"

@@ -1,7 +1,9 @@
 """A shared, file-locked cache of per-cell results (``.npz``), safe across processes and machines.
 
 Entries are named by a hash of exactly the config that determines their content
-(:func:`ergosense.experiment.config.cell_key`), written atomically, so any number of processes or
+(:func:`ergosense.experiment.config.cell_key`) and of the package's source code
+(:func:`ergosense.core.artifacts.code_version`: after any change to the code every entry is
+computed again), written atomically, so any number of processes or
 machines sharing the folder may read and write it (two computing the same entry write identical
 content).
 """
@@ -11,6 +13,7 @@ from __future__ import annotations
 import contextlib
 from pathlib import Path
 
+from ..core import artifacts
 from .config import config_hash
 from .io import read_npz, write_npz
 
@@ -25,7 +28,9 @@ def cached(cache_dir: Path | None, name: str, key: dict, compute) -> dict:
     """
     if cache_dir is None:
         return compute()
-    path = Path(cache_dir) / f"{name}-{config_hash(key)}.npz"
+    # the code too: an entry computed by other code is never served (the config alone would
+    # let a changed engine read its predecessor's results under its own code version)
+    path = Path(cache_dir) / f"{name}-{config_hash({**key, '_code': artifacts.code_version()})}.npz"
     path.parent.mkdir(parents=True, exist_ok=True)
     with _locked(path.with_suffix(".lock")):
         if path.exists():
