@@ -647,3 +647,38 @@ def test_a_shared_trend_with_one_member_is_the_unshared_trend():
     dm, dv, _ = shared_trend(*info[:3], torch.arange(B), b0)
     torch.testing.assert_close(mean + dm, ref[0], rtol=1e-9, atol=1e-12)
     torch.testing.assert_close(var + dv, ref[1], rtol=1e-9, atol=1e-12)
+
+
+def test_a_single_agent_mission_whose_first_round_is_one_step_long():
+    """Regression: with one agent and a first round of one step, the executed past is one
+    point and the basis' outer product was not a view-able tensor (a crash at round 1)."""
+    p = es.make_problem(PRIOR[:1], [np.ones((1, 3), bool)], [0.5], K=4, T=4, seeds=[4],
+                        dtype=torch.float64)
+    m = run_mission(p, TRUTH[:1], PRIOR[:1], "mosse_systematic_polish",
+                    es.SolverSettings(iterations=6), MissionSettings(enabled=True, rounds=3),
+                    seed=0, setup_ids=np.arange(1), element_setup=np.arange(1))
+    assert m.boundaries == [0, 1, 3, 4]
+    assert m.samples.sum().item() == int(p.n_samples[0])
+
+
+def test_mission_maps_and_settings_are_checked_by_name():
+    p = problem()
+    with pytest.raises(ValueError, match=r"prior_maps\[0, 0\] is zero everywhere"):
+        mission(p, prior=np.zeros_like(PRIOR))
+    with pytest.raises(ValueError, match=r"true_maps must have shape \(3, 3, G1, G2\) .* got "
+                                         r"\(2, 3, 16, 16\)"):
+        run_mission(p, TRUTH[:2], PRIOR, "uniform", es.SolverSettings(iterations=2),
+                    MissionSettings(enabled=True, rounds=2), seed=0, setup_ids=np.arange(3),
+                    element_setup=np.arange(3))
+    assert MissionSettings(controls="oracle").controls == ("oracle",)
+    assert MissionSettings(noise=np.float32(0.1)).noise == (np.float32(0.1),)
+    with pytest.raises(TypeError, match=r"closed_loop.noise must be a number >= 0 or one per "
+                                        r"sensor, got '0.1'"):
+        MissionSettings(noise="0.1")
+
+
+def test_the_reduced_rank_belief_reports_no_trend():
+    p = problem()
+    m = mission(p, "uniform", rounds=2, belief="reduced_rank")
+    hyper = m.rounds[-1].hyperparameters
+    assert not hyper["trend"].any() and np.isnan(hyper["trend_slope"]).all()

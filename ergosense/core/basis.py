@@ -277,7 +277,7 @@ def outer_sum_forward(x1, x2, w, tables):
     theta2 = x2.unsqueeze(1) * omega2[:, None]
     fx = torch.cos(theta1).mul_(inv_h1[:, None])
     fy = torch.cos(theta2).mul_(inv_h2[:, None])
-    a = (w.unsqueeze(2) * fx.unsqueeze(1)).view(S, C * K, P)
+    a = (w.unsqueeze(2) * fx.unsqueeze(1)).reshape(S, C * K, P)  # copies only if not contiguous
     raw = torch.bmm(a, fy.transpose(1, 2)).view(S, C, K, fy.shape[1])
     return raw, (w, theta1, theta2, fx, fy, a, omega1 * inv_h1, omega2 * inv_h2)
 

@@ -374,7 +374,8 @@ class MapBelief:
         return {"length_scale": self.length_scale.numpy().copy(),
                 "kernel_sd": self.kernel_sd.numpy().copy(),
                 "noise_sd": self.noise_sd.numpy().copy(),
-                "trend": self.trend_on.numpy().copy(),
+                "trend": self.trend_on.numpy() & (self.settings.belief == "exact"),  # only
+                # the exact belief models a trend
                 "trend_offset": coef[..., 0].copy(), "trend_slope": 1.0 + coef[..., 1]}
 
     def errors(self, mean: torch.Tensor, sd: torch.Tensor, truth: torch.Tensor):

@@ -32,7 +32,7 @@ from ..core.basis import pooled_outer_sum
 from ..core.evaluate import evaluate
 from ..core.problem import PastStatistics, Problem
 from ..core.solver import SolverSettings
-from ..core.validation import check_choice
+from ..core.validation import check_choice, check_maps
 from ..methods import Plan, solve
 from ..sampling.projection import project_one, project_one_shared
 from .belief import MapBelief, relative_rmse
@@ -225,6 +225,11 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
     """
     check_choice(plan_on, PLAN_ON, name="plan_on")
     E, M, T, N = problem.n_setups, problem.max_agents, problem.T, problem.n_objectives
+    for name, maps in (("true_maps", true_maps), ("prior_maps", prior_maps)):
+        shape = check_maps(maps, name=name).shape
+        if len(shape) != 4 or shape[:2] != (E, N):
+            raise ValueError(f"{name} must have shape ({E}, {N}, G1, G2) (the problem's elements "
+                             f"and sensors), got {shape}")
     lengths = problem.domain.lengths
     bounds = mission.boundaries(T)
     true_t = torch.as_tensor(np.asarray(true_maps), dtype=torch.float64)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from ..core.validation import check_choice, check_non_negative, check_positive, check_positive_int
 
 PLANNING_MAPS = ("mean", "ucb", "explore")
@@ -130,7 +132,10 @@ class MissionSettings:
 
     def __post_init__(self):
         check_positive_int(self.rounds, name="closed_loop.rounds")
-        noise = (self.noise,) if isinstance(self.noise, int | float) else tuple(self.noise)
+        if isinstance(self.noise, str | bytes):
+            raise TypeError(f"closed_loop.noise must be a number >= 0 or one per sensor, got "
+                            f"{self.noise!r}")
+        noise = (self.noise,) if np.ndim(self.noise) == 0 else tuple(self.noise)
         if not noise:
             raise ValueError("closed_loop.noise is empty; expected one value or one per sensor")
         for v in noise:
@@ -173,7 +178,7 @@ class MissionSettings:
         if not 0 <= self.trend_shared < 1:
             raise ValueError(f"closed_loop.trend_shared must be in [0, 1), got "
                              f"{self.trend_shared!r}")
-        controls = tuple(self.controls)
+        controls = (self.controls,) if isinstance(self.controls, str) else tuple(self.controls)
         for c in controls:
             check_choice(c, CONTROLS, name="closed_loop.controls")
         object.__setattr__(self, "controls", controls)
