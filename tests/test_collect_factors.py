@@ -5,7 +5,7 @@ import json
 import pandas as pd
 import pytest
 
-from ergosense.report.collect import FACTORS, gather, label_factors, method_pairs, study_factors
+from ergosense.report.collect import FACTORS, collect, gather, label_factors, method_pairs
 
 
 def _job(tmp_path, name, method, noise, digest, value):
@@ -88,9 +88,11 @@ def test_collect_with_an_extra_factor_and_an_unknown_one(tmp_path):
     sweep.mkdir()
     _config_job(sweep, "a", "h1", 1.0, iterations=100)
     _config_job(sweep, "b", "h2", 3.0, iterations=300)
-    assert study_factors([sweep], ["iterations"]) == (*FACTORS, "iterations")
+    collect([sweep], tmp_path / "out", figures=False, factors=["iterations"])
+    md = (tmp_path / "out" / "tables.md").read_text()
+    assert "mosse_free [iterations=100]" in md and "mosse_free [iterations=300]" in md
     with pytest.raises(ValueError, match=r"factor 'iterationz' is not a column"):
-        study_factors([sweep], ["iterationz"])
+        collect([sweep], tmp_path / "out2", figures=False, factors=["iterationz"])
 
 
 def test_an_unreadable_results_file_is_left_out_with_a_warning(tmp_path):

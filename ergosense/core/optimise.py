@@ -120,7 +120,6 @@ def check_warm_start(init) -> None:
 
 def _init_tensor(init, name: str, problem: Problem) -> torch.Tensor | None:
     """The warm-start tensor ``name`` (``"parameters"`` or ``"logits"``) of ``init``, if any."""
-    check_warm_start(init)
     if init is None:
         return None
     if isinstance(init, torch.Tensor | np.ndarray):
@@ -144,6 +143,7 @@ def _check_init(t: torch.Tensor, expected: tuple, name: str) -> torch.Tensor:
 def _warm_start(init, problem: Problem) -> dict:
     """The warm start's tensors, shapes checked against the whole (ungrouped) batch:
     ``{"parameters": (S, M, T-1, C) or None, "logits": (S, M, T, N + 1) or None}``."""
+    check_warm_start(init)
     S, M, T, N = problem.n_setups, problem.max_agents, problem.T, problem.n_objectives
     shapes = {"parameters": ((S, M, T - 1, problem.dynamics.control_dim), "v"),
               "logits": ((S, M, T, N + 1), "logits")}
@@ -155,8 +155,8 @@ def _warm_start(init, problem: Problem) -> dict:
 
 
 def select_warm_start(t, idx, agents: int):
-    """Setups ``idx`` of a warm start (tensor, dict, or object with tensors), agents trimmed."""
-    check_warm_start(t)
+    """Setups ``idx`` of a warm start (tensor, dict, or object with tensors), agents trimmed
+    (``t`` as :func:`check_warm_start` accepts it: the solvers check it where it enters)."""
     if t is None:
         return None
     where = torch.as_tensor(idx)

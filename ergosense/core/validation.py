@@ -226,17 +226,15 @@ def check_device(device, *, name: str = "device") -> torch.device:
     shown = device if isinstance(device, str) else str(dev)
     if dev.type in ("cpu", "meta"):
         return dev
-    if dev.type == "mps":
-        available, test = torch.backends.mps.is_available(), "torch.backends.mps.is_available()"
-    else:
-        module = getattr(torch, dev.type, None)
-        probe = getattr(module, "is_available", None)
-        if not callable(probe):
-            return dev
-        available, test = bool(probe()), f"torch.{dev.type}.is_available()"
-    if not available:
-        raise ValueError(f"{name} {shown!r} is not available ({test} is False); use 'cpu'")
-    count = getattr(getattr(torch, dev.type, None), "device_count", None)
+    where = "backends.mps" if dev.type == "mps" else dev.type  # torch.cuda, torch.xpu, ...
+    module = torch.backends.mps if dev.type == "mps" else getattr(torch, dev.type, None)
+    probe = getattr(module, "is_available", None)
+    if not callable(probe):
+        return dev
+    if not probe():
+        raise ValueError(f"{name} {shown!r} is not available (torch.{where}.is_available() is "
+                         "False); use 'cpu'")
+    count = getattr(module, "device_count", None)
     if dev.index is not None and callable(count) and dev.index >= count():
         raise ValueError(f"{name} {shown!r} is not available: this machine has {count()} "
                          f"{dev.type} device(s), indices 0 to {count() - 1}")

@@ -84,6 +84,11 @@ def gather(sweep_dirs, factors=FACTORS) -> pd.DataFrame:
     if not frames:
         raise FileNotFoundError(f"no readable results.parquet under {list(sweep_dirs)}")
     df = pd.concat(frames, ignore_index=True).sort_values("_mtime", kind="stable")
+    unknown = [f for f in factors if f not in FACTORS and f not in df]  # asked for by name
+    if unknown:
+        columns = sorted(c for c in df.columns if c not in ("job_dir", "_mtime"))
+        raise ValueError(f"factor {unknown[0]!r} is not a column of the rows; expected one of "
+                         f"{columns}")
     if "round" not in df:  # files written before missions existed: one offline round
         df["round"] = 0
     df["round"] = df["round"].fillna(0).astype(int)
@@ -170,9 +175,10 @@ def method_pairs(methods) -> list[tuple[str, str]]:
 def collect(sweep_dirs, out_dir, *, figures: bool = True, factors=()) -> dict[str, Path]:
     """Write ``results.*``, ``tables.md``, ``tables.tex``, ``comparisons.csv`` and figures.
 
-    ``factors``: columns of the rows to treat as study factors beside :data:`FACTORS`."""
+    ``factors``: columns of the rows to treat as study factors beside :data:`FACTORS` (a name
+    that is not a column is a ``ValueError``)."""
     out = Path(out_dir)
-    factors = study_factors(sweep_dirs, factors)
+    factors = FACTORS + tuple(f for f in factors if f not in FACTORS)
     df = gather(sweep_dirs, factors)
     written = {}
     pq, csv = write_table(df.drop(columns="job_dir"), out / "results")
@@ -190,20 +196,6 @@ def collect(sweep_dirs, out_dir, *, figures: bool = True, factors=()) -> dict[st
     if figures:  # of the whole mission too, each study factor a line of its own
         written.update(_figures(final, labelled, out, methods))
     return written
-
-
-def study_factors(sweep_dirs, extra) -> tuple[str, ...]:
-    """:data:`FACTORS` and the columns ``extra``, each checked against a finished job's rows."""
-    extra = tuple(extra)
-    if not extra:
-        return FACTORS
-    dirs = job_dirs(sweep_dirs)
-    columns = set(pd.read_parquet(dirs[0] / "results.parquet").columns) if dirs else set()
-    unknown = [f for f in extra if f not in columns]
-    if dirs and unknown:
-        raise ValueError(f"factor {unknown[0]!r} is not a column of the rows "
-                         f"({dirs[0] / 'results.parquet'}); expected one of {sorted(columns)}")
-    return FACTORS + tuple(f for f in extra if f not in FACTORS)
 
 
 def _method_order(label: str):
