@@ -111,3 +111,34 @@ def test_importing_the_package_leaves_its_slow_optional_imports_for_first_use():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()
     assert out == ["[]", "1"]
+
+
+def test_an_eager_solve_leaves_dynamo_unimported():
+    """Importing ``torch._dynamo`` costs ~1.2 s, which a fresh process's first eager solve
+    used to pay (constructing ``torch.optim.Adam`` imports it, and the fused-kernel probe did);
+    an eager solve of every kind (plain, MO-SS-E with polish) must not import it, and the
+    probe must answer as torch's ``Adam(fused=True)`` does."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np, torch, ergosense as es\n"
+            "from ergosense.maps import synthetic_maps\n"
+            "p = es.make_problem(synthetic_maps(2, 3, 16, seed=0), np.ones((1, 3), bool), 0.25,"
+            " K=4, T=12)\n"
+            "es.solve(p, 'mosse_systematic_polish', es.SolverSettings(iterations=6))\n"
+            "es.optimise_plain(p, es.SolverSettings(iterations=6))\n"
+            "print('torch._dynamo' in sys.modules, 'torch._inductor' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["False", "False"]
+    import torch
+
+    from ergosense.core.step import _fused_supported
+
+    for dtype in (torch.float32, torch.float64):
+        try:
+            torch.optim.Adam([torch.zeros(1, dtype=dtype)], fused=True)
+            expected = True
+        except (RuntimeError, TypeError):
+            expected = False
+        assert _fused_supported(dtype, torch.device("cpu")) == expected

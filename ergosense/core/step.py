@@ -150,11 +150,19 @@ class StepConfig:
 
 @functools.lru_cache(maxsize=8)
 def _fused_supported(dtype: torch.dtype, device: torch.device) -> bool:
-    """Whether this torch build has the fused Adam kernel for ``dtype`` on ``device``."""
+    """Whether this torch build has the fused Adam kernel for ``dtype`` on ``device``: one
+    update of a one-element tensor through the kernel itself. (Constructing
+    ``torch.optim.Adam(fused=True)`` would answer the same, but its first call imports
+    ``torch._dynamo``, ~1.2 s of a fresh process's first solve.)"""
     try:
-        torch.optim.Adam([torch.zeros(1, dtype=dtype, device=device)], fused=True)
+        p = torch.zeros(1, dtype=dtype, device=device)
+        steps = [torch.zeros((), dtype=torch.float32, device=device)]
+        torch._fused_adam_([p], [torch.ones_like(p)], [torch.zeros_like(p)],
+                           [torch.zeros_like(p)], [], steps, amsgrad=False, lr=1e-3,
+                           beta1=BETA1, beta2=BETA2, weight_decay=0.0, eps=ADAM_EPS,
+                           maximize=False, grad_scale=None, found_inf=None)
         return True
-    except (RuntimeError, TypeError):
+    except (RuntimeError, TypeError):  # NotImplementedError too: no kernel for dtype / device
         return False
 
 
