@@ -96,21 +96,23 @@ def test_the_circle_finder_finds_circles(graph, expected):
 
 
 def test_importing_the_package_leaves_its_slow_optional_imports_for_first_use():
-    """pymoo (NSGA-II candidates) and scipy.optimize (quota assignment) cost about a second of
-    every process start together; ``import ergosense`` must not load them, and using them still
-    works."""
+    """pymoo (NSGA-II candidates), scipy.optimize (quota assignment) and matplotlib's figures
+    cost about 1.5 s of every process start together; importing the package, its maps and the
+    app's job runner must not load them, and using them still works."""
     import subprocess
     import sys
 
-    code = ("import sys, ergosense\n"
-            "print(sorted(m for m in ('pymoo', 'scipy.optimize') if m in sys.modules))\n"
+    code = ("import sys, ergosense, ergosense.maps, ergosense.experiment.job\n"
+            "print(sorted(m for m in ('pymoo', 'scipy.optimize', 'matplotlib.figure')"
+            " if m in sys.modules))\n"
             "from ergosense.combine import hypervolume\n"
             "from ergosense.sampling.quotas import assign_quotas\n"
             "import numpy as np\n"
-            "print(assign_quotas(np.ones((1, 2, 1)), np.array([1])).sum())\n")
+            "print(assign_quotas(np.ones((1, 2, 1)), np.array([1])).sum())\n"
+            "print(type(ergosense.maps.plot_maps(np.ones((2, 4, 4)))).__name__)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()
-    assert out == ["[]", "1"]
+    assert out == ["[]", "1", "Figure"]
 
 
 def test_an_eager_solve_leaves_dynamo_unimported():

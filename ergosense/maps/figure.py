@@ -1,17 +1,21 @@
 """Figure of one setup's objective maps side by side (paper Fig. 4 style).
 
 Uses ``matplotlib.figure.Figure`` directly (no pyplot, no backend switch), so it is safe in
-headless runs and does not change the user's backend.
+headless runs and does not change the user's backend. matplotlib is imported on the first
+figure (~0.5 s of every process start otherwise: ``import ergosense`` imports this module).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from ergosense.core.validation import check_maps
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["plot_maps"]
 
@@ -53,6 +57,8 @@ def plot_maps(
         raise ValueError(f"names has {len(names)} entries for {N} maps")
     L1, L2 = (float(v) for v in domain)
     panel_w = 3.6 * min(max(L1 / L2, 0.5), 2.0)
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(panel_w * N + 0.6, 3.4 + (0.3 if title else 0.0)), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, N))
     for ax, m, name in zip(axes, arr, names, strict=True):
