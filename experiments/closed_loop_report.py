@@ -10,7 +10,10 @@ sampling, does the belief learn, and at what compute cost.
 
 Statistics: every comparison is a two-sided paired Wilcoxon signed-rank test over the setups'
 mean metric (mean over the sensors), and the significance counts use Holm's correction within
-each family (one method x one comparison: its 36 (cell, noise, budget) tests).
+each family (one method x one comparison: its 36 (cell, noise, budget) tests); a significant
+comparison counts as better or worse by the sign of the difference of the setups' means (the
+tables' own figure); :func:`count_bootstrap` also counts by the sign of the signed-rank sums
+(the test's own direction), and :func:`direction_line` says where the two disagree.
 
     python experiments/closed_loop_report.py [--results results/closed_loop]
         [--sweep multirun/closed_loop] [--wall "8 min 10 s"] [--study]
@@ -43,7 +46,7 @@ MODES = ("offline", "closed_loop", "replan_prior", "oracle", "offline_truth")
 GAP_REPS, GAP_SEED = 2000, 0  # the gap's bootstrap: resamples and the seed of their draws
 POWER_REPS, POWER_SEED = 1000, 0  # the significance counts' bootstrap: draws and their seed
 HOLM = ("paired Wilcoxon over setups, Holm-corrected within each family (method x comparison), "
-        "p < 0.05")
+        "p < 0.05; better or worse by the sign of the difference of the setups' mean metrics")
 
 
 def setup_means(final: pd.DataFrame) -> pd.DataFrame:
@@ -193,8 +196,9 @@ def uniform_pairs(sm: pd.DataFrame) -> list:
 
 def count_bootstrap(pairs: list, size: int | None = None, reps: int = POWER_REPS,
                     seed: int = POWER_SEED) -> np.ndarray:
-    """``(reps, 2)``: ``(better, worse)``, the family's comparisons where the first of each pair
-    is significantly lower (higher) than the second (Holm within the family, as
+    """``(reps, 3)``: ``(better, worse, worse by ranks)``, the family's comparisons where the
+    first of each pair is significantly lower (higher: by the means, and by the rank sums'
+    sign, :func:`signed_rank_sum`) than the second (Holm within the family, as
     :func:`_compare.holm_significance`), with its setups drawn with replacement, ``size`` per
     comparison (default: as many as there are), the same draw for every comparison (the setups
     are the independent units; every comparison of a family holds the same setups). How often a
@@ -206,12 +210,43 @@ def count_bootstrap(pairs: list, size: int | None = None, reps: int = POWER_REPS
     draws = np.random.default_rng(seed).integers(0, n, size=(reps, size or n))
     p = np.ones((reps, len(pairs)))
     diff = np.empty((reps, len(pairs)))
+    ranked = np.empty((reps, len(pairs)))
     for j, (a, b) in enumerate(pairs):
         x, y = a[draws], b[draws]
         p[:, j] = wilcoxon_rows(x, y)
         diff[:, j] = x.mean(1) - y.mean(1)
+        ranked[:, j] = signed_rank_sum(x - y)
     significant = np.array([holm(row) for row in p]) < 0.05
-    return np.stack([(significant & (diff < 0)).sum(1), (significant & (diff > 0)).sum(1)], 1)
+    return np.stack([(significant & (diff < 0)).sum(1), (significant & (diff > 0)).sum(1),
+                     (significant & (ranked > 0)).sum(1)], 1)
+
+
+def signed_rank_sum(d: np.ndarray) -> np.ndarray:
+    """``W+ - W-`` of each row of ``d`` ``(R, n)``: the signed-rank test's own direction (ranks
+    of ``|d|`` over the non-zero differences, ties averaged)."""
+    from scipy.stats import rankdata
+
+    ranks = rankdata(np.where(d == 0, np.nan, np.abs(d)), axis=1, nan_policy="omit")
+    return np.nansum(np.sign(d) * ranks, axis=1)
+
+
+def direction_line(families: dict) -> str:
+    """Where the mean's sign and the signed-rank sums' sign disagree among the significant (Holm)
+    comparisons of ``families`` (name -> list of ``(a, b)`` per-setup metric pairs)."""
+    found = []
+    for name, pairs in families.items():
+        p = np.array([wilcoxon(a, b) for a, b in pairs])
+        significant = holm(p) < 0.05
+        n = sum(1 for j, (a, b) in enumerate(pairs) if significant[j] and np.sign(
+            np.mean(a) - np.mean(b)) != np.sign(signed_rank_sum(
+                (np.asarray(a) - np.asarray(b))[None])[0]))
+        if n:
+            found.append(f"{n} of {name}")
+    total = sum(len(p) for p in families.values())
+    return (f"Direction check: among the significant comparisons of these {len(families)} "
+            f"families ({total} comparisons), the sign of the means' difference and of the "
+            "signed-rank sums " + ("agree in every one." if not found else
+                                   "disagree in " + ", ".join(found) + "."))
 
 
 POWER_MIN_SETUPS = 14  # below, scipy's test of a draw with ties is a permutation test (~1 s)
@@ -231,10 +266,12 @@ def power_line(pairs: list, target: int, held: str = "") -> str | None:
             f"the same draw for every comparison, seed {POWER_SEED}{held}): "
             f"significantly better in a median {np.median(here[:, 0]):.0f} of {len(pairs)} "
             f"[5-95 %: {lo:.0f}-{hi:.0f}], at least {target} in {(here[:, 0] >= target).mean():.0%}"
-            f" of the draws, any significantly worse in {(here[:, 1] > 0).mean():.0%}; with "
+            f" of the draws, any significantly worse in {(here[:, 1] > 0).mean():.0%} "
+            f"({(here[:, 2] > 0).mean():.1%} by the rank sums' sign); with "
             f"{2 * n} setups a comparison: median {np.median(double[:, 0]):.0f}, at least "
             f"{target} in {(double[:, 0] >= target).mean():.0%}, any worse in "
-            f"{(double[:, 1] > 0).mean():.0%}.")
+            f"{(double[:, 1] > 0).mean():.0%} ({(double[:, 2] > 0).mean():.1%} by the rank "
+            "sums' sign).")
 
 
 def belief_groups(df: pd.DataFrame, method: str) -> pd.DataFrame:
@@ -247,6 +284,9 @@ def belief_groups(df: pd.DataFrame, method: str) -> pd.DataFrame:
     out.columns = [f"round {c + 1}" for c in t.columns]
     out["prior_rmse"] = d.groupby(CELL)["prior_rmse"].mean()
     out["monotone"] = (t.diff(axis=1).iloc[:, 1:] <= 1e-12).all(axis=1)
+    # the belief before any sample is the trend-flattened prior, whose RMSE no row holds: the
+    # stricter reading compares round 1 with the prior map's own RMSE as well
+    out["from_prior"] = out["monotone"] & (t.iloc[:, 0] <= out["prior_rmse"] + 1e-12)
     out["final_over_prior"] = t.iloc[:, -1] / out["prior_rmse"]
     return out
 
@@ -304,13 +344,14 @@ def belief_table(groups: pd.DataFrame) -> str:
 
 
 def belief_summary(df: pd.DataFrame) -> str:
-    lines = ["| method | groups | every round <= the previous | groups at 50 % | "
-             "final <= 0.6 x prior at 50 % | worst final / prior at 50 % |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| method | groups | every round <= the previous | and round 1 <= the prior | "
+             "groups at 50 % | final <= 0.6 x prior at 50 % | worst final / prior at 50 % |",
+             "|---|---|---|---|---|---|---|"]
     for m in sorted(df["method"].unique()):
         g = belief_groups(df, m)
         half = g.xs(0.5, level="budget")
-        lines.append(f"| {m} | {len(g)} | {int(g.monotone.sum())} | {len(half)} | "
+        lines.append(f"| {m} | {len(g)} | {int(g.monotone.sum())} | {int(g.from_prior.sum())} "
+                     f"| {len(half)} | "
                      f"{int((half.final_over_prior <= 0.6).sum())} | "
                      f"{half.final_over_prior.max():.2f} |")
     return "\n".join(lines)
@@ -339,8 +380,9 @@ def cost_table(df: pd.DataFrame) -> str:
     miss = r.groupby(["dataset", "scenario", "method", "prior_noise", "mode"])[
         "round_wall_s"].sum().unstack("mode")
     jobs = r.groupby(["dataset", "scenario", "method", "prior_noise"])["wall_time_s"].first()
-    lines = ["| method | offline solve (s) | later round (s) | closed-loop mission (s) | "
-             "replan_prior (s) | oracle (s) | job (s) | Adam steps: mission / offline |",
+    lines = ["| method | round 0 of the closed loop (s) | later round (s) | "
+             "closed-loop mission (s) | replan_prior (s) | oracle (s) | job (s) | "
+             "Adam steps: mission / offline |",
              "|---|---|---|---|---|---|---|---|"]
     steps = df.groupby(["method", "mode"])["adam_steps"].max().unstack("mode")
     for m in sorted(r["method"].unique()):
@@ -454,7 +496,8 @@ def targets(s: dict, df: pd.DataFrame, wall: str | None) -> str:
         g = belief_groups(df, m)
         half = g.xs(0.5, level="budget")
         add(f"belief ({m}): every round's RMSE <= the previous round's in every group",
-            f"{int(g.monotone.sum())} of {len(g)} groups", bool(g.monotone.all()))
+            f"{int(g.monotone.sum())} of {len(g)} groups ({int(g.from_prior.sum())} with round "
+            "1 against the prior map's RMSE too)", bool(g.monotone.all()))
         missed = ", ".join(" ".join(str(k) for k in key)
                            for key in half.index[half.final_over_prior > 0.6])
         add(f"belief ({m}): final RMSE <= 0.6 x prior_rmse at 50 % in every group",
@@ -533,13 +576,20 @@ def main():
                  *([line, ""] if (line := power_line(pairs, _share(5, 6, len(pairs)),
                                                      "; each method's mode held as chosen above"))
                    else [])]
+    families = {f"{m}: closed loop vs {old}": mode_pairs(sm, m, "closed_loop", old)
+                for m in sorted(sm.method.unique()) for old in ("offline", "replan_prior")
+                if old in set(sm["mode"])}
+    if s["vs_uniform"] is not None:
+        families[f"{BEST} vs uniform"] = uniform_pairs(sm)
+    text += [direction_line(families), ""]
     text += ["## The belief (closed loop)", "",
              "Belief RMSE of the posterior map against the true map, relative to the prior "
              "map's maximum, mean over setups and sensors.", "", belief_summary(df), "",
              *([rises, ""] if (rises := belief_rise_lines(df)) else []),
              f"Round by round, {BEST}:", "", belief_table(belief_groups(df, BEST)), "",
-             "Fitted hyperparameters after the last round (median; the trend: the share of "
-             "(element, sensor) pairs whose evidence chose it):", "",
+             "Fitted hyperparameters after the last round (median over the closed-loop missions "
+             "of every method together; the trend: the share of (element, sensor) pairs whose "
+             "evidence chose it):", "",
              hyperparameter_table(df), "",
              "## Compute cost", "", cost_table(df), "",
              "## One mission", "", *figures(Path(args.sweep), out, not args.no_gif), ""]

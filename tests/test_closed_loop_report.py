@@ -129,10 +129,44 @@ def test_the_count_bootstrap_equals_one_test_per_draw():
     ref = np.array([holm_significance(pd.DataFrame(
         {"p_value": [wilcoxon(a[d], b[d]) for a, b in pairs],
          "rel_change": [a[d].mean() / b[d].mean() - 1 for a, b in pairs]})) for d in draws])
-    np.testing.assert_array_equal(got, ref)
+    np.testing.assert_array_equal(got[:, :2], ref)
+    # the third column: significantly worse by the signed-rank sums' sign
+    p = np.array([[wilcoxon(a[d], b[d]) for a, b in pairs] for d in draws])
+    w = np.array([[_rank_sum_reference(a[d] - b[d]) for a, b in pairs] for d in draws])
+    significant = np.array([report.holm(row) for row in p]) < 0.05
+    np.testing.assert_array_equal(got[:, 2], (significant & (w > 0)).sum(1))
     assert len(set(map(tuple, got))) > 1
     twice = report.count_bootstrap(pairs, size=32, reps=40, seed=5)
     assert twice[:, 0].mean() >= got[:, 0].mean()  # more setups, more power
+
+
+def _rank_sum_reference(d) -> float:
+    """W+ - W- by its definition: rank the non-zero |d| (ties averaged), sum the signed ranks."""
+    d = np.asarray(d, dtype=float)
+    nz = d[d != 0]
+    ranks = np.empty(len(nz))
+    order = np.argsort(np.abs(nz), kind="stable")
+    sorted_abs = np.abs(nz)[order]
+    i = 0
+    while i < len(nz):
+        j = i
+        while j + 1 < len(nz) and sorted_abs[j + 1] == sorted_abs[i]:
+            j += 1
+        ranks[order[i:j + 1]] = (i + j) / 2 + 1
+        i = j + 1
+    return float((np.sign(nz) * ranks).sum())
+
+
+def test_signed_rank_sums_and_the_direction_check():
+    d = np.array([[0.5, -0.1, 0.0, 0.5, -2.0], [1.0, 2.0, 3.0, 0.0, 0.0]])
+    np.testing.assert_allclose(report.signed_rank_sum(d),
+                               [_rank_sum_reference(row) for row in d])
+    # the means say worse (one large loss), the ranks say better (most setups gain)
+    a = np.array([0.9] * 20 + [5.0])
+    b = np.ones(21)
+    assert np.mean(a) > np.mean(b) and report.signed_rank_sum((a - b)[None])[0] < 0
+    assert "disagree in 1 of mixed" in report.direction_line({"mixed": [(a, b)]})
+    assert "agree in every one" in report.direction_line({"clear": [(b * 0.5, b)]})
 
 
 def test_the_count_bootstrap_of_a_clear_effect_and_of_none():
