@@ -327,7 +327,7 @@ def test_a_cache_entry_of_other_code_is_never_served(tmp_path, monkeypatch):
     first = cached(tmp_path, "entry", key, compute)
     assert cached(tmp_path, "entry", key, compute)["x"].tolist() == first["x"].tolist()
     assert len(calls) == 1  # the same code: served
-    monkeypatch.setattr(artifacts, "code_version", lambda: "another engine")
+    monkeypatch.setattr(artifacts, "source_hash", lambda: "another engine")
     other = cached(tmp_path, "entry", key, compute)
     assert len(calls) == 2 and other["x"].tolist() != first["x"].tolist()
 

@@ -75,7 +75,7 @@ def compiled_dir() -> Path:
 
 
 @functools.lru_cache(maxsize=1)
-def code_version() -> str:
+def source_hash() -> str:
     """A hash of this package's Python sources (every ``ergosense/**/*.py``): any change to
     the engine's code makes every key new."""
     root = Path(__file__).resolve().parents[1]
@@ -95,8 +95,8 @@ def machine() -> dict:
 
 def artifact_key(graph: dict) -> str:
     """The key of a package: a hash of ``graph`` (a JSON-able description of what the compiled
-    loop bakes in), :func:`code_version` and :func:`machine`."""
-    text = json.dumps({"graph": graph, "code": code_version(), "machine": machine()},
+    loop bakes in), :func:`source_hash` and :func:`machine`."""
+    text = json.dumps({"graph": graph, "code": source_hash(), "machine": machine()},
                       sort_keys=True, default=repr)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 

@@ -2,7 +2,7 @@
 
 Entries are named by a hash of exactly the config that determines their content
 (:func:`ergosense.experiment.config.cell_key`) and of the package's source code
-(:func:`ergosense.core.artifacts.code_version`: after any change to the code every entry is
+(:func:`ergosense.core.artifacts.source_hash`: after any change to the code every entry is
 computed again), written atomically, so any number of processes or
 machines sharing the folder may read and write it (two computing the same entry write identical
 content).
@@ -30,7 +30,7 @@ def cached(cache_dir: Path | None, name: str, key: dict, compute) -> dict:
         return compute()
     # the code too: an entry computed by other code is never served (the config alone would
     # let a changed engine read its predecessor's results under its own code version)
-    path = Path(cache_dir) / f"{name}-{config_hash({**key, '_code': artifacts.code_version()})}.npz"
+    path = Path(cache_dir) / f"{name}-{config_hash({**key, '_code': artifacts.source_hash()})}.npz"
     path.parent.mkdir(parents=True, exist_ok=True)
     with _locked(path.with_suffix(".lock")):
         if path.exists():
