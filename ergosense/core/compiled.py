@@ -56,6 +56,7 @@ from .losses import KINDS, Objective
 from .objective import SHARED, ObjectiveData
 from .step import StepConfig, StepState, bias_table, init_state, rules_compile
 from .symbolic import shape_key, symbolic_dims
+from .validation import check_instance
 
 # with callbacks, the compiled solve hands back to the host every this many iterations (the
 # callbacks then see each iteration of the segment, with the state at its end)
@@ -159,8 +160,7 @@ class CompiledStep:
     def __init__(self, objective: Objective, config: StepConfig, *,
                  options: CompileOptions | None = None, compile: bool = True,
                  rows: int | None = None):
-        if not isinstance(objective, Objective):
-            raise TypeError(f"objective must be an ergosense Objective, got {objective!r}")
+        check_instance(objective, Objective, name="objective", what="an ergosense Objective")
         options = options or CompileOptions()
         self.objective, self.config, self.options = objective, config, options
         self.n_setups = int(objective.data.start_states.shape[0])

@@ -17,7 +17,8 @@ import torch
 from .batching import by_setup_chunks
 from .boundary import excursion
 from .objective import coverage_terms
-from .problem import Problem
+from .problem import PROBLEM, Problem
+from .validation import check_instance
 
 
 @dataclass
@@ -70,9 +71,7 @@ def evaluate(problem: Problem, positions: torch.Tensor, samples: torch.Tensor, *
 def _plan_tensors(problem: Problem, positions, samples) -> tuple[torch.Tensor, torch.Tensor]:
     """``positions`` and ``samples`` as tensors (numpy arrays converted onto the problem's
     device), ``samples`` checked to be bool ``(S, M, T', N)`` with ``1 <= T' <= T``."""
-    if not isinstance(problem, Problem):
-        raise TypeError(f"problem must be an ergosense Problem (from make_problem), got "
-                        f"{type(problem).__name__}")
+    check_instance(problem, Problem, name="problem", what=PROBLEM)
     out = []
     for name, value in (("positions", positions), ("samples", samples)):
         if not isinstance(value, torch.Tensor):

@@ -44,6 +44,9 @@ class PastStatistics:
         return PastStatistics(self.raw.index_select(0, idx), self.totals.index_select(0, idx))
 
 
+PROBLEM = "an ergosense Problem (from make_problem)"  # what a type check names
+
+
 @dataclass
 class Problem:
     """Everything the engine needs to plan a batch of setups (build one with :func:`make_problem`).

@@ -119,6 +119,14 @@ def check_choice(value: str, choices: Iterable[str], *, name: str) -> str:
     return value
 
 
+def check_instance(value, cls: type, *, name: str, what: str):
+    """``value`` if it is a ``cls``, else a ``TypeError`` naming ``name``, ``what`` was expected
+    (e.g. ``"an ergosense Problem (from make_problem)"``) and the type given."""
+    if not isinstance(value, cls):
+        raise TypeError(f"{name} must be {what}, got {type(value).__name__}")
+    return value
+
+
 def check_integer(value, *, name: str, minimum: int = 0,
                   wrong_type: type[Exception] = TypeError) -> int:
     """An integer (a Python or numpy integer; not a bool, nor a float even if whole) ``>=

@@ -25,8 +25,9 @@ from ..core.optimise import (
     select_warm_start,
     settings_of,
 )
-from ..core.problem import Problem
+from ..core.problem import PROBLEM, Problem
 from ..core.solver import SolverResult, SolverSettings
+from ..core.validation import check_instance
 from ..sampling.quotas import quotas
 from .registry import MethodSpec, SolveContext, get_method, get_path, get_sampler
 
@@ -137,9 +138,7 @@ def solve(
             :class:`~ergosense.core.optimise.Trajectory`, or a dict of ``parameters`` /
             ``logits``; see :func:`ergosense.core.optimise.optimise_mosse`).
     """
-    if not isinstance(problem, Problem):
-        raise TypeError(f"problem must be an ergosense Problem (from make_problem), got "
-                        f"{type(problem).__name__}")
+    check_instance(problem, Problem, name="problem", what=PROBLEM)
     settings = settings_of(settings)
     check_warm_start(init)
     entry = get_method(method)
