@@ -302,3 +302,11 @@ def test_solve_needs_a_problem():
     with pytest.raises(TypeError, match=r"problem must be an ergosense Problem \(from "
                                         r"make_problem\), got ndarray"):
         es.solve(np.zeros((2, 2)), "uniform", FAST)
+
+
+@pytest.mark.parametrize("value, error", [(2.7, TypeError), ("abc", TypeError), (-1, ValueError),
+                                          (True, TypeError)])
+def test_polish_iterations_of_the_wrong_kind_are_named(small, value, error):
+    """2.7 used to be truncated to 2 silently and "abc" gave int()'s message."""
+    with pytest.raises(error, match="polish_iterations"):
+        es.solve(small, "mosse_systematic_polish", {"iterations": 3}, polish_iterations=value)

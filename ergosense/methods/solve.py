@@ -27,7 +27,7 @@ from ..core.optimise import (
 )
 from ..core.problem import PROBLEM, Problem
 from ..core.solver import SolverResult, SolverSettings
-from ..core.validation import check_instance
+from ..core.validation import check_instance, check_integer
 from ..sampling.quotas import quotas
 from .registry import MethodSpec, SolveContext, get_method, get_path, get_sampler
 
@@ -96,7 +96,8 @@ def sensor_targets(problem: Problem, targets: str | None) -> torch.Tensor | None
 
 def polish_split(settings: SolverSettings, polish_iterations: int | None) -> tuple[int, int]:
     """``(joint iterations, polish iterations)`` of a polish variant (module docstring)."""
-    iters = settings.iterations // 3 if polish_iterations is None else int(polish_iterations)
+    iters = settings.iterations // 3 if polish_iterations is None else check_integer(
+        polish_iterations, name="polish_iterations (or None: iterations // 3)")
     if not 0 <= iters < max(1, settings.iterations):
         raise ValueError(
             f"polish_iterations must lie in [0, iterations={settings.iterations}), got {iters}"
