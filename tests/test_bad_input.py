@@ -271,7 +271,8 @@ API_CASES = [
                  r"polish_iterations must lie in \[0, iterations=6\), got 6", id="polish-all"),
     pytest.param(lambda: solve(SMALL, "mosse_equal_polish", SolverSettings(iterations=6),
                                polish_iterations=-1), ValueError,
-                 r"polish_iterations must lie in \[0, iterations=6\), got -1",
+                 r"polish_iterations \(or None: iterations // 3\) must be an integer >= 0, "
+                 r"got -1",
                  id="polish-negative"),
     pytest.param(lambda: solve(SMALL, "uniform", SolverSettings(iterations=-3)), ValueError,
                  r"iterations", id="settings-negative-iterations"),
