@@ -481,3 +481,42 @@ def test_methods_with_the_same_joint_problem_share_one_solve(tmp_path):
                   "combine.strategy=equal")
     assert run_job(cfg, tmp_path / "polish", cache_dir=cache) == "done"
     assert len(list(cache.glob("joint-*.npz"))) == 2  # fewer joint steps: its own solve
+
+
+def test_source_version_names_the_commit_and_what_it_does_not_hold(tmp_path):
+    """``.dirty`` for a modified tracked file anywhere in the tree or an untracked file in the
+    package folder (a new module the commit would not reproduce); untracked or ignored files
+    elsewhere do not count; outside a git tree the version alone."""
+    import shutil
+    import subprocess
+
+    from ergosense.experiment.job import source_version
+
+    if shutil.which("git") is None:
+        pytest.skip("git is not installed")
+    repo, pkg = tmp_path / "repo", tmp_path / "repo" / "pkg"
+    pkg.mkdir(parents=True)
+    (pkg / "a.py").write_text("x = 1\n")
+    (repo / ".gitignore").write_text("outputs/\n")
+
+    def git(*args):
+        return subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", *args],
+                              cwd=repo, capture_output=True, text=True, check=True).stdout.strip()
+
+    git("init", "-q")
+    git("add", ".")
+    git("commit", "-q", "-m", "one")
+    commit = git("rev-parse", "--short", "HEAD")
+    assert source_version(pkg, "1.0") == f"1.0+{commit}"
+    (repo / "notes.txt").write_text("untracked, outside the package\n")
+    (repo / "outputs").mkdir()
+    (repo / "outputs" / "r.csv").write_text("ignored\n")
+    assert source_version(pkg, "1.0") == f"1.0+{commit}"
+    (pkg / "b.py").write_text("y = 2\n")  # a new module, not committed
+    assert source_version(pkg, "1.0") == f"1.0+{commit}.dirty"
+    (pkg / "b.py").unlink()
+    (repo / ".gitignore").write_text("outputs/\nmore/\n")  # a tracked file changed
+    assert source_version(pkg, "1.0") == f"1.0+{commit}.dirty"
+    outside = tmp_path / "plain"
+    outside.mkdir()
+    assert source_version(outside, "1.0") == "1.0"

@@ -31,20 +31,30 @@ from .runner import run_cell
 
 log = logging.getLogger("ergosense")
 
+
 def code_version() -> str:
-    """Package version plus the git commit of the source tree, when there is one."""
+    """Package version plus the git commit of the source tree, when there is one
+    (:func:`source_version` of this package's folder)."""
+    return source_version(Path(__file__).resolve().parents[1])
+
+
+def source_version(package: Path, version: str = __version__) -> str:
+    """``version+<commit>`` of the git tree holding ``package`` (a folder), ``.dirty`` appended
+    when a tracked file anywhere in the tree is modified or an untracked file lies inside
+    ``package`` (e.g. a new module not yet committed: the commit alone would not reproduce the
+    rows); ``version`` alone outside a git tree. Untracked files elsewhere (notes, outputs) and
+    ignored ones do not count."""
+    def git(*args) -> str:
+        return subprocess.run(["git", *args], cwd=package, capture_output=True, text=True,
+                              timeout=5, check=True).stdout.strip()
+
     try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).parent,
-            capture_output=True, text=True, timeout=5, check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=Path(__file__).parent,
-            capture_output=True, text=True, timeout=5, check=True,
-        ).stdout.strip()
-        return f"{__version__}+{commit}{'.dirty' if dirty else ''}"
+        commit = git("rev-parse", "--short", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no") or git(
+            "status", "--porcelain", "--untracked-files=all", "--", ".")
+        return f"{version}+{commit}{'.dirty' if dirty else ''}"
     except (OSError, subprocess.SubprocessError):
-        return __version__
+        return version
 
 
 def finished(output_dir: Path, digest: str) -> bool:
