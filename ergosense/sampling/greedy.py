@@ -80,9 +80,10 @@ def greedy_samples(problem: Problem, positions: torch.Tensor, allocation: str = 
             free &= ~chosen.any(-1, keepdim=True)
         open_q = free if quota is None else free & (count - before < quota).unsqueeze(1)
         pick = _argmin(torch.where(open_q, delta, torch.inf))
-        fallback = _argmin(torch.where(free, delta, torch.inf))
-        stuck = ~open_q.flatten(1).any(1)
-        pick = torch.where(stuck, fallback, pick)
+        if quota is not None:  # a setup whose quotas cannot be met takes the best free slot
+            stuck = ~open_q.flatten(1).any(1)
+            if bool(stuck.any()):
+                pick = torch.where(stuck, _argmin(torch.where(free, delta, torch.inf)), pick)
         p, i = pick // N, pick % N
         take = active & free.flatten(1)[rows, pick]
         s = rows[take]
