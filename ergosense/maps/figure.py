@@ -2,7 +2,8 @@
 
 Uses ``matplotlib.figure.Figure`` directly (no pyplot, no backend switch), so it is safe in
 headless runs and does not change the user's backend. matplotlib is imported on the first
-figure (~0.5 s of every process start otherwise: ``import ergosense`` imports this module).
+figure (~0.5 s of every process start otherwise: ``ergosense.maps``, which the app imports,
+imports this module).
 """
 
 from __future__ import annotations
