@@ -433,7 +433,7 @@ def test_uniform_spreads_measurements_over_agents():
 def _two_cell_problem(T=40, budget=0.25):
     maps = np.ones((1, 2, 2))
     maps[0, 0, 0] = 99.0  # cell [0, 0] (x < 0.5, y < 0.5) is high-density
-    p = make_problem(maps, np.ones((1, 1), bool), budget, K=3, T=T, dtype=torch.float64)
+    p = make_problem(maps, np.ones((1, 1), bool), budget, K=2, T=T, dtype=torch.float64)
     pos = torch.zeros(1, 1, T, 2, dtype=torch.float64)
     pos[0, 0, : T // 2] = torch.tensor([0.25, 0.25])
     pos[0, 0, T // 2:] = torch.tensor([0.75, 0.75])
@@ -637,3 +637,24 @@ def test_solve_rejects_unknown_method_and_dynamics():
         make_problem(MAPS3, TEAM, 0.5, K=3, T=5, dynamics="car")
     with pytest.raises(TypeError, match="dynamics"):  # a problem's part, not a solver setting
         SolverSettings(iterations=1, dynamics="unicycle")
+
+
+def test_more_wave_numbers_than_map_cells_warn_of_aliasing():
+    """Sampled at the G cell centres of an axis (SPEC 1), cos(G pi x / L) is zero and wave
+    number k > G reads as minus 2G - k: the map's coefficients there are not the map's."""
+    import warnings
+
+    from ergosense.core.basis import Domain as _Domain
+    from ergosense.core.basis import FourierBasis
+
+    maps = np.random.default_rng(0).random((1, 2, 4, 6))
+    with pytest.warns(UserWarning, match=r"K=6 wave numbers per axis exceed the 4x6 map grid.*"
+                                         r"use K <= 4"):
+        make_problem(maps, np.ones((1, 2), bool), 0.25, K=6, T=10)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        make_problem(maps, np.ones((1, 2), bool), 0.25, K=4, T=10)
+    # the aliasing the warning states, on the 4-cell axis: k = 4 is zero, k = 5 is minus k = 3
+    xi = FourierBasis(6, _Domain(1.0, 1.0)).map_coefficients(maps[0, 0])
+    np.testing.assert_allclose(xi[4], 0.0, atol=1e-12)
+    np.testing.assert_allclose(xi[5], -xi[3], rtol=1e-10, atol=1e-12)

@@ -25,6 +25,9 @@ from ergosense.experiment import runner
 METHODS = method_names()
 from _config import resolved  # noqa: E402
 
+# random problems include coarse grids with more wave numbers than cells per axis: make_problem
+# warns of the aliasing (tested in test_problem_sensing.py), and the plans must stay valid anyway
+pytestmark = pytest.mark.filterwarnings("ignore:K=.* wave numbers per axis exceed:UserWarning")
 PROPERTY = settings(max_examples=40, deadline=None, derandomize=True, database=None,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 CHEAP = settings(max_examples=40, deadline=None, derandomize=True, database=None)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -131,6 +132,20 @@ class _CosineTable(torch.autograd.Function):
     def backward(ctx, grad):
         theta, scale = ctx.saved_tensors
         return -torch.matmul(grad * torch.sin(theta), scale), None, None
+
+
+def warn_aliasing(K: int, grid) -> None:
+    """Warn when ``K`` wave numbers per axis exceed a map axis of ``G`` cells (``grid`` =
+    ``(G1, G2)``): sampled at the cell centres (SPEC 1, :meth:`FourierBasis.map_coefficients`),
+    ``cos(G pi x / L)`` is zero there and ``cos(k pi x / L)`` for ``k > G`` equals minus that of
+    ``2G - k``. Called by :func:`~ergosense.core.problem.make_problem` (``stacklevel`` names
+    its caller)."""
+    G = int(min(grid))
+    if K > G:
+        warnings.warn(f"K={K} wave numbers per axis exceed the {grid[0]}x{grid[1]} map grid: "
+                      f"sampled at {G} cell centres, wave numbers k >= {G} are zero or aliases "
+                      f"of 2 x {G} - k, so the maps' coefficients there are not theirs; use "
+                      f"K <= {G} or finer maps", UserWarning, stacklevel=3)
 
 
 class FourierBasis:

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import torch
 
-from .basis import Domain, FourierBasis, to_density
+from .basis import Domain, FourierBasis, to_density, warn_aliasing
 from .dynamics import Dynamics, make_dynamics
 from .sensing import onboard_mask
 from .validation import (
@@ -324,6 +324,7 @@ def make_problem(
         arr = arr[None]
     if arr.ndim != 4:
         raise ValueError(f"maps must have shape (S, N, G1, G2) or (N, G1, G2), got {arr.shape}")
+    warn_aliasing(K, arr.shape[-2:])
     team_list = _as_team_list(teams, arr.shape[1])
     S = max(arr.shape[0], len(team_list))
     if arr.shape[0] not in (1, S) or len(team_list) not in (1, S):
