@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from _common import BASELINES, DATASETS, EXTRA_BASELINES, PAPER_MOSSE, SCENARIOS, setup_means
-from _compare import wilcoxon
+from _compare import holm, wilcoxon
 from scipy import stats
 
 from ergosense.experiment.setups import make_setups
@@ -84,14 +84,20 @@ def findings(sm: pd.DataFrame, best: str) -> str:
 
 
 def significance(comp: pd.DataFrame) -> str:
+    """Per (method, baseline) family of (cell, budget, objective) comparisons: the counts of
+    significantly better / worse comparisons, raw (p < 0.05) and with Holm's correction within
+    the family (the claim a reader should take), and the mean win rate."""
     lines = ["| method | vs | cells | significantly better (p<0.05) | significantly worse | "
-             "mean win rate |", "|---" * 6 + "|"]
+             "better, Holm | worse, Holm | mean win rate |", "|---" * 8 + "|"]
     comp = comp[comp["objective"] != "mean"]
     for (a, b), g in comp.groupby(["method_a", "method_b"]):
-        better = int(((g["p_value"] < 0.05) & (g["mean_diff"] < 0)).sum())
-        worse = int(((g["p_value"] < 0.05) & (g["mean_diff"] > 0)).sum())
+        lower, higher = g["mean_diff"].to_numpy() < 0, g["mean_diff"].to_numpy() > 0
+        raw = g["p_value"].to_numpy() < 0.05
+        corrected = holm(g["p_value"].to_numpy()) < 0.05
         win = g["win_rate_a"].mean()
-        lines.append(f"| {a} | {b} | {len(g)} | {better} | {worse} | {win:.2f} |")
+        lines.append(f"| {a} | {b} | {len(g)} | {int((raw & lower).sum())} | "
+                     f"{int((raw & higher).sum())} | {int((corrected & lower).sum())} | "
+                     f"{int((corrected & higher).sum())} | {win:.2f} |")
     return "\n".join(lines)
 
 
@@ -197,6 +203,9 @@ def main():
         "## The paper's findings, per cell and budget (mean over objectives; differences "
         "a - b, Wilcoxon signed-rank across setups)", "", findings(sm, best), "",
         "## Significance over all (cell, budget, objective) comparisons", "",
+        "Two-sided Wilcoxon signed-rank tests over the setups; each (method, baseline) pair "
+        "is one family of its comparisons, and the Holm columns correct within it (better or "
+        "worse by the sign of the difference of the setups' means).", "",
         significance(comp), "",
         "## Team results vs single-agent results (method ordering)", "", consistency(sm), "",
         "## Correlation between objective maps", "",
