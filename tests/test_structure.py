@@ -95,13 +95,20 @@ def test_the_circle_finder_finds_circles(graph, expected):
     assert _cycle(graph) == expected
 
 
+def _fresh_process(code: str) -> list[str]:
+    """What ``code`` prints in a new Python process (imports there start from nothing), split
+    into words."""
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True).stdout.split()
+
+
 def test_importing_the_package_leaves_its_slow_optional_imports_for_first_use():
     """pymoo (NSGA-II candidates), scipy.optimize (quota assignment) and matplotlib's figures
     cost about 1.5 s of every process start together; importing the package, its maps and the
     app's job runner must not load them, and using them still works."""
-    import subprocess
-    import sys
-
     code = ("import sys, ergosense, ergosense.maps, ergosense.experiment.job\n"
             "print(sorted(m for m in ('pymoo', 'scipy.optimize', 'matplotlib.figure')"
             " if m in sys.modules))\n"
@@ -110,9 +117,7 @@ def test_importing_the_package_leaves_its_slow_optional_imports_for_first_use():
             "import numpy as np\n"
             "print(assign_quotas(np.ones((1, 2, 1)), np.array([1])).sum())\n"
             "print(type(ergosense.maps.plot_maps(np.ones((2, 4, 4)))).__name__)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout.split()
-    assert out == ["[]", "1", "Figure"]
+    assert _fresh_process(code) == ["[]", "1", "Figure"]
 
 
 def test_an_eager_solve_leaves_dynamo_unimported():
@@ -120,9 +125,6 @@ def test_an_eager_solve_leaves_dynamo_unimported():
     used to pay (constructing ``torch.optim.Adam`` imports it, and the fused-kernel probe did);
     an eager solve of every kind (plain, MO-SS-E with polish) must not import it, and the
     probe must answer as torch's ``Adam(fused=True)`` does."""
-    import subprocess
-    import sys
-
     code = ("import sys, numpy as np, torch, ergosense as es\n"
             "from ergosense.maps import synthetic_maps\n"
             "p = es.make_problem(synthetic_maps(2, 3, 16, seed=0), np.ones((1, 3), bool), 0.25,"
@@ -130,9 +132,7 @@ def test_an_eager_solve_leaves_dynamo_unimported():
             "es.solve(p, 'mosse_systematic_polish', es.SolverSettings(iterations=6))\n"
             "es.optimise_plain(p, es.SolverSettings(iterations=6))\n"
             "print('torch._dynamo' in sys.modules, 'torch._inductor' in sys.modules)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout.split()
-    assert out == ["False", "False"]
+    assert _fresh_process(code) == ["False", "False"]
     import torch
 
     from ergosense.core.step import _fused_supported

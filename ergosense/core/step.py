@@ -156,14 +156,19 @@ def _fused_supported(dtype: torch.dtype, device: torch.device) -> bool:
     ``torch._dynamo``, ~1.2 s of a fresh process's first solve.)"""
     try:
         p = torch.zeros(1, dtype=dtype, device=device)
-        steps = [torch.zeros((), dtype=torch.float32, device=device)]
-        torch._fused_adam_([p], [torch.ones_like(p)], [torch.zeros_like(p)],
-                           [torch.zeros_like(p)], [], steps, amsgrad=False, lr=1e-3,
-                           beta1=BETA1, beta2=BETA2, weight_decay=0.0, eps=ADAM_EPS,
-                           maximize=False, grad_scale=None, found_inf=None)
+        _fused_adam(p, torch.ones_like(p), torch.zeros_like(p), torch.zeros_like(p),
+                    torch.zeros((), dtype=torch.float32, device=device), 1e-3)
         return True
     except (RuntimeError, TypeError):  # NotImplementedError too: no kernel for dtype / device
         return False
+
+
+def _fused_adam(p, grad, exp_avg, exp_avg_sq, step, lr: float) -> None:
+    """One in-place update of ``p`` and its moments by torch's fused Adam kernel, called as
+    ``torch.optim.Adam(fused=True)`` calls it (``step``: the count after this update)."""
+    torch._fused_adam_([p], [grad], [exp_avg], [exp_avg_sq], [], [step], amsgrad=False, lr=lr,
+                       beta1=BETA1, beta2=BETA2, weight_decay=0.0, eps=ADAM_EPS,
+                       maximize=False, grad_scale=None, found_inf=None)
 
 
 def init_state(params: dict, config: StepConfig, compiling: bool = False,
@@ -309,10 +314,7 @@ def adam_update(params: dict, grads: dict, exp_avg: dict, exp_avg_sq: dict, step
                 p, m, v, t = p.clone(), m.clone(), v.clone(), t.clone()
             if not compiling and t.dtype == torch.float32 and _fused_supported(p.dtype, p.device):
                 torch._foreach_add_([t], 1)
-                torch._fused_adam_([p], [grads[k]], [m], [v], [], [t], amsgrad=False,
-                                   lr=lr[k], beta1=BETA1, beta2=BETA2, weight_decay=0.0,
-                                   eps=ADAM_EPS, maximize=False, grad_scale=None,
-                                   found_inf=None)
+                _fused_adam(p, grads[k], m, v, t, lr[k])
             elif compiling and bias is not None:
                 t = t + 1
                 _adam_looked_up(p, grads[k], m, v, t, lr[k], bias)
