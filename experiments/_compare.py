@@ -6,6 +6,11 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from ergosense.report.multiple_testing import holm
+
+__all__ = ["holm", "holm_significance", "paired", "paired_frames", "significance", "wilcoxon",
+           "wilcoxon_rows"]
+
 
 def wilcoxon(a, b) -> float:
     """Two-sided Wilcoxon signed-rank p-value of the pairs ``(a, b)``; 1 for fewer than two
@@ -72,21 +77,6 @@ def significance(comp: pd.DataFrame) -> tuple[int, int]:
     significant = comp.p_value < 0.05
     return (int((significant & (comp.rel_change < 0)).sum()),
             int((significant & (comp.rel_change > 0)).sum()))
-
-
-def holm(p_values) -> np.ndarray:
-    """Holm's step-down adjusted p-values of one family (Holm 1979): with the ``m`` p-values
-    sorted ascending, ``p~_(j) = max_{i <= j} min(1, (m - i + 1) p_(i))``; rejecting
-    ``p~ < alpha`` controls the family-wise error rate at ``alpha``."""
-    p = np.asarray(p_values, dtype=float)
-    m = len(p)
-    if m == 0:
-        return p
-    order = np.argsort(p)
-    adjusted = np.minimum(1.0, (m - np.arange(m)) * p[order])
-    out = np.empty(m)
-    out[order] = np.maximum.accumulate(adjusted)
-    return out
 
 
 def holm_significance(comp: pd.DataFrame, alpha: float = 0.05) -> tuple[int, int]:

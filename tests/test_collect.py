@@ -17,6 +17,7 @@ from ergosense.cli.collect import main as collect_main
 from ergosense.experiment import io
 from ergosense.report import collect as report_collect
 from ergosense.report import figures, tables
+from ergosense.report.multiple_testing import holm
 
 # =========================================================================== collect
 
@@ -279,6 +280,41 @@ def test_paired_comparisons_zero_differences_and_too_few_pairs(hand_df):
     one = one[one["setup"] == 0]
     comp = tables.paired_comparisons(one, [("beta", "alpha")])
     assert (comp["n"] == 1).all() and comp["p_value"].isna().all()
+
+
+def test_holm_by_hand_with_untested_comparisons():
+    # sorted 0.005, 0.01, 0.03, 0.04 times 4, 3, 2, 1 -> 0.02, 0.03, 0.06, 0.04, running max
+    # 0.02, 0.03, 0.06, 0.06; the NaN (no test) stays NaN and does not count in m
+    adjusted = holm([0.01, np.nan, 0.04, 0.03, 0.005])
+    np.testing.assert_allclose(adjusted, [0.03, np.nan, 0.06, 0.06, 0.02])
+    assert np.isnan(holm([np.nan, np.nan])).all() and holm([]).shape == (0,)
+    np.testing.assert_array_equal(holm([0.4, 0.4, 0.9]), [1.0, 1.0, 1.0])  # capped at 1
+    np.testing.assert_allclose(holm([0.2, 0.1, 0.2]), [0.4, 0.3, 0.4])  # ties adjust alike
+    with pytest.raises(ValueError, match=r"\[0, 1\].*1\.5"):
+        holm([0.1, 1.5])
+
+
+def test_paired_comparisons_holm_within_each_pair(hand_df):
+    df, _ = hand_df
+    twin = df[df["method"] == "alpha"].assign(method="twin")
+    pairs = [("beta", "alpha"), ("twin", "alpha"), ("beta", "twin")]
+    comp = tables.paired_comparisons(pd.concat([df, twin]), pairs)
+    for _, family in comp.groupby(["method_a", "method_b"]):
+        # each family corrected on its own, in any row order
+        np.testing.assert_allclose(family["p_holm"], holm(family["p_value"].to_numpy()))
+        assert (family["p_holm"] >= family["p_value"]).all()
+        assert len(family) == 4  # 2 budgets x 2 objectives
+    # a family's correction does not depend on the other pairs being compared
+    alone = tables.paired_comparisons(pd.concat([df, twin]), [("beta", "alpha")])
+    np.testing.assert_array_equal(alone["p_holm"],
+                                  comp[comp.method_b.eq("alpha") & comp.method_a.eq("beta")]
+                                  ["p_holm"])
+    # four comparisons, the two smallest p = 0.25 (3 of 3 setups one way): 4 x 0.25 = 1 for
+    # those, and the running maximum gives 1 to the rest
+    assert sorted(alone["p_value"])[:2] == pytest.approx([0.25, 0.25])
+    assert alone["p_holm"].tolist() == [1.0] * 4
+    empty = tables.paired_comparisons(df, [("beta", "missing")])
+    assert empty.empty and "p_holm" in empty.columns
 
 
 def test_render_all_includes_objective_mean(hand_df):

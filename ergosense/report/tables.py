@@ -6,7 +6,9 @@ the interval is the 95 % Student-t interval of the mean, ``mean +- t_{0.975, n-1
 The paired comparison of two methods in a cell pairs their metrics by setup (the setups, starts and
 budgets are identical across methods) and applies the Wilcoxon signed-rank test
 (``scipy.stats.wilcoxon``, two-sided); the win rate is the fraction of setups where the first method
-has the lower metric.
+has the lower metric. Each pair of methods is one family of tests (all its cells, budgets and
+objectives), and ``p_holm`` is Holm's correction within it (:mod:`ergosense.report.
+multiple_testing`): a comparison is significant at 5 % family-wise when ``p_holm < 0.05``.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 from scipy import stats
+
+from .multiple_testing import holm
 
 CELL = ["dataset", "scenario"]
 KEY = ["dataset", "scenario", "method", "budget", "objective_index", "objective"]
@@ -96,7 +100,8 @@ def paired_comparisons(df: pd.DataFrame, pairs) -> pd.DataFrame:
 
     Returns one row per cell, budget, objective and pair: ``n`` paired setups, mean difference
     ``a - b`` (negative: ``a`` better), ``win_rate_a``, ``p_value`` (NaN if fewer than 2
-    pairs; 1.0 if all differences are zero).
+    pairs; 1.0 if all differences are zero) and ``p_holm``, Holm's correction of ``p_value``
+    within the pair's family (every row of that ``(method_a, method_b)``; module docstring).
     """
     rows = []
     keys = ["dataset", "scenario", "budget", "objective_index", "objective"]
@@ -117,7 +122,11 @@ def paired_comparisons(df: pd.DataFrame, pairs) -> pd.DataFrame:
                          "n": len(d), "mean_diff": float(d.mean()) if len(d) else np.nan,
                          "win_rate_a": float((d < 0).mean()) if len(d) else np.nan,
                          "p_value": p})
-    return pd.DataFrame(rows)
+    comp = pd.DataFrame(rows, columns=[*keys, "method_a", "method_b", "n", "mean_diff",
+                                       "win_rate_a", "p_value"])
+    comp["p_holm"] = comp.groupby(["method_a", "method_b"], sort=False)["p_value"].transform(
+        lambda p: holm(p.to_numpy()))
+    return comp
 
 
 def render_all(df: pd.DataFrame, methods=None, digits: int = 4) -> tuple[str, str]:
