@@ -4,47 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
-from ergosense.report.multiple_testing import holm
+from ergosense.report.significance import holm, wilcoxon, wilcoxon_rows
 
 __all__ = ["holm", "holm_significance", "paired", "paired_frames", "significance", "wilcoxon",
            "wilcoxon_rows"]
-
-
-def wilcoxon(a, b) -> float:
-    """Two-sided Wilcoxon signed-rank p-value of the pairs ``(a, b)``; 1 for fewer than two
-    pairs or identical samples (no evidence of a difference)."""
-    d = np.asarray(a) - np.asarray(b)
-    if len(d) < 2 or np.all(d == 0):
-        return 1.0
-    return float(stats.wilcoxon(a, b).pvalue)
-
-
-def wilcoxon_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """:func:`wilcoxon` of every row of ``a``, ``b`` ``(R, n)``, ``(R,)`` p-values equal to one
-    call per row: scipy's ``method="auto"`` decides per call (exact without ties or zeros up to
-    50 pairs, else a permutation test up to 13 pairs, else the normal approximation), so the
-    rows are grouped by that decision and each group is tested in one vectorised call."""
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    d = a - b
-    p = np.ones(len(d))
-    n = d.shape[1]
-    if n < 2:
-        return p
-    some = ~np.all(d == 0, axis=1)
-    magnitude = np.sort(np.abs(d), axis=1)
-    ties = (np.diff(magnitude, axis=1) == 0) & (magnitude[:, 1:] > 0)
-    plain = ~(ties.any(1) | (d == 0).any(1))  # no ties, no zeros
-    exact = some & plain & (n <= 50)
-    for rows, method in ((exact, "exact"), (some & ~exact, "asymptotic")):
-        if not rows.any():
-            continue
-        if method == "asymptotic" and n <= 13:  # scipy's permutation test: one row at a time
-            p[rows] = [wilcoxon(x, y) for x, y in zip(a[rows], b[rows], strict=True)]
-        else:
-            p[rows] = stats.wilcoxon(a[rows], b[rows], axis=1, method=method).pvalue
-    return p
 
 
 def paired_frames(sm: pd.DataFrame, factor: str, new, old, by: list[str]):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 import shutil
 import time
@@ -17,7 +18,7 @@ from ergosense.cli.collect import main as collect_main
 from ergosense.experiment import io
 from ergosense.report import collect as report_collect
 from ergosense.report import figures, tables
-from ergosense.report.multiple_testing import holm
+from ergosense.report.significance import holm
 
 # =========================================================================== collect
 
@@ -280,6 +281,55 @@ def test_paired_comparisons_zero_differences_and_too_few_pairs(hand_df):
     one = one[one["setup"] == 0]
     comp = tables.paired_comparisons(one, [("beta", "alpha")])
     assert (comp["n"] == 1).all() and comp["p_value"].isna().all()
+
+
+def _paired_reference(df, pairs):
+    """One pivot and one scipy call per (group, pair): the brute-force paired comparisons."""
+    rows = []
+    keys = ["dataset", "scenario", "budget", "objective_index", "objective"]
+    for key, grp in df.groupby(keys, sort=True):
+        wide = grp.pivot_table(index="setup", columns="method", values="metric")
+        for a, b in pairs:
+            if a not in wide or b not in wide:
+                continue
+            both = wide[[a, b]].dropna()
+            d = (both[a] - both[b]).to_numpy()
+            p = (np.nan if len(d) < 2 else 1.0 if np.all(d == 0)
+                 else stats.wilcoxon(both[a], both[b]).pvalue)
+            rows.append({**dict(zip(keys, key, strict=True)), "method_a": a, "method_b": b,
+                         "n": len(d), "mean_diff": d.mean() if len(d) else np.nan,
+                         "win_rate_a": (d < 0).mean() if len(d) else np.nan, "p_value": p})
+    return pd.DataFrame(rows)
+
+
+def test_paired_comparisons_equal_one_test_per_group():
+    g = np.random.default_rng(3)
+    rows = []
+    for dataset, budget, i, method in itertools.product(
+            ["d1", "d2"], [0.1, 0.5], [0, 1], ["alpha", "beta", "gamma", "delta"]):
+        n = {"d1": 6, "d2": 14}[dataset]  # exact and permutation / normal paths of scipy
+        for setup in range(n):
+            m = round(float(g.normal(1.0 + 0.1 * (method == "beta"), 0.3)), 1)  # ties, zeros
+            rows.append({"dataset": dataset, "scenario": "s", "method": method,
+                         "budget": budget, "setup": setup, "objective": f"o{i}",
+                         "objective_index": i, "metric": m})
+    df = pd.DataFrame(rows)
+    twin = (df.method == "delta") & (df.dataset == "d1")
+    df.loc[twin, "metric"] = df.loc[(df.method == "alpha") & (df.dataset == "d1"),
+                                    "metric"].to_numpy()  # all differences zero: p = 1
+    df = df.drop(df.index[(df.method == "gamma") & (df.dataset == "d2") & (df.setup > 0)])
+    df = df.drop(df.index[(df.method == "beta") & (df.budget == 0.1) & (df.objective_index == 1)])
+    df.loc[df.index[:3], "metric"] = np.nan
+    dup = df[(df.method == "alpha") & (df.setup == 2)].assign(metric=lambda x: x.metric + 0.05)
+    df = pd.concat([df, dup])  # duplicates averaged, as a pivot averages them
+    pairs = [("beta", "alpha"), ("gamma", "alpha"), ("delta", "alpha"), ("beta", "missing"),
+             ("alpha", "beta")]
+    got = tables.paired_comparisons(df, pairs)
+    ref = _paired_reference(df, pairs)
+    assert len(got) == len(ref) > 20
+    pd.testing.assert_frame_equal(got.drop(columns="p_holm"), ref, check_dtype=False, rtol=0,
+                                  atol=0)
+    assert (got.n < 2).any() and (got.p_value == 1.0).any() and got.p_value.isna().any()
 
 
 def test_holm_by_hand_with_untested_comparisons():

@@ -8,7 +8,7 @@ budgets are identical across methods) and applies the Wilcoxon signed-rank test
 (``scipy.stats.wilcoxon``, two-sided); the win rate is the fraction of setups where the first method
 has the lower metric. Each pair of methods is one family of tests (all its cells, budgets and
 objectives), and ``p_holm`` is Holm's correction within it (:mod:`ergosense.report.
-multiple_testing`): a comparison is significant at 5 % family-wise when ``p_holm < 0.05``.
+significance`): a comparison is significant at 5 % family-wise when ``p_holm < 0.05``.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from .multiple_testing import holm
+from .significance import holm, wilcoxon_rows
 
 CELL = ["dataset", "scenario"]
 KEY = ["dataset", "scenario", "method", "budget", "objective_index", "objective"]
@@ -103,27 +103,40 @@ def paired_comparisons(df: pd.DataFrame, pairs) -> pd.DataFrame:
     pairs; 1.0 if all differences are zero) and ``p_holm``, Holm's correction of ``p_value``
     within the pair's family (every row of that ``(method_a, method_b)``; module docstring).
     """
-    rows = []
     keys = ["dataset", "scenario", "budget", "objective_index", "objective"]
-    for key, grp in df.groupby(keys, sort=True):
-        wide = grp.pivot_table(index="setup", columns="method", values="metric")
-        for a, b in pairs:
-            if a not in wide or b not in wide:
-                continue
-            both = wide[[a, b]].dropna()
-            d = (both[a] - both[b]).to_numpy()
-            if len(d) < 2:
-                p = np.nan
-            elif np.all(d == 0):
-                p = 1.0
-            else:
-                p = float(stats.wilcoxon(both[a], both[b]).pvalue)
-            rows.append({**dict(zip(keys, key, strict=True)), "method_a": a, "method_b": b,
-                         "n": len(d), "mean_diff": float(d.mean()) if len(d) else np.nan,
-                         "win_rate_a": float((d < 0).mean()) if len(d) else np.nan,
-                         "p_value": p})
-    comp = pd.DataFrame(rows, columns=[*keys, "method_a", "method_b", "n", "mean_diff",
-                                       "win_rate_a", "p_value"])
+    # one table of every group's setups by method (the per-group means of duplicates, as a
+    # pivot per group would take them); the tests of each pair in a few vectorised calls
+    wide = df.pivot_table(index=[*keys, "setup"], columns="method", values="metric")
+    present = wide.notna().groupby(level=keys, sort=True).any()  # (group, method)
+    parts = []
+    for order, (a, b) in enumerate(pairs):
+        if a not in wide or b not in wide:
+            continue
+        both = wide[[a, b]].dropna()  # sorted by group, then setup
+        x_all, y_all = both[a].to_numpy(), both[b].to_numpy()
+        group_id = both.groupby(level=keys, sort=True).ngroup().to_numpy()
+        sizes = np.bincount(group_id) if len(group_id) else np.zeros(0, int)
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int)
+        labels = both.index.droplevel("setup")[starts] if len(starts) else None
+        stats_of = {}
+        for n in np.unique(sizes):  # the groups of n paired setups, as (groups, n) arrays
+            members = np.flatnonzero(sizes == n)
+            at = starts[members, None] + np.arange(n)
+            x, y = x_all[at], y_all[at]
+            d = x - y
+            p = wilcoxon_rows(x, y) if n >= 2 else np.full(len(members), np.nan)
+            for j, g in enumerate(members):
+                stats_of[labels[g]] = (n, d[j].mean(), (d[j] < 0).mean(), p[j])
+        groups = present.index[present[a] & present[b]]  # both methods ran there
+        empty = (0, np.nan, np.nan, np.nan)  # no setup of the group has both
+        part = pd.DataFrame([stats_of.get(k, empty) for k in groups], index=groups,
+                            columns=["n", "mean_diff", "win_rate_a", "p_value"])
+        parts.append(part.assign(method_a=a, method_b=b, order=order))
+    columns = [*keys, "method_a", "method_b", "n", "mean_diff", "win_rate_a", "p_value"]
+    if not parts:
+        return pd.DataFrame(columns=[*columns, "p_holm"])
+    comp = (pd.concat(parts).reset_index().sort_values([*keys, "order"], kind="stable")
+            .reset_index(drop=True)[columns])
     comp["p_holm"] = comp.groupby(["method_a", "method_b"], sort=False)["p_value"].transform(
         lambda p: holm(p.to_numpy()))
     return comp
