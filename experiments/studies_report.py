@@ -40,13 +40,16 @@ def largest_share(df: pd.DataFrame) -> pd.Series:
 
 
 def summary(comp: pd.DataFrame, new_label: str) -> str:
+    """Per method: the comparisons significantly better / worse, raw (p < 0.05) and with Holm's
+    correction within the method's comparisons (one family per method)."""
     lines = [f"| method | comparisons | {new_label} significantly better (p < 0.05) | "
-             "significantly worse | median relative change | largest per-setup relative "
-             "difference |", "|---|---|---|---|---|---|"]
+             "significantly worse | better, Holm | worse, Holm | median relative change | "
+             "largest per-setup relative difference |", "|---|---|---|---|---|---|---|---|"]
     for m, g in comp.groupby("method"):
         better, worse = _compare.significance(g)
-        lines.append(f"| {m} | {len(g)} | {better} | {worse} | {g.rel_change.median():+.1%} | "
-                     f"{g.max_abs_rel.max():.2g} |")
+        holm_better, holm_worse = _compare.holm_significance(g)
+        lines.append(f"| {m} | {len(g)} | {better} | {worse} | {holm_better} | {holm_worse} | "
+                     f"{g.rel_change.median():+.1%} | {g.max_abs_rel.max():.2g} |")
     return "\n".join(lines)
 
 
@@ -98,9 +101,11 @@ def answer_normalisation(comp: pd.DataFrame, df: pd.DataFrame) -> str:
     lines = []
     for m, c in comp.groupby("method"):
         better, worse = _compare.significance(c)
+        holm_better, holm_worse = _compare.holm_significance(c)
         lines.append(
             f"- {m}: pooled is significantly better in {better} and worse in {worse} of "
-            f"{len(c)} (cell, budget) comparisons, median change {c.rel_change.median():+.1%}; "
+            f"{len(c)} (cell, budget) comparisons ({holm_better} and {holm_worse} with Holm's "
+            f"correction), median change {c.rel_change.median():+.1%}; "
             f"mean largest sensor share {share.get((m, 'per_sensor'), np.nan):.2f} (per sensor) "
             f"vs {share.get((m, 'pooled'), np.nan):.2f} (pooled).")
     return "\n".join(lines)
@@ -128,7 +133,9 @@ def l1(paper: Path) -> None:
         f"{comp.rel_change.median():+.2%}, the largest per-setup relative difference "
         f"{comp.max_abs_rel.max():.2g}, and {int((comp.p_value < 0.05).sum())} comparisons "
         "differ significantly (p < 0.05; without a multiple-comparison correction, about "
-        f"{0.05 * len(comp):.0f} would by chance).", "",
+        f"{0.05 * len(comp):.0f} would by chance; "
+        f"{int((_compare.holm(comp.p_value.to_numpy()) < 0.05).sum())} with Holm's correction "
+        "over all of them).", "",
     ]
     (out / "README.md").write_text("\n".join(text) + "\n")
 
