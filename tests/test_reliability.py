@@ -313,6 +313,23 @@ def test_diverged_setup_is_held_at_its_last_finite_iterate():
     assert np.isfinite(record.loss).all()
 
 
+def test_finite_losses_and_gradients_whose_sums_overflow_are_not_divergence():
+    # every loss and gradient entry is finite, but the losses' sum (1.5e308 twice) and a
+    # gradient's sum overflow float64: the guard's one-sum shortcut must fall back to the
+    # per-setup test, which finds nothing to hold
+    c = torch.tensor([[1.5e308, 0.0], [0.0, 0.5e308], [0.0, 0.0]], dtype=torch.float64)
+
+    def loss_fn(params, iteration):
+        return (params["p"] * c).sum(-1) + torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64), {}
+
+    record = Solver(loss_fn, SolverSettings(iterations=3)).solve(
+        {"p": START.clone()}, {"p": 0.1})
+    assert not record.diverged.any() and record.iterations == 3
+    assert np.isfinite(record.loss).all() and torch.isfinite(record.params["p"]).all()
+    # entries with a zero gradient never move
+    assert torch.equal(record.params["p"][c == 0], START[c == 0])
+
+
 def compose_cell(overrides):
     return resolved(overrides)
 

@@ -224,7 +224,8 @@ def inverse_totals(w: torch.Tensor) -> torch.Tensor:
     """``1 / sum_p w[..., p]``, and 0 where the sum is 0 (then the weighted sums are 0 too, so
     the normalised coefficients are ``c = 0`` for an unused channel). ``w`` ``(..., P)``."""
     total = w.sum(dim=-1)
-    return torch.where(total > 0, 1.0 / torch.where(total > 0, total, 1.0), 0.0)
+    used = total > 0
+    return torch.where(used, 1.0 / torch.where(used, total, 1.0), 0.0)
 
 
 class _PooledOuterSum(torch.autograd.Function):
@@ -314,14 +315,16 @@ def outer_sum_backward(saved, grad, needs):
         gx2 = -axis_contraction(scale2, torch.sin(theta2).mul_(gfy))
     if need_x1 or need_w:
         z = torch.bmm(g, fy).view(S, C, K, P)
-        if need_w:
-            gw = z[:, :, 0] * fx[:, None, 0]
+        if need_w:  # the K slices as views taken at once (one call, not 2 K indexings)
+            zk, fk = z.unbind(2), fx.unsqueeze(1).unbind(2)
+            gw = zk[0] * fk[0]
             for k in range(1, K):
-                gw.addcmul_(z[:, :, k], fx[:, None, k])
+                gw.addcmul_(zk[k], fk[k])
         if need_x1:
-            gfx = z[:, 0] * w[:, 0, None]
+            zc, wc = z.unbind(1), w.unsqueeze(2).unbind(1)
+            gfx = zc[0] * wc[0]
             for c in range(1, C):
-                gfx.addcmul_(z[:, c], w[:, c, None])
+                gfx.addcmul_(zc[c], wc[c])
             gx1 = -axis_contraction(scale1, torch.sin(theta1).mul_(gfx))
     return gx1, gx2, gw
 

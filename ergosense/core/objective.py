@@ -191,7 +191,9 @@ def plain_terms(d: ObjectiveData, settings: ObjectiveSettings, dynamics, positio
     _, combined = coverage(d, positions, None)
     boundary = boundary_penalty(positions, d.upper, d.agent_mask)
     control = control_effort(d, dynamics, controls, settings.control_weight)
-    loss = combined + settings.boundary_weight * boundary + settings.control_weight * control
+    loss = combined + settings.boundary_weight * boundary
+    if settings.control_weight:  # an unweighted term adds an exact zero: skipped
+        loss = loss + settings.control_weight * control
     return loss, {"combined": combined, "boundary": boundary, "control": control}
 
 
@@ -246,8 +248,10 @@ def mosse_terms(d: ObjectiveData, settings: ObjectiveSettings, dynamics, positio
     control = control_effort(d, dynamics, controls, settings.control_weight)
     loss = (
         coverage_sum + settings.beta * sparsity + combined + settings.budget_weight * budget
-        + settings.boundary_weight * boundary + settings.control_weight * control
+        + settings.boundary_weight * boundary
     )
+    if settings.control_weight:  # an unweighted term adds an exact zero: skipped
+        loss = loss + settings.control_weight * control
     weighted = bool(settings.binarise) if isinstance(binarise, torch.Tensor) else bool(binarise)
     # the entropy is only needed in the loss when it is weighted, and for the record (no grad)
     entropy = (entropy_term(d, lam, exclusive) if weighted or not torch.is_grad_enabled()

@@ -26,6 +26,7 @@ exactly the path it would follow alone.
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -219,6 +220,10 @@ def value_and_grad(objective: Objective, params: dict, iteration) -> tuple:
 
     def total(*values):
         loss, _ = objective(dict(zip(names, values, strict=True)), iteration)
+        if not torch.compiler.is_compiling():
+            value = loss.sum()  # finite exactly when every loss is (or an overflow: below)
+            if math.isfinite(value.item()):
+                return value, loss
         finite = torch.isfinite(loss)
         return (torch.where(finite, loss, 0.0) if _any(~finite) else loss).sum(), loss
 
@@ -235,6 +240,15 @@ def value_and_grad(objective: Objective, params: dict, iteration) -> tuple:
     grads = [torch.zeros_like(p) if g is None else g if g.stride() == p.stride()
              else torch.empty_like(p).copy_(g) for p, g in zip(leaves, grads, strict=True)]
     return loss.detach(), dict(zip(names, grads, strict=True))
+
+
+def _all_finite(loss: torch.Tensor, grads) -> bool:
+    """Whether ``loss.sum() + sum_j g_j.sum()`` is finite (one host read): then every loss and
+    gradient entry is finite; ``False`` also when finite values overflow the sum."""
+    total = loss.sum()
+    for g in grads:
+        total = total + g.sum()
+    return math.isfinite(total.item())
 
 
 def _any(mask: torch.Tensor) -> bool:
@@ -260,14 +274,19 @@ def step(state: StepState, objective: Objective, config: StepConfig,
     it = state.iteration
     loss, grads = value_and_grad(objective, state.params, it)
     # divergence guard: first non-finite loss or gradient -> back to the last finite iterate
-    # (sum_j 0 * g_j is NaN exactly when some g_j is not finite)
-    bad = ~torch.isfinite(loss)
-    for g in grads.values():
-        if _any(~torch.isfinite(g.sum())):
-            bad = bad | ~torch.isfinite((g * 0.0).flatten(1).sum(1))
-    newly = bad & ~state.frozen
+    # (sum_j 0 * g_j is NaN exactly when some g_j is not finite). Eagerly one sum over the
+    # loss and every gradient first: finite, nothing is bad (else, or on an overflow of finite
+    # values, the per-setup test decides)
     diverged, diverged_at, params = state.diverged, state.diverged_at, state.params
-    if _any(newly):
+    if torch.compiler.is_compiling() or not _all_finite(loss, grads.values()):
+        bad = ~torch.isfinite(loss)
+        for g in grads.values():
+            if _any(~torch.isfinite(g.sum())):
+                bad = bad | ~torch.isfinite((g * 0.0).flatten(1).sum(1))
+        newly = bad & ~state.frozen
+    else:
+        newly = None
+    if newly is not None and _any(newly):
         diverged = diverged | newly
         diverged_at = torch.where(newly, it, diverged_at)
         params = {k: torch.where(_rows(newly, p), state.held[k], p) for k, p in params.items()}
@@ -283,8 +302,11 @@ def step(state: StepState, objective: Objective, config: StepConfig,
     if any_frozen:
         grads = {k: torch.where(_rows(frozen, g), 0.0, g) for k, g in grads.items()}
         held = {k: torch.where(_rows(diverged, p), state.held[k], p) for k, p in params.items()}
-    else:  # every iterate finite: it is the last finite one (a copy: Adam updates in place)
+    elif torch.compiler.is_compiling():  # every iterate finite: it is the last finite one
         held = {k: p.clone() for k, p in params.items()}
+    else:  # the same, copied into the state's own buffers (Adam updates params in place)
+        held = {k: state.held[k] for k in params}
+        torch._foreach_copy_(list(held.values()), list(params.values()))
     params, exp_avg, exp_avg_sq, adam_steps = adam_update(
         params, grads, state.exp_avg, state.exp_avg_sq, state.adam_steps, config.learning_rates,
         bias)
