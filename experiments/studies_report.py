@@ -134,8 +134,8 @@ def l1(paper: Path) -> None:
         f"{comp.max_abs_rel.max():.2g}, and {int((comp.p_value < 0.05).sum())} comparisons "
         "differ significantly (p < 0.05; without a multiple-comparison correction, about "
         f"{0.05 * len(comp):.0f} would by chance; "
-        f"{int((_compare.holm(comp.p_value.to_numpy()) < 0.05).sum())} with Holm's correction "
-        "over all of them).", "",
+        f"{sum(sum(_compare.holm_significance(g)) for _, g in comp.groupby('method'))} with "
+        "Holm's correction, one family per method as in the table).", "",
     ]
     (out / "README.md").write_text("\n".join(text) + "\n")
 

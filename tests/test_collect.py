@@ -327,9 +327,47 @@ def test_paired_comparisons_equal_one_test_per_group():
     got = tables.paired_comparisons(df, pairs)
     ref = _paired_reference(df, pairs)
     assert len(got) == len(ref) > 20
-    pd.testing.assert_frame_equal(got.drop(columns="p_holm"), ref, check_dtype=False, rtol=0,
-                                  atol=0)
+    pd.testing.assert_frame_equal(got.drop(columns="p_holm"), ref, rtol=0, atol=0)
     assert (got.n < 2).any() and (got.p_value == 1.0).any() and got.p_value.isna().any()
+
+
+def _frame(spec):
+    """Rows of one objective from ``{(dataset, method): {setup: metric}}``."""
+    return pd.DataFrame([{"dataset": d, "scenario": "s", "method": m, "budget": 0.5,
+                          "setup": k, "objective": "o", "objective_index": 0, "metric": v}
+                         for (d, m), metrics in spec.items() for k, v in metrics.items()])
+
+
+def test_paired_comparisons_pairs_with_no_common_setup():
+    g = np.random.default_rng(5)
+    run = {k: float(g.uniform()) for k in range(4)}
+    late = {k + 4: float(g.uniform()) for k in range(4)}
+    # "a" and "b" never in one dataset; "a" and "c" in one dataset but on other setups; "a"
+    # and "d" paired
+    df = _frame({("d1", "a"): run, ("d2", "b"): run, ("d1", "c"): late,
+                 ("d1", "d"): {k: v + 0.1 for k, v in run.items()}})
+    pairs = [("a", "b"), ("a", "c"), ("a", "d")]
+    got = tables.paired_comparisons(df, pairs)
+    pd.testing.assert_frame_equal(got.drop(columns="p_holm"), _paired_reference(df, pairs),
+                                  rtol=0, atol=0)
+    assert got[["method_b", "n"]].values.tolist() == [["c", 0], ["d", 4]]
+    assert got["n"].dtype == np.int64 and got["p_value"].dtype == float
+    none = tables.paired_comparisons(df, [("a", "b")])
+    assert none.empty and none["n"].dtype == np.int64 and none["p_holm"].dtype == float
+
+
+def test_paired_comparisons_infinite_metrics_tie_as_scipy_ties_them():
+    g = np.random.default_rng(6)
+    for n, infinite in [(6, [np.inf, -np.inf]), (14, [np.inf, np.inf]), (8, [np.inf])]:
+        a = {k: float(g.uniform()) for k in range(n)}
+        b = {k: float(g.uniform()) for k in range(n)}
+        for k, v in enumerate(infinite):
+            a[k] = v
+        df = _frame({("d1", "a"): a, ("d1", "b"): b})
+        with np.errstate(invalid="ignore"):  # the mean of +inf and -inf differences is NaN
+            got = tables.paired_comparisons(df, [("a", "b")])
+            ref = _paired_reference(df, [("a", "b")])
+        np.testing.assert_array_equal(got["p_value"], ref["p_value"])
 
 
 def test_holm_by_hand_with_untested_comparisons():

@@ -268,8 +268,9 @@ def step(state: StepState, objective: Objective, config: StepConfig,
     """One iteration (module docstring, items 1-4): the next :class:`StepState`; ``bias``:
     Adam's bias-correction table when compiling (:func:`adam_update`).
 
-    Eagerly the parameters and moment estimates are updated in place (the state is the
-    driver's own); when compiling every output is a new tensor.
+    Eagerly the parameters, the moment estimates and the last finite iterate ``held`` are
+    updated in place (the state is the driver's own; ``held`` must not alias ``params``, as
+    :func:`init_state` makes them); when compiling every output is a new tensor.
     """
     it = state.iteration
     loss, grads = value_and_grad(objective, state.params, it)
@@ -302,9 +303,9 @@ def step(state: StepState, objective: Objective, config: StepConfig,
     if any_frozen:
         grads = {k: torch.where(_rows(frozen, g), 0.0, g) for k, g in grads.items()}
         held = {k: torch.where(_rows(diverged, p), state.held[k], p) for k, p in params.items()}
-    elif torch.compiler.is_compiling():  # every iterate finite: it is the last finite one
-        held = {k: p.clone() for k, p in params.items()}
-    else:  # the same, copied into the state's own buffers (Adam updates params in place)
+    else:  # every iterate finite: it is the last finite one, copied into the state's own
+        # buffers (Adam updates params in place). Eager only: when compiling, _any is always
+        # True, so the compiled step takes the branch above and returns new tensors
         held = {k: state.held[k] for k in params}
         torch._foreach_copy_(list(held.values()), list(params.values()))
     params, exp_avg, exp_avg_sq, adam_steps = adam_update(

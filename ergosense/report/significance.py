@@ -46,7 +46,8 @@ def wilcoxon_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return p
     some = ~np.all(d == 0, axis=1)
     magnitude = np.sort(np.abs(d), axis=1)
-    ties = (np.diff(magnitude, axis=1) == 0) & (magnitude[:, 1:] > 0)
+    # equal neighbours (not a zero difference: two infinite ones tie as well)
+    ties = (magnitude[:, 1:] == magnitude[:, :-1]) & (magnitude[:, 1:] > 0)
     plain = ~(ties.any(1) | (d == 0).any(1))  # no ties, no zeros
     exact = some & plain & (n <= 50)
     for rows, method in ((exact, "exact"), (some & ~exact, "asymptotic")):
@@ -63,12 +64,14 @@ def holm(p_values) -> np.ndarray:
     """Holm-adjusted p-values of one family, in the input's order (module docstring).
 
     Args:
-        p_values: ``(m,)`` p-values in ``[0, 1]``; NaN entries (a comparison with no test, e.g.
-            fewer than two pairs) are left NaN and do not count in ``m``.
+        p_values: ``(P,)`` p-values in ``[0, 1]``; NaN entries (a comparison with no test, e.g.
+            fewer than two pairs) are left NaN, and ``m`` counts the others.
     Returns:
-        ``(m,)`` float array, each entry ``>=`` its raw p-value and ``<= 1``.
+        ``(P,)`` float array, each entry ``>=`` its raw p-value and ``<= 1``.
     """
-    p = np.asarray(p_values, dtype=float).reshape(-1)
+    p = np.asarray(p_values, dtype=float)
+    if p.ndim != 1:
+        raise ValueError(f"p-values must be one family of shape (P,), got shape {p.shape}")
     bad = ~np.isnan(p) & ((p < 0) | (p > 1))
     if bad.any():
         raise ValueError(f"p-values must lie in [0, 1] (or be NaN), got {p[bad][:5].tolist()}")

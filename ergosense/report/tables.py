@@ -116,8 +116,8 @@ def paired_comparisons(df: pd.DataFrame, pairs) -> pd.DataFrame:
         x_all, y_all = both[a].to_numpy(), both[b].to_numpy()
         group_id = both.groupby(level=keys, sort=True).ngroup().to_numpy()
         sizes = np.bincount(group_id) if len(group_id) else np.zeros(0, int)
-        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int)
-        labels = both.index.droplevel("setup")[starts] if len(starts) else None
+        starts = np.cumsum(sizes) - sizes
+        labels = both.index.droplevel("setup")[starts]
         stats_of = {}
         for n in np.unique(sizes):  # the groups of n paired setups, as (groups, n) arrays
             members = np.flatnonzero(sizes == n)
@@ -128,15 +128,23 @@ def paired_comparisons(df: pd.DataFrame, pairs) -> pd.DataFrame:
             for j, g in enumerate(members):
                 stats_of[labels[g]] = (n, d[j].mean(), (d[j] < 0).mean(), p[j])
         groups = present.index[present[a] & present[b]]  # both methods ran there
+        if not len(groups):
+            continue
         empty = (0, np.nan, np.nan, np.nan)  # no setup of the group has both
         part = pd.DataFrame([stats_of.get(k, empty) for k in groups], index=groups,
                             columns=["n", "mean_diff", "win_rate_a", "p_value"])
         parts.append(part.assign(method_a=a, method_b=b, order=order))
     columns = [*keys, "method_a", "method_b", "n", "mean_diff", "win_rate_a", "p_value"]
     if not parts:
-        return pd.DataFrame(columns=[*columns, "p_holm"])
+        numbers = {"n": "int64", "mean_diff": float, "win_rate_a": float, "p_value": float,
+                   "p_holm": float}
+        return pd.DataFrame({c: pd.Series(dtype=numbers.get(c, object))
+                             for c in [*columns, "p_holm"]})
     comp = (pd.concat(parts).reset_index().sort_values([*keys, "order"], kind="stable")
             .reset_index(drop=True)[columns])
+    for c in keys:  # a categorical key comes back as its categories' values
+        if isinstance(comp[c].dtype, pd.CategoricalDtype):
+            comp[c] = comp[c].astype(comp[c].cat.categories.dtype)
     comp["p_holm"] = comp.groupby(["method_a", "method_b"], sort=False)["p_value"].transform(
         lambda p: holm(p.to_numpy()))
     return comp
