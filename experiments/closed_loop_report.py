@@ -35,6 +35,7 @@ from _compare import (
     wilcoxon,
     wilcoxon_rows,
 )
+from scipy.stats import rankdata
 
 from ergosense.experiment.io import read_npz
 from ergosense.report.mission import animate_mission, plot_mission_rounds
@@ -224,7 +225,6 @@ def count_bootstrap(pairs: list, size: int | None = None, reps: int = POWER_REPS
 def signed_rank_sum(d: np.ndarray) -> np.ndarray:
     """``W+ - W-`` of each row of ``d`` ``(R, n)``: the signed-rank test's own direction (ranks
     of ``|d|`` over the non-zero differences, ties averaged)."""
-    from scipy.stats import rankdata
 
     ranks = rankdata(np.where(d == 0, np.nan, np.abs(d)), axis=1, nan_policy="omit")
     return np.nansum(np.sign(d) * ranks, axis=1)

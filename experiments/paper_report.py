@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from _common import BASELINES, DATASETS, EXTRA_BASELINES, PAPER_MOSSE, SCENARIOS, setup_means
-from _compare import holm, wilcoxon
+from _compare import wilcoxon
 from scipy import stats
 
 from ergosense.experiment.setups import make_setups
@@ -86,14 +86,14 @@ def findings(sm: pd.DataFrame, best: str) -> str:
 def significance(comp: pd.DataFrame) -> str:
     """Per (method, baseline) family of (cell, budget, objective) comparisons: the counts of
     significantly better / worse comparisons, raw (p < 0.05) and with Holm's correction within
-    the family (the claim a reader should take), and the mean win rate."""
+    the family (``comparisons.csv``'s ``p_holm``, whose family is this one: the claim a reader
+    should take), and the mean win rate."""
     lines = ["| method | vs | cells | significantly better (p<0.05) | significantly worse | "
              "better, Holm | worse, Holm | mean win rate |", "|---" * 8 + "|"]
-    comp = comp[comp["objective"] != "mean"]
     for (a, b), g in comp.groupby(["method_a", "method_b"]):
         lower, higher = g["mean_diff"].to_numpy() < 0, g["mean_diff"].to_numpy() > 0
         raw = g["p_value"].to_numpy() < 0.05
-        corrected = holm(g["p_value"].to_numpy()) < 0.05
+        corrected = g["p_holm"].to_numpy() < 0.05
         win = g["win_rate_a"].mean()
         lines.append(f"| {a} | {b} | {len(g)} | {int((raw & lower).sum())} | "
                      f"{int((raw & higher).sum())} | {int((corrected & lower).sum())} | "
