@@ -285,12 +285,11 @@ def step(state: StepState, objective: Objective, config: StepConfig,
             if _any(~torch.isfinite(g.sum())):
                 bad = bad | ~torch.isfinite((g * 0.0).flatten(1).sum(1))
         newly = bad & ~state.frozen
-    else:
-        newly = None
-    if newly is not None and _any(newly):
-        diverged = diverged | newly
-        diverged_at = torch.where(newly, it, diverged_at)
-        params = {k: torch.where(_rows(newly, p), state.held[k], p) for k, p in params.items()}
+        if _any(newly):
+            diverged = diverged | newly
+            diverged_at = torch.where(newly, it, diverged_at)
+            params = {k: torch.where(_rows(newly, p), state.held[k], p)
+                      for k, p in params.items()}
     stopped, stopped_at, carries = state.stopped, state.stopped_at, []
     for rule, carry in zip(config.rules, state.rules, strict=True):
         carry, stop = rule.update(carry, loss, it)
