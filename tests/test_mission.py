@@ -460,6 +460,39 @@ def test_round_zero_plans_on_the_belief_before_any_sample():
     assert not torch.equal(raw.positions, expected.positions)
 
 
+def test_a_shared_initial_belief_changes_no_mission():
+    """A mission given another mission's belief before any sample (``initial_belief``, as the
+    missions of one cell share it) is the mission that computes its own, bit for bit, whatever
+    it plans on and whether it learns."""
+    p = problem()
+    settings, m = es.SolverSettings(iterations=8), MissionSettings(enabled=True, rounds=3)
+    assert m.prior_differs  # the belief before any sample is not the prior map itself
+
+    def run(plan_on, learn, initial=None, mission_settings=m):
+        return run_mission(p, TRUTH[:3], PRIOR[:3], "mosse_systematic_polish", settings,
+                           mission_settings, seed=0, setup_ids=np.arange(3),
+                           element_setup=np.arange(3), plan_on=plan_on, learn=learn,
+                           initial_belief=initial)
+
+    first = run("belief", True)
+    mean, sd = first.initial_belief
+    assert mean.shape == sd.shape == (3, 3, *PRIOR.shape[-2:]) and mean.dtype == torch.float64
+    one = replace(m, rounds=1, map="mean")
+    for plan_on, learn, ms in (("belief", True, m), ("prior", False, m),
+                               ("truth", False, m), ("prior_map", True, one)):
+        own, shared = run(plan_on, learn, None, ms), run(plan_on, learn, first.initial_belief, ms)
+        assert torch.equal(own.positions, shared.positions), plan_on
+        assert torch.equal(own.samples, shared.samples), plan_on
+        np.testing.assert_array_equal(own.belief_mean, shared.belief_mean)
+        np.testing.assert_array_equal(own.belief_sd, shared.belief_sd)
+        for a, b in zip(own.rounds, shared.rounds, strict=True):
+            np.testing.assert_array_equal(a.metric, b.metric)
+            np.testing.assert_array_equal(a.belief_rmse, b.belief_rmse)
+            np.testing.assert_array_equal(a.posterior_sd, b.posterior_sd)
+            for name, value in a.hyperparameters.items():
+                np.testing.assert_array_equal(value, b.hyperparameters[name])
+
+
 @pytest.mark.parametrize("method", ["mosse_systematic_polish", "uniform"])
 def test_replanning_on_the_true_maps_costs_nothing(method):
     """The oracle control: R = 4 rounds planned on the true maps (later rounds warm-started, the

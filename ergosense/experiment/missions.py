@@ -78,17 +78,20 @@ def mission_cell(cell: Cell, mission: MissionSettings, settings: SolverSettings,
     # round 0 of the closed loop plans on the prior map itself (and is the offline plan)
     on_prior = mission.map == "mean" and not mission.prior_samples and not mission.prior_differs
 
+    initial = None  # the belief before any sample: the same for every mission of the cell
+
     def run(m, plan_on="belief", learn=True, first_round=None):
         return run_mission(cell.expanded, truth, prior, method, settings, m,
                            seed=int(cfg["seed"]), setup_ids=cell.setups.ids,
                            element_setup=cell.element_setup, polish_iterations=polish_iterations,
                            callbacks=callbacks, first_round=first_round, plan_on=plan_on,
-                           learn=learn)
+                           learn=learn, initial_belief=initial)
 
     R = mission.rounds
     round0 = FirstRound(cfg, method, polish_iterations, cache_dir, callbacks,
                         "prior" if on_prior or R == 1 else "belief")
     result = run(mission, "belief" if R > 1 else "prior_map", first_round=round0)
+    initial = result.initial_belief
     frames = [mission_rows(cell, result, "offline" if R == 1 else "closed_loop", mission)]
     if R > 1:
         one = replace(mission, rounds=1, map="mean")

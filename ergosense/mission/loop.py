@@ -70,6 +70,9 @@ class Mission:
         plan: the last round's :class:`~ergosense.methods.Plan` (its record).
         first_plan: round 0's plan (over the whole horizon: the offline plan of the same
             planning maps, see :func:`run_mission`'s ``first_round``).
+        prior_rmse: ``(E, N)`` the prior map's RMSE against the truth, relative to the scale.
+        initial_belief: ``(mean, sd)``, each ``(E, N, G1, G2)`` float64, the belief before the
+            mission's samples (what :func:`run_mission`'s ``initial_belief`` takes).
     """
 
     positions: torch.Tensor
@@ -81,6 +84,7 @@ class Mission:
     plan: Plan
     first_plan: Plan | None = None
     prior_rmse: np.ndarray | None = None
+    initial_belief: tuple[torch.Tensor, torch.Tensor] | None = None
 
 
 PLAN_ON = ("belief", "prior", "prior_map", "truth")
@@ -197,7 +201,8 @@ def _states_at(plan: Plan, sub: Problem, step: int) -> torch.Tensor:
 def run_mission(problem: Problem, true_maps, prior_maps, method: str,
                 settings: SolverSettings, mission: MissionSettings, *, seed: int,
                 setup_ids, element_setup, polish_iterations=None, callbacks=(),
-                first_round=None, plan_on: str = "belief", learn: bool = True) -> Mission:
+                first_round=None, plan_on: str = "belief", learn: bool = True,
+                initial_belief=None) -> Mission:
     """Run a mission for every element of ``problem`` (module docstring).
 
     Args:
@@ -222,6 +227,9 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
             on it.
         learn: update the belief after every round (``False``: its rows are NaN; the controls
             do not need it).
+        initial_belief: the belief before the mission's samples, ``(mean, sd)`` (another
+            mission's :attr:`Mission.initial_belief` on the same elements, prior, noise and
+            belief settings: the missions of one cell share it); ``None``: computed here.
     """
     check_choice(plan_on, PLAN_ON, name="plan_on")
     E, M, T, N = problem.n_setups, problem.max_agents, problem.T, problem.n_objectives
@@ -249,7 +257,10 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
     def informed() -> bool:  # whether the belief is no longer the prior map itself
         return bool(known.mask.any()) or mission.prior_differs
 
-    mean, sd = belief.posterior(known) if informed() else (prior_t.clone(), belief.prior_sd())
+    if initial_belief is None:
+        initial_belief = (belief.posterior(known) if informed()
+                          else (prior_t.clone(), belief.prior_sd()))
+    mean, sd = initial_belief
     held = (mean, sd, informed())  # the belief before the mission's samples (plan_on="prior")
     truth_problem = problem.with_maps(true_t.numpy())
     positions = problem.starts[:, :, None, :].expand(E, M, T, 2).clone()
@@ -320,7 +331,7 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
         means.append(mean.to(torch.float32).numpy())
         sds.append(sd.to(torch.float32).numpy())
     return Mission(positions, samples, records, bounds, np.stack(means), np.stack(sds), plan,
-                   first_plan, prior_rmse)
+                   first_plan, prior_rmse, initial_belief)
 
 
 def _round_seeds(seeds: torch.Tensor, r: int) -> torch.Tensor:

@@ -51,33 +51,52 @@ def _continued_sensors(masks: np.ndarray, times: list, past: np.ndarray) -> list
     rotation from the ``past`` ``(N,)`` counts (module docstring)."""
     n_round = sum(len(t) for t in times)
     target = rotation_counts(masks, n_round + int(past.sum())) - past  # D_i
-    left = target.astype(np.float64)
-    scale = np.maximum(target, 1).astype(np.float64)
+    left = target.astype(np.float64).tolist()
+    scale = np.maximum(target, 1).astype(np.float64).tolist()
     slots_left = np.array([len(t) for t in times], dtype=np.float64)
     # Hall's condition of the agents x sensors transport problem: every set Q of sensors needs
-    # at most the slots of the agents carrying one of them (all subsets Q, N is small)
+    # at most the slots of the agents carrying one of them (all subsets Q, N is small):
+    # need[Q] = sum_{i in Q} max(left_i, 0) <= room[Q] = sum_{a carries some i in Q} slots_a,
+    # both kept up to date as the slots are assigned (integers: exact in float64)
     codes = np.arange(1, 2 ** masks.shape[1])
     inc = ((codes[:, None] >> np.arange(masks.shape[1])) & 1).astype(np.float64)  # (Q, N)
     carriers = (inc @ masks.T.astype(np.float64) > 0).astype(np.float64)  # (Q, M)
+    need = (inc @ np.maximum(np.array(left), 0)).tolist()
+    room = (carriers @ slots_left).tolist()
+    sets_of = [np.flatnonzero(inc[:, i]).tolist() for i in range(masks.shape[1])]  # Q with i
+    sets_carried = [np.flatnonzero(carriers[:, a]).tolist() for a in range(masks.shape[0])]
 
     def feasible() -> bool:
-        return bool(np.all(inc @ np.maximum(left, 0) <= carriers @ slots_left + 1e-9))
+        return all(n <= r + 1e-9 for n, r in zip(need, room, strict=True))
 
     check = not masks.all() and target.min() >= 0 and feasible()
+    onboard_of = [np.flatnonzero(m).tolist() for m in masks]
     sensors = [np.empty(len(t), dtype=np.int64) for t in times]
     slots = sorted((int(t), a, j) for a, ts in enumerate(times) for j, t in enumerate(ts))
     for _, a, j in slots:
-        onboard = np.flatnonzero(masks[a])
-        order = onboard[np.argsort(-(left[onboard] / scale[onboard]), kind="stable")]
-        slots_left[a] -= 1
-        for i in order:  # the largest share left first (ties: lowest index), if still feasible
-            left[i] -= 1
+        # the largest share left first (ties: lowest index; a stable sort)
+        order = sorted(onboard_of[a], key=lambda i: -(left[i] / scale[i]))
+        for q in sets_carried[a]:
+            room[q] -= 1.0
+        for i in order:  # the first whose sample keeps the rest feasible
+            positive = left[i] >= 1.0  # max(left_i, 0) falls by 1
+            left[i] -= 1.0
+            if positive:
+                for q in sets_of[i]:
+                    need[q] -= 1.0
             if not check or feasible():
                 break
-            left[i] += 1
+            left[i] += 1.0
+            if positive:
+                for q in sets_of[i]:
+                    need[q] += 1.0
         else:
             i = order[0]
-            left[i] -= 1
+            positive = left[i] >= 1.0
+            left[i] -= 1.0
+            if positive:
+                for q in sets_of[i]:
+                    need[q] -= 1.0
         sensors[a][j] = i
     return sensors
 

@@ -54,26 +54,24 @@ def _systematic_one(score: np.ndarray, onboard: np.ndarray, n: int, exclusive: b
     q = quotas(np.array([n]), onboard[None], np.ones((1, M), dtype=bool), "weights",
                mass[None])[0]
     can = np.tile(onboard, (T, 1))  # (T * M, N) slot carries sensor
-    targets = []  # (crossing position, sensor, preferred slot)
+    # the targets (crossing position j + 1/2 over q_i, sensor, preferred slot), in that order
+    position, sensor, preferred = [], [], []
     for i in np.flatnonzero(q):
         wi = np.where(can[:, i], w[:, i], 0.0)
         if wi.sum() <= 0:
             wi = can[:, i].astype(np.float64)
         cum = np.cumsum(wi) / wi.sum() * q[i]
         marks = np.arange(q[i]) + 0.5
-        slots = np.searchsorted(cum, marks)
-        targets += [(float(mk / q[i]), int(i), int(sl))
-                    for mk, sl in zip(marks, slots, strict=True)]
-    taken = np.zeros((T * M, N), dtype=bool)
-    busy = np.zeros(T * M, dtype=bool)
-    for _, i, slot in sorted(targets):
-        free = can[:, i] & ~taken[:, i] & (~busy if exclusive else True)
-        cand = np.flatnonzero(free)
-        if cand.size == 0:
-            continue
-        best = cand[np.argmin(np.abs(cand - slot) * 2 + (cand < slot))]  # nearest, ties later
-        taken[best, i] = True
-        busy[best] = True
+        position.append(marks / q[i])
+        sensor.append(np.full(q[i], i))
+        preferred.append(np.searchsorted(cum, marks))
+    if not position:
+        taken = np.zeros((T * M, N), dtype=bool)
+    else:
+        sensor, preferred = np.concatenate(sensor), np.concatenate(preferred)
+        order = np.lexsort((preferred, sensor, np.concatenate(position)))
+        taken = _place(onboard, T, sensor[order].tolist(), preferred[order].tolist(),
+                       exclusive)
     out = taken.reshape(T, M, N).transpose(1, 0, 2)  # (T * M, N) -> (M, T, N)
     short = n - int(out.sum())
     if short > 0:  # every quota met where a slot was free; top up with the best free slots
@@ -84,3 +82,37 @@ def _systematic_one(score: np.ndarray, onboard: np.ndarray, n: int, exclusive: b
             project_one_shared(free_score, short, None)
         out = out | extra
     return out
+
+
+def _place(onboard: np.ndarray, T: int, sensors: list, preferred: list,
+           exclusive: bool) -> np.ndarray:
+    """Each target in turn takes its ``preferred`` slot if free, else the nearest free slot that
+    carries its sensor (ties to the later slot). Slots are ``(time, agent)`` in that order, slot
+    ``s`` being agent ``s mod M``'s (``onboard`` ``(M, N)``); a slot is free for sensor ``i`` if
+    it carries ``i``, ``i`` is not yet there and (``exclusive``) no sensor is. Returns the
+    taken ``(T M, N)``."""
+    M, N = onboard.shape
+    n_slots = T * M
+    can = np.tile(onboard, (T, 1))
+    taken = np.zeros((n_slots, N), dtype=bool)
+    busy = np.zeros(n_slots, dtype=bool)
+    carries = onboard.tolist()
+    taken_at = [False] * (n_slots * N)  # the same as ``taken``, read fast
+    busy_at = [False] * n_slots
+    for i, slot in zip(sensors, preferred, strict=True):
+        if (slot < n_slots and carries[slot % M][i] and not taken_at[slot * N + i]
+                and not (exclusive and busy_at[slot])):
+            best = slot  # distance 0: the nearest free slot
+        else:
+            free = can[:, i] & ~taken[:, i]
+            if exclusive:
+                free &= ~busy
+            cand = np.flatnonzero(free)
+            if cand.size == 0:
+                continue
+            best = int(cand[np.argmin(np.abs(cand - slot) * 2 + (cand < slot))])  # ties later
+        taken[best, i] = True
+        busy[best] = True
+        taken_at[best * N + i] = True
+        busy_at[best] = True
+    return taken
