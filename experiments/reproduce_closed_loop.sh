@@ -7,8 +7,8 @@
 # Run from the repository root with the project installed (pip install -e .).
 set -euo pipefail
 launcher="hydra/launcher=local_parallel"   # 2 parallel jobs; hydra/launcher=slurm on a cluster
-# Every sweep runs before anything is written under results/: the rows' code_version names the
-# commit, and a tree with modified tracked files would mark it .dirty.
+# Every sweep runs first, then the collects and reports write results/ (the rows' code_version
+# names the commit: run from a committed tree).
 declare -A wall
 sweep() {  # sweep <name> <overrides...>: one sweep, its wall time kept for its report
   local name=$1

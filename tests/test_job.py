@@ -484,9 +484,10 @@ def test_methods_with_the_same_joint_problem_share_one_solve(tmp_path):
 
 
 def test_source_version_names_the_commit_and_what_it_does_not_hold(tmp_path):
-    """``.dirty`` for a modified tracked file anywhere in the tree or an untracked file in the
-    package folder (a new module the commit would not reproduce); untracked or ignored files
-    elsewhere do not count; outside a git tree the version alone."""
+    """``.dirty`` for a modified tracked file anywhere in the tree but the top-level
+    ``results/`` outputs, or an untracked file in the package folder (a new module the commit
+    would not reproduce); untracked or ignored files elsewhere do not count; outside a git tree
+    the version alone."""
     import shutil
     import subprocess
 
@@ -498,6 +499,8 @@ def test_source_version_names_the_commit_and_what_it_does_not_hold(tmp_path):
     pkg.mkdir(parents=True)
     (pkg / "a.py").write_text("x = 1\n")
     (repo / ".gitignore").write_text("outputs/\n")
+    (repo / "results").mkdir()
+    (repo / "results" / "t.md").write_text("| a |\n")  # committed outputs
 
     def git(*args):
         return subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", *args],
@@ -515,6 +518,15 @@ def test_source_version_names_the_commit_and_what_it_does_not_hold(tmp_path):
     (pkg / "b.py").write_text("y = 2\n")  # a new module, not committed
     assert source_version(pkg, "1.0") == f"1.0+{commit}.dirty"
     (pkg / "b.py").unlink()
+    (repo / "results" / "t.md").write_text("| b |\n")  # a collected output rewritten
+    assert source_version(pkg, "1.0") == f"1.0+{commit}"
+    (pkg / "results.py").write_text("x = 2\n")  # not the top-level results/ folder
+    git("add", "pkg/results.py")
+    git("commit", "-q", "-m", "two")
+    commit = git("rev-parse", "--short", "HEAD")
+    (pkg / "results.py").write_text("x = 3\n")
+    assert source_version(pkg, "1.0") == f"1.0+{commit}.dirty"
+    git("checkout", "-q", "--", "pkg/results.py")
     (repo / ".gitignore").write_text("outputs/\nmore/\n")  # a tracked file changed
     assert source_version(pkg, "1.0") == f"1.0+{commit}.dirty"
     outside = tmp_path / "plain"

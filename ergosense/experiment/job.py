@@ -42,15 +42,18 @@ def source_version(package: Path, version: str = __version__) -> str:
     """``version+<commit>`` of the git tree holding ``package`` (a folder), ``.dirty`` appended
     when a tracked file anywhere in the tree is modified or an untracked file lies inside
     ``package`` (e.g. a new module not yet committed: the commit alone would not reproduce the
-    rows); ``version`` alone outside a git tree. Untracked files elsewhere (notes, outputs) and
-    ignored ones do not count."""
+    rows); ``version`` alone outside a git tree. Untracked files elsewhere (notes, outputs),
+    ignored ones and the tree's top-level ``results/`` folder (the collected tables and figures:
+    outputs, rewritten by ``ergosense-collect`` between two sweeps of one regeneration) do not
+    count."""
     def git(*args) -> str:
         return subprocess.run(["git", *args], cwd=package, capture_output=True, text=True,
                               timeout=5, check=True).stdout.strip()
 
     try:
         commit = git("rev-parse", "--short", "HEAD")
-        dirty = git("status", "--porcelain", "--untracked-files=no") or git(
+        dirty = git("status", "--porcelain", "--untracked-files=no", "--",
+                    ":(top,exclude)results") or git(
             "status", "--porcelain", "--untracked-files=all", "--", ".")
         return f"{version}+{commit}{'.dirty' if dirty else ''}"
     except (OSError, subprocess.SubprocessError):
