@@ -123,3 +123,18 @@ def test_collect_cli_into_a_path_that_is_a_file_is_one_line_error(tmp_path, caps
     assert main([str(tmp_path / "a"), "--out", str(target), "--no-figures"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("ergosense-collect: ") and "afile" in err and len(err.splitlines()) == 1
+
+
+def test_labels_equal_the_row_by_row_join():
+    """The labels are ``method [k=v, ...]`` of every varying factor, as joined row by row."""
+    df = pd.DataFrame({"method": ["uniform", "mosse_free", "uniform", "mosse_free"],
+                       "prior_noise": [0.0, 0.5, 1.0, 0.5],
+                       "one_sensor_at_a_time": [True, False, True, True],
+                       "dataset": "synthetic"})
+    varying = [f for f in FACTORS if f in df and df[f].nunique() > 1]
+    assert len(varying) == 2
+    want = [m + " [" + ", ".join(f"{k}={row[k]}" for k in varying) + "]"
+            for m, (_, row) in zip(df["method"], df[varying].astype(str).iterrows(),
+                                   strict=True)]
+    assert label_factors(df)["method"].tolist() == want
+    assert want[1] == "mosse_free [prior_noise=0.5, one_sensor_at_a_time=False]"

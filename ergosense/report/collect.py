@@ -150,9 +150,11 @@ def label_factors(df: pd.DataFrame, factors=FACTORS) -> pd.DataFrame:
     if not varying:
         return df
     out = df.copy()
-    suffix = out[varying].astype(str).apply(
-        lambda r: " [" + ", ".join(f"{k}={v}" for k, v in r.items()) + "]", axis=1)
-    out["method"] = out["method"] + suffix
+    text = out[varying].astype(str)
+    suffix = f" [{varying[0]}=" + text[varying[0]]
+    for k in varying[1:]:
+        suffix = suffix + f", {k}=" + text[k]
+    out["method"] = out["method"] + suffix + "]"
     return out
 
 
