@@ -128,13 +128,13 @@ def test_collect_cli_into_a_path_that_is_a_file_is_one_line_error(tmp_path, caps
 def test_labels_equal_the_row_by_row_join():
     """The labels are ``method [k=v, ...]`` of every varying factor, as joined row by row."""
     df = pd.DataFrame({"method": ["uniform", "mosse_free", "uniform", "mosse_free"],
-                       "prior_noise": [0.0, 0.5, 1.0, 0.5],
+                       "prior_noise": [0.0, 0.5, float("nan"), 0.5],  # a file without it
                        "one_sensor_at_a_time": [True, False, True, True],
                        "dataset": "synthetic"})
     varying = [f for f in FACTORS if f in df and df[f].nunique() > 1]
     assert len(varying) == 2
     want = [m + " [" + ", ".join(f"{k}={row[k]}" for k in varying) + "]"
-            for m, (_, row) in zip(df["method"], df[varying].astype(str).iterrows(),
-                                   strict=True)]
+            for m, (_, row) in zip(df["method"], df[varying].iterrows(), strict=True)]
     assert label_factors(df)["method"].tolist() == want
     assert want[1] == "mosse_free [prior_noise=0.5, one_sensor_at_a_time=False]"
+    assert want[2] == "uniform [prior_noise=nan, one_sensor_at_a_time=True]"

@@ -501,6 +501,7 @@ def test_source_version_names_the_commit_and_what_it_does_not_hold(tmp_path):
     (repo / ".gitignore").write_text("outputs/\n")
     (repo / "results").mkdir()
     (repo / "results" / "t.md").write_text("| a |\n")  # committed outputs
+    (repo / "results" / "odd name.md").write_text("| a |\n")
 
     def git(*args):
         return subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", *args],
@@ -519,6 +520,7 @@ def test_source_version_names_the_commit_and_what_it_does_not_hold(tmp_path):
     assert source_version(pkg, "1.0") == f"1.0+{commit}.dirty"
     (pkg / "b.py").unlink()
     (repo / "results" / "t.md").write_text("| b |\n")  # a collected output rewritten
+    (repo / "results" / "odd name.md").write_text("| b |\n")  # (quoted by git status)
     assert source_version(pkg, "1.0") == f"1.0+{commit}"
     (pkg / "results.py").write_text("x = 2\n")  # not the top-level results/ folder
     git("add", "pkg/results.py")

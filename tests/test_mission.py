@@ -465,7 +465,14 @@ def test_a_shared_initial_belief_changes_no_mission():
     missions of one cell share it) is the mission that computes its own, bit for bit, whatever
     it plans on and whether it learns."""
     p = problem()
-    settings, m = es.SolverSettings(iterations=8), MissionSettings(enabled=True, rounds=3)
+    settings = es.SolverSettings(iterations=8)
+    # with prior samples the belief before any round is fitted to them
+    for m in (MissionSettings(enabled=True, rounds=3),
+              MissionSettings(enabled=True, rounds=3, prior_samples=4)):
+        _shared_initial_belief_changes_nothing(p, settings, m)
+
+
+def _shared_initial_belief_changes_nothing(p, settings, m):
     assert m.prior_differs  # the belief before any sample is not the prior map itself
 
     def run(plan_on, learn, initial=None, mission_settings=m):

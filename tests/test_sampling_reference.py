@@ -13,8 +13,9 @@ from ergosense.sampling.quotas import quotas
 from ergosense.sampling.systematic import _systematic_one
 
 
-def _systematic_reference(score, onboard, n, exclusive):
-    """Systematic rounding of one setup, written plainly: every target scans all slots."""
+def _systematic_reference(score, onboard, n, exclusive, moved=None):
+    """Systematic rounding of one setup, written plainly: every target scans all slots.
+    ``moved[0]`` counts the targets that did not get their preferred slot."""
     M, T, N = score.shape
     w = np.where(onboard[:, None, :], score, 0.0).transpose(1, 0, 2).reshape(T * M, N)
     carried = onboard.any(axis=0)
@@ -41,6 +42,8 @@ def _systematic_reference(score, onboard, n, exclusive):
         if cand.size == 0:
             continue
         best = cand[np.argmin(np.abs(cand - slot) * 2 + (cand < slot))]
+        if moved is not None and best != slot:
+            moved[0] += 1
         taken[best, i] = busy[best] = True
     out = taken.reshape(T, M, N).transpose(1, 0, 2)
     short = n - int(out.sum())
@@ -90,7 +93,7 @@ def _continued_reference(masks, times, past, rejected):
 @pytest.mark.parametrize("exclusive", [True, False])
 def test_systematic_placement_equals_the_reference(exclusive):
     rng = np.random.default_rng(5)
-    collided = 0
+    moved = [0]
     for trial in range(400):
         M, T, N = int(rng.integers(1, 7)), int(rng.integers(1, 40)), int(rng.integers(1, 4))
         onboard = rng.random((M, N)) < 0.7
@@ -105,12 +108,18 @@ def test_systematic_placement_equals_the_reference(exclusive):
         capacity = int((onboard.any(1) if exclusive else onboard.sum(1)).sum() * T)
         n = int(rng.integers(0, capacity + 1))
         got = _systematic_one(score, onboard, n, exclusive)
-        want = _systematic_reference(score, onboard, n, exclusive)
+        want = _systematic_reference(score, onboard, n, exclusive, moved)
         assert got.dtype == want.dtype and got.shape == want.shape
         np.testing.assert_array_equal(got, want, err_msg=f"trial {trial}")
         assert got.sum() == n
-        collided += int(trial % 4 == 3)
-    assert collided > 0
+    assert moved[0] > 0  # some targets took the nearest free slot: the scan is covered
+
+
+def test_systematic_rounding_of_a_team_carrying_nothing_takes_no_sample():
+    """(``make_problem`` refuses such a team; the quotas of nothing divide 0 by 0.)"""
+    with np.errstate(invalid="ignore"):
+        out = _systematic_one(np.ones((2, 5, 3)), np.zeros((2, 3), dtype=bool), 0, True)
+    assert out.shape == (2, 5, 3) and not out.any()
 
 
 def test_continued_rotation_equals_the_reference():

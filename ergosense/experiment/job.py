@@ -52,12 +52,20 @@ def source_version(package: Path, version: str = __version__) -> str:
 
     try:
         commit = git("rev-parse", "--short", "HEAD")
-        dirty = git("status", "--porcelain", "--untracked-files=no", "--",
-                    ":(top,exclude)results") or git(
+        modified = git("status", "--porcelain", "--untracked-files=no").splitlines()
+        dirty = any(not _collected_output(line) for line in modified) or git(
             "status", "--porcelain", "--untracked-files=all", "--", ".")
         return f"{version}+{commit}{'.dirty' if dirty else ''}"
     except (OSError, subprocess.SubprocessError):
         return version
+
+
+def _collected_output(status_line: str) -> bool:
+    """Whether a ``git status --porcelain`` line (paths relative to the tree's top, ``XY path``
+    or ``XY old -> new``, quoted where unusual) names only files under the top-level
+    ``results/`` folder."""
+    paths = status_line[3:].split(" -> ")
+    return all(path.strip('"').startswith("results/") for path in paths)
 
 
 def finished(output_dir: Path, digest: str) -> bool:

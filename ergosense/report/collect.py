@@ -150,7 +150,7 @@ def label_factors(df: pd.DataFrame, factors=FACTORS) -> pd.DataFrame:
     if not varying:
         return df
     out = df.copy()
-    text = out[varying].astype(str)
+    text = out[varying].astype(str).fillna("nan")  # missing values read nan, as str() does
     suffix = f" [{varying[0]}=" + text[varying[0]]
     for k in varying[1:]:
         suffix = suffix + f", {k}=" + text[k]

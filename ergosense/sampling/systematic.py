@@ -56,7 +56,7 @@ def _systematic_one(score: np.ndarray, onboard: np.ndarray, n: int, exclusive: b
     can = np.tile(onboard, (T, 1))  # (T * M, N) slot carries sensor
     # the targets (crossing position j + 1/2 over q_i, sensor, preferred slot), in that order
     position, sensor, preferred = [], [], []
-    for i in np.flatnonzero(q):
+    for i in np.flatnonzero(q > 0):  # (a team carrying nothing has no quotas to place)
         wi = np.where(can[:, i], w[:, i], 0.0)
         if wi.sum() <= 0:
             wi = can[:, i].astype(np.float64)
