@@ -5,10 +5,11 @@ with teams of 1, 3, 5 and 10 agents carrying every sensor; each method solves th
 their first 3 alone, and the first 3 setups' positions and samples are compared bit for bit.
 Two variants of Adam's update:
 
-- ``as is``: torch's fused kernel on the parameters, as the engine runs it;
-- ``padded``: the same kernel on copies padded by ``PAD`` zeros, so that no element of a
-  parameter is updated by the kernel's scalar loop over the last ``numel mod`` (vector width)
-  elements (a prototype: the copies cost time; the engine does not do this).
+- ``padded``: as the engine runs it, torch's fused kernel on buffers ``ADAM_TAIL`` zeros longer
+  than the parameters, so that no element of a parameter is updated by the kernel's scalar loop
+  over the last ``numel mod`` (vector width) elements (``ergosense.core.step._fused_adam``);
+- ``unpadded``: the same kernel on the parameters themselves (``ADAM_TAIL = 0``), as the engine
+  ran it before.
 
 Run from the repository root: ``python benchmarks/batch_dependence.py [--out FILE]``.
 """
@@ -28,22 +29,9 @@ import ergosense as es  # noqa: E402
 import ergosense.core.step as step_module  # noqa: E402
 from ergosense.maps import synthetic_maps  # noqa: E402
 
-PAD = 256
 METHODS = ("uniform", "greedy", "mosse_free", "mosse_equal", "mosse_systematic_polish")
 TEAMS = (1, 3, 5, 10)
-_FUSED = step_module._fused_adam
-
-
-def _padded(p, grad, exp_avg, exp_avg_sq, step, lr) -> None:
-    """The fused update on padded copies of ``p, grad`` and the moments, copied back."""
-    bufs = []
-    for t in (p, grad, exp_avg, exp_avg_sq):
-        b = torch.zeros(t.numel() + PAD, dtype=t.dtype, device=t.device)
-        b[: t.numel()].copy_(t.reshape(-1))
-        bufs.append(b)
-    _FUSED(*bufs, step, lr)
-    for t, b in ((p, bufs[0]), (exp_avg, bufs[2]), (exp_avg_sq, bufs[3])):
-        t.copy_(b[: t.numel()].view(t.shape))
+TAIL = step_module.ADAM_TAIL
 
 
 def compare(method: str, agents: int) -> tuple[bool, float]:
@@ -62,11 +50,11 @@ def main() -> None:
     configure_torch()
     out = Path(sys.argv[sys.argv.index("--out") + 1]) if "--out" in sys.argv else None
     report = Report("A setup's plan in a batch of 9 against the same setup among 3",
-                    [f"methods: {', '.join(METHODS)}; teams of {TEAMS} agents; padding {PAD}"])
+                    [f"methods: {', '.join(METHODS)}; teams of {TEAMS} agents; padding {TAIL}"])
     table = Table("First 3 setups bitwise equal (largest position difference)",
                   ["variant", *(f"{m} agents" for m in TEAMS), "bitwise"])
-    for variant in ("as is", "padded"):
-        step_module._fused_adam = _padded if variant == "padded" else _FUSED
+    for variant in ("padded", "unpadded"):
+        step_module.ADAM_TAIL = TAIL if variant == "padded" else 0
         cells, same = [], 0
         for agents in TEAMS:
             results = [compare(method, agents) for method in METHODS]
@@ -74,7 +62,7 @@ def main() -> None:
             cells.append(f"{sum(r[0] for r in results)}/{len(METHODS)} "
                          f"({max(r[1] for r in results):.1e})")
         table.add(variant, *cells, f"{same} of {len(METHODS) * len(TEAMS)}")
-    step_module._fused_adam = _FUSED
+    step_module.ADAM_TAIL = TAIL
     report.add(table)
     report.finish()
     report.write(out)

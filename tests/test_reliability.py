@@ -21,6 +21,7 @@ from ergosense import SolverSettings, evaluate, make_problem, method_names, solv
 from ergosense.core.basis import FourierBasis
 from ergosense.core.solver import Solver
 from ergosense.experiment import runner
+from ergosense.maps import synthetic_maps
 
 METHODS = method_names()
 from _config import resolved  # noqa: E402
@@ -435,6 +436,42 @@ def test_setup_result_does_not_depend_on_its_batch(dtype, exclusive, method):
             np.testing.assert_array_equal(a.n_samples.sum(), b.n_samples.sum())
             continue
         assert_same_on_real_agents(problem, full, one, s, 0, TOL[dtype])
+
+
+def _batch_differences(method: str) -> int:
+    """Of setups of one team size solved 7 together, how many of (the first 2 together, the
+    first alone, the second alone, the last alone) differ in any bit (float32, 100 steps)."""
+    maps = synthetic_maps(7, 3, 16, seed=4)
+    problem = make_problem(maps, [np.ones((3, 3), bool)] * 7, 0.3, K=4, T=20,
+                           dtype=torch.float32, seeds=list(range(7)))
+    settings = SolverSettings(iterations=100)
+    full = solve(problem, method, settings)
+    differ = 0
+    for part in ([0, 1], [0], [1], [6]):
+        sub = solve(problem.select(part), method, settings)
+        same = (torch.equal(full.positions[part], sub.positions)
+                and torch.equal(full.samples[part], sub.samples)
+                and (full.relaxed is None or torch.equal(full.relaxed[part], sub.relaxed)))
+        differ += not same
+    return differ
+
+
+@pytest.mark.parametrize("method", ["uniform", "greedy", "mosse_free", "mosse_equal",
+                                    "mosse_systematic_polish", "mosse_weights_polish"])
+def test_a_setups_float32_plan_is_bitwise_the_same_in_any_batch_of_its_team_size(method):
+    """The same bits in every batch of the setup's team size: Adam's fused kernel runs on
+    buffers longer than the parameters, so no element takes its scalar tail loop
+    (``ergosense.core.step._fused_adam``)."""
+    assert _batch_differences(method) == 0
+
+
+def test_without_the_padded_buffers_the_batch_changes_the_bits(monkeypatch):
+    """The check above has teeth: with the kernel on the parameters themselves
+    (``ADAM_TAIL = 0``) the batch changes a setup's float32 plan."""
+    from ergosense.core import step
+
+    monkeypatch.setattr(step, "ADAM_TAIL", 0)
+    assert _batch_differences("mosse_free") > 0
 
 
 @pytest.mark.parametrize("method", METHODS)

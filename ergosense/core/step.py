@@ -164,12 +164,48 @@ def _fused_supported(dtype: torch.dtype, device: torch.device) -> bool:
         return False
 
 
+#: Elements of zeros after every tensor the fused Adam kernel updates (:func:`_fused_adam`).
+ADAM_TAIL = 64
+
+
+def _padded(like: torch.Tensor) -> torch.Tensor:
+    """Zeros with ``like``'s shape and strides (dense) in a buffer :data:`ADAM_TAIL` elements
+    longer."""
+    flat = torch.zeros(like.numel() + ADAM_TAIL, dtype=like.dtype, device=like.device)
+    return flat.as_strided(like.shape, like.stride())
+
+
+def _whole(t: torch.Tensor) -> torch.Tensor | None:
+    """The padded buffer ``t`` lies at the start of, 1-D, or ``None`` (``t`` is not such)."""
+    n = t.numel() + ADAM_TAIL
+    if t.storage_offset() or t.untyped_storage().nbytes() != n * t.element_size():
+        return None
+    return t.as_strided((n,), (1,), 0)
+
+
 def _fused_adam(p, grad, exp_avg, exp_avg_sq, step, lr: float) -> None:
     """One in-place update of ``p`` and its moments by torch's fused Adam kernel, called as
-    ``torch.optim.Adam(fused=True)`` calls it (``step``: the count after this update)."""
-    torch._fused_adam_([p], [grad], [exp_avg], [exp_avg_sq], [], [step], amsgrad=False, lr=lr,
-                       beta1=BETA1, beta2=BETA2, weight_decay=0.0, eps=ADAM_EPS,
-                       maximize=False, grad_scale=None, found_inf=None)
+    ``torch.optim.Adam(fused=True)`` calls it (``step``: the count after this update).
+
+    The kernel updates a tensor's elements in vectors and its last ``numel mod`` (vector width)
+    elements in a scalar loop whose rounding differs now and then (~0.15 % of updates): so
+    that an element's update does not depend on how many setups follow it in the batch, the
+    kernel runs on buffers :data:`ADAM_TAIL` zeros longer than the tensors (their own, from
+    :func:`init_state`, else padded copies), whose tail holds no element (zeros stay zeros).
+    One thread: threads would cut the buffer into chunks, each with its own tail."""
+    tensors = (p, exp_avg, exp_avg_sq)
+    whole = [_whole(t) for t in tensors]
+    copies = None
+    if any(w is None for w in whole):  # not the state's own buffers: padded copies
+        copies = [_padded(t).copy_(t) for t in tensors]
+        whole = [_whole(c) for c in copies]
+    torch._fused_adam_([whole[0]], [_whole(_padded(p).copy_(grad))], [whole[1]], [whole[2]],
+                       [], [step], amsgrad=False, lr=lr, beta1=BETA1, beta2=BETA2,
+                       weight_decay=0.0, eps=ADAM_EPS, maximize=False, grad_scale=None,
+                       found_inf=None)
+    if copies is not None:
+        for t, c in zip(tensors, copies, strict=True):
+            t.copy_(c)
 
 
 def init_state(params: dict, config: StepConfig, compiling: bool = False,
@@ -195,14 +231,18 @@ def init_state(params: dict, config: StepConfig, compiling: bool = False,
     fused = not compiling and _fused_supported(first.dtype, device)
     step_dtype = torch.float32 if fused else (torch.float64 if compiling
                                               else torch.get_default_dtype())
-    params = {k: p.detach().clone() for k, p in params.items()}
+    if fused:  # in buffers one tail longer (:func:`_fused_adam`)
+        params = {k: _padded(p).copy_(p.detach()) for k, p in params.items()}
+        moments = [{k: _padded(p) for k, p in params.items()} for _ in range(2)]
+    else:
+        params = {k: p.detach().clone() for k, p in params.items()}
+        moments = [{k: torch.zeros_like(p, memory_format=torch.preserve_format)
+                    for k, p in params.items()} for _ in range(2)]
     loss = torch.full((S,), float("nan"), dtype=first.dtype, device=device)
     return StepState(
         params=params,
-        exp_avg={k: torch.zeros_like(p, memory_format=torch.preserve_format)
-                 for k, p in params.items()},
-        exp_avg_sq={k: torch.zeros_like(p, memory_format=torch.preserve_format)
-                    for k, p in params.items()},
+        exp_avg=moments[0],
+        exp_avg_sq=moments[1],
         adam_steps={k: torch.zeros((), dtype=step_dtype, device=device) for k in params},
         held={k: p.clone() for k, p in params.items()},
         diverged=torch.zeros(S, dtype=torch.bool, device=device),
