@@ -169,18 +169,20 @@ ADAM_TAIL = 64
 
 
 def _padded(like: torch.Tensor) -> torch.Tensor:
-    """Zeros with ``like``'s shape and strides (dense) in a buffer :data:`ADAM_TAIL` elements
-    longer."""
+    """Zeros with ``like``'s shape and strides (dense) at the start of a buffer
+    :data:`ADAM_TAIL` elements longer, the buffer kept as the tensor's ``adam_buffer``."""
     flat = torch.zeros(like.numel() + ADAM_TAIL, dtype=like.dtype, device=like.device)
-    return flat.as_strided(like.shape, like.stride())
+    out = flat.as_strided(like.shape, like.stride())
+    out.adam_buffer = flat
+    return out
 
 
-def _whole(t: torch.Tensor) -> torch.Tensor | None:
-    """The padded buffer ``t`` lies at the start of, 1-D, or ``None`` (``t`` is not such)."""
-    n = t.numel() + ADAM_TAIL
-    if t.storage_offset() or t.untyped_storage().nbytes() != n * t.element_size():
-        return None
-    return t.as_strided((n,), (1,), 0)
+def _padded_state(p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``p`` copied into a padded buffer, with its two moments (zeros) and a gradient buffer
+    (``adam_grad``) padded alike (:func:`_fused_adam`)."""
+    q = _padded(p).copy_(p.detach())
+    q.adam_grad = _padded(q)
+    return q, _padded(q), _padded(q)
 
 
 def _fused_adam(p, grad, exp_avg, exp_avg_sq, step, lr: float) -> None:
@@ -190,21 +192,24 @@ def _fused_adam(p, grad, exp_avg, exp_avg_sq, step, lr: float) -> None:
     The kernel updates a tensor's elements in vectors and its last ``numel mod`` (vector width)
     elements in a scalar loop whose rounding differs now and then (~0.15 % of updates): so
     that an element's update does not depend on how many setups follow it in the batch, the
-    kernel runs on buffers :data:`ADAM_TAIL` zeros longer than the tensors (their own, from
-    :func:`init_state`, else padded copies), whose tail holds no element (zeros stay zeros).
-    One thread: threads would cut the buffer into chunks, each with its own tail."""
+    kernel runs on buffers :data:`ADAM_TAIL` zeros longer than the tensors, whose tail holds no
+    element (zeros stay zeros): the state's own (:func:`init_state`), else padded copies. One
+    thread: threads would cut the buffer into chunks, each with its own tail."""
     tensors = (p, exp_avg, exp_avg_sq)
-    whole = [_whole(t) for t in tensors]
-    copies = None
-    if any(w is None for w in whole):  # not the state's own buffers: padded copies
-        copies = [_padded(t).copy_(t) for t in tensors]
-        whole = [_whole(c) for c in copies]
-    torch._fused_adam_([whole[0]], [_whole(_padded(p).copy_(grad))], [whole[1]], [whole[2]],
-                       [], [step], amsgrad=False, lr=lr, beta1=BETA1, beta2=BETA2,
-                       weight_decay=0.0, eps=ADAM_EPS, maximize=False, grad_scale=None,
-                       found_inf=None)
-    if copies is not None:
-        for t, c in zip(tensors, copies, strict=True):
+    own = all(hasattr(t, "adam_buffer") for t in tensors) and hasattr(p, "adam_grad")
+    if own:
+        g = p.adam_grad
+        g.copy_(grad)
+        work = tensors
+    else:  # not the state's own buffers: padded copies
+        work = [_padded(t).copy_(t) for t in tensors]
+        g = _padded(p).copy_(grad)
+    torch._fused_adam_([work[0].adam_buffer], [g.adam_buffer], [work[1].adam_buffer],
+                       [work[2].adam_buffer], [], [step], amsgrad=False, lr=lr, beta1=BETA1,
+                       beta2=BETA2, weight_decay=0.0, eps=ADAM_EPS, maximize=False,
+                       grad_scale=None, found_inf=None)
+    if not own:
+        for t, c in zip(tensors, work, strict=True):
             t.copy_(c)
 
 
@@ -232,8 +237,9 @@ def init_state(params: dict, config: StepConfig, compiling: bool = False,
     step_dtype = torch.float32 if fused else (torch.float64 if compiling
                                               else torch.get_default_dtype())
     if fused:  # in buffers one tail longer (:func:`_fused_adam`)
-        params = {k: _padded(p).copy_(p.detach()) for k, p in params.items()}
-        moments = [{k: _padded(p) for k, p in params.items()} for _ in range(2)]
+        padded = {k: _padded_state(p) for k, p in params.items()}
+        params = {k: t[0] for k, t in padded.items()}
+        moments = [{k: t[1] for k, t in padded.items()}, {k: t[2] for k, t in padded.items()}]
     else:
         params = {k: p.detach().clone() for k, p in params.items()}
         moments = [{k: torch.zeros_like(p, memory_format=torch.preserve_format)
