@@ -9,23 +9,14 @@ import pytest
 
 from ergosense.sampling.baselines import _continued_sensors, rotation_counts
 from ergosense.sampling.projection import project_one, project_one_shared
-from ergosense.sampling.quotas import quotas
-from ergosense.sampling.systematic import _systematic_one
+from ergosense.sampling.systematic import _systematic_one, slot_weights
 
 
 def _systematic_reference(score, onboard, n, exclusive, moved=None):
     """Systematic rounding of one setup, written plainly: every target scans all slots.
     ``moved[0]`` counts the targets that did not get their preferred slot."""
     M, T, N = score.shape
-    w = np.where(onboard[:, None, :], score, 0.0).transpose(1, 0, 2).reshape(T * M, N)
-    carried = onboard.any(axis=0)
-    mass = np.where(carried, w.sum(0), 0.0)
-    if mass.sum() <= 0:
-        mass = carried.astype(np.float64)
-        w = np.where(np.tile(onboard, (T, 1)), 1.0, 0.0)
-    q = quotas(np.array([n]), onboard[None], np.ones((1, M), dtype=bool), "weights",
-               mass[None])[0]
-    can = np.tile(onboard, (T, 1))
+    w, can, q = slot_weights(score, onboard, n)  # the weights and quotas: not what is checked
     targets = []
     for i in np.flatnonzero(q):
         wi = np.where(can[:, i], w[:, i], 0.0)

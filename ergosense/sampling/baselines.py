@@ -73,30 +73,26 @@ def _continued_sensors(masks: np.ndarray, times: list, past: np.ndarray) -> list
     onboard_of = [np.flatnonzero(m).tolist() for m in masks]
     sensors = [np.empty(len(t), dtype=np.int64) for t in times]
     slots = sorted((int(t), a, j) for a, ts in enumerate(times) for j, t in enumerate(ts))
+    def move(i: int, by: float) -> None:  # left_i += by, each need[Q] with it
+        change = max(left[i] + by, 0.0) - max(left[i], 0.0)
+        left[i] += by
+        if change:
+            for q in sets_of[i]:
+                need[q] += change
+
     for _, a, j in slots:
         # the largest share left first (ties: lowest index; a stable sort)
         order = sorted(onboard_of[a], key=lambda i: -(left[i] / scale[i]))
         for q in sets_carried[a]:
             room[q] -= 1.0
         for i in order:  # the first whose sample keeps the rest feasible
-            positive = left[i] >= 1.0  # max(left_i, 0) falls by 1
-            left[i] -= 1.0
-            if positive:
-                for q in sets_of[i]:
-                    need[q] -= 1.0
+            move(i, -1.0)
             if not check or feasible():
                 break
-            left[i] += 1.0
-            if positive:
-                for q in sets_of[i]:
-                    need[q] += 1.0
+            move(i, 1.0)
         else:
             i = order[0]
-            positive = left[i] >= 1.0
-            left[i] -= 1.0
-            if positive:
-                for q in sets_of[i]:
-                    need[q] -= 1.0
+            move(i, -1.0)
         sensors[a][j] = i
     return sensors
 

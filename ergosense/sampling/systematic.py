@@ -40,20 +40,30 @@ def systematic(
     return torch.as_tensor(out, device=lam.device)
 
 
-def _systematic_one(score: np.ndarray, onboard: np.ndarray, n: int, exclusive: bool):
-    """One setup's real agents: ``score`` ``(M, T, N)``, ``onboard`` ``(M, N)``; returns bool
-    ``(M, T, N)`` with ``n`` samples (:func:`systematic`)."""
+def slot_weights(score: np.ndarray, onboard: np.ndarray, n: int):
+    """One setup's slots in (time, agent) order and what systematic rounding splits over them:
+    ``(w, can, q)``, the onboard relaxed weights ``(T M, N)`` (every onboard slot 1 where they
+    hold no mass), whether a slot carries each sensor ``(T M, N)``, and the per-sensor quotas
+    ``(N,)`` of ``n`` by relaxed mass (largest remainder); ``score`` ``(M, T, N)``, ``onboard``
+    ``(M, N)``."""
     M, T, N = score.shape
-    # slots in (time, agent) order: (T * M, N)
     w = np.where(onboard[:, None, :], score, 0.0).transpose(1, 0, 2).reshape(T * M, N)
+    can = np.tile(onboard, (T, 1))
     carried = onboard.any(axis=0)
     mass = np.where(carried, w.sum(0), 0.0)
     if mass.sum() <= 0:
         mass = carried.astype(np.float64)
-        w = np.where(np.tile(onboard, (T, 1)), 1.0, 0.0)
+        w = np.where(can, 1.0, 0.0)
     q = quotas(np.array([n]), onboard[None], np.ones((1, M), dtype=bool), "weights",
                mass[None])[0]
-    can = np.tile(onboard, (T, 1))  # (T * M, N) slot carries sensor
+    return w, can, q
+
+
+def _systematic_one(score: np.ndarray, onboard: np.ndarray, n: int, exclusive: bool):
+    """One setup's real agents: ``score`` ``(M, T, N)``, ``onboard`` ``(M, N)``; returns bool
+    ``(M, T, N)`` with ``n`` samples (:func:`systematic`)."""
+    M, T, N = score.shape
+    w, can, q = slot_weights(score, onboard, n)
     # the targets (crossing position j + 1/2 over q_i, sensor, preferred slot), in that order
     position, sensor, preferred = [], [], []
     for i in np.flatnonzero(q > 0):  # (a team carrying nothing has no quotas to place)
@@ -70,8 +80,7 @@ def _systematic_one(score: np.ndarray, onboard: np.ndarray, n: int, exclusive: b
     else:
         sensor, preferred = np.concatenate(sensor), np.concatenate(preferred)
         order = np.lexsort((preferred, sensor, np.concatenate(position)))
-        taken = _place(onboard, T, sensor[order].tolist(), preferred[order].tolist(),
-                       exclusive)
+        taken = _place(can, M, sensor[order].tolist(), preferred[order].tolist(), exclusive)
     out = taken.reshape(T, M, N).transpose(1, 0, 2)  # (T * M, N) -> (M, T, N)
     short = n - int(out.sum())
     if short > 0:  # every quota met where a slot was free; top up with the best free slots
@@ -84,19 +93,17 @@ def _systematic_one(score: np.ndarray, onboard: np.ndarray, n: int, exclusive: b
     return out
 
 
-def _place(onboard: np.ndarray, T: int, sensors: list, preferred: list,
+def _place(can: np.ndarray, M: int, sensors: list, preferred: list,
            exclusive: bool) -> np.ndarray:
     """Each target in turn takes its ``preferred`` slot if free, else the nearest free slot that
     carries its sensor (ties to the later slot). Slots are ``(time, agent)`` in that order, slot
-    ``s`` being agent ``s mod M``'s (``onboard`` ``(M, N)``); a slot is free for sensor ``i`` if
-    it carries ``i``, ``i`` is not yet there and (``exclusive``) no sensor is. Returns the
-    taken ``(T M, N)``."""
-    M, N = onboard.shape
-    n_slots = T * M
-    can = np.tile(onboard, (T, 1))
+    ``s`` being agent ``s mod M``'s (``can`` ``(T M, N)``: whether it carries each sensor); a
+    slot is free for sensor ``i`` if it carries ``i``, ``i`` is not yet there and
+    (``exclusive``) no sensor is. Returns the taken ``(T M, N)``."""
+    n_slots, N = can.shape
     taken = np.zeros((n_slots, N), dtype=bool)
     busy = np.zeros(n_slots, dtype=bool)
-    carries = onboard.tolist()
+    carries = can[:M].tolist()  # the first time step's slots: agent a's sensors
     taken_at = [False] * (n_slots * N)  # the same as ``taken``, read fast
     busy_at = [False] * n_slots
     for i, slot in zip(sensors, preferred, strict=True):
