@@ -70,7 +70,7 @@ def test_belief_with_a_trend_equals_the_gp_with_the_trend_in_its_kernel(residual
     & Williams sec. 2.7), in float64: the posterior map, its sd, the trend's learnt
     coefficients ``mu + diag(b) H^T K^-1 (r - H mu)`` and the evidence of every candidate of
     the fit."""
-    from ergosense.belief.exact import evidence_grid
+    from ergosense.belief.selection import evidence_grid
     from ergosense.mission.measurement import Observations
 
     prior = torch.as_tensor(PRIOR[:1], dtype=torch.float64)  # (1, 3, 16, 16)
@@ -242,7 +242,7 @@ def test_log_belief_equals_a_closed_form_gp_on_the_log_ratio(noise_weight):
 
 
 def test_evidence_grid_equals_the_log_density_of_each_candidate():
-    from ergosense.belief.exact import evidence_grid
+    from ergosense.belief.selection import evidence_grid
 
     g = torch.Generator().manual_seed(0)
     x = torch.rand(3, 7, 2, generator=g, dtype=torch.float64)
@@ -265,6 +265,102 @@ def test_evidence_grid_equals_the_log_density_of_each_candidate():
                                                                      dtype=torch.float64),
                                                          K).log_prob(r[e][m])
             assert float(grid[e, a, b, c]) == pytest.approx(float(ref), rel=1e-9, abs=1e-9)
+
+
+@pytest.mark.parametrize("with_trend", [False, True], ids=["no-trend", "trend"])
+def test_loo_grid_equals_leaving_each_sample_out(with_trend):
+    """``loo_grid`` (``closed_loop.fit_score=loo``) against the brute force: every real point
+    predicted by the GP conditioned on the element's other real points (the trend in the
+    kernel, ``K + H diag(b) H^T``; noise weights; padded points scattered), the log densities
+    summed, for every candidate of a grid, in float64."""
+    from ergosense.belief.selection import loo_grid
+
+    g = torch.Generator().manual_seed(1)
+    B, n = 3, 8
+    x = torch.rand(B, n, 2, generator=g, dtype=torch.float64)
+    r = torch.randn(B, n, generator=g, dtype=torch.float64)
+    mask = torch.ones(B, n, dtype=torch.bool)
+    mask[1, [0, 4, 5]] = False
+    mask[2, 2:] = False
+    x[1, 4] = torch.nan  # a padded point's values are ignored
+    D = torch.rand(B, n, generator=g, dtype=torch.float64) + 0.5
+    H = torch.randn(B, n, 2, generator=g, dtype=torch.float64)
+    b = torch.tensor([[0.5, 0.2], [1.0, 0.1], [0.3, 0.3]], dtype=torch.float64)
+    ells, sds, noises = [0.1, 0.4], [0.3, 1.2], [0.05, 0.3]
+    trend = (H, b) if with_trend else None
+    grid = loo_grid(x, r, mask, length_scales=ells, signal_sds=sds, noise_sds=noises,
+                    noise_weight=D, trend=trend)
+    assert grid.shape == (B, 2, 2, 2) and torch.isfinite(grid).all()
+    for (a, ell), (c, s), (d, v) in itertools.product(enumerate(ells), enumerate(sds),
+                                                      enumerate(noises)):
+        for e in range(B):
+            m = mask[e]
+            xe, re = x[e][m], r[e][m]
+            d2 = ((xe[:, None] - xe[None]) ** 2).sum(-1)
+            K = s * s * torch.exp(-d2 / (2 * ell * ell)) + torch.diag(v * v * D[e][m])
+            if with_trend:
+                He = H[e][m]
+                K = K + He @ torch.diag(b[e]) @ He.T
+            ref = 0.0
+            for p in range(int(m.sum())):
+                o = torch.arange(int(m.sum())) != p
+                k = K[p, o]
+                mu = k @ torch.linalg.solve(K[o][:, o], re[o])
+                var = K[p, p] - k @ torch.linalg.solve(K[o][:, o], k)
+                ref += float(torch.distributions.Normal(mu, var.sqrt()).log_prob(re[p]))
+            assert float(grid[e, a, c, d]) == pytest.approx(ref, rel=1e-8, abs=1e-8)
+    if with_trend:  # both variants from one decomposition, as the evidence's
+        both = loo_grid(x, r, mask, length_scales=ells, signal_sds=sds, noise_sds=noises,
+                        noise_weight=D, trend=trend, with_and_without=True)
+        assert torch.equal(both[..., 1], grid)
+        torch.testing.assert_close(both[..., 0], loo_grid(
+            x, r, mask, length_scales=ells, signal_sds=sds, noise_sds=noises, noise_weight=D),
+            rtol=1e-12, atol=1e-12)
+
+
+def test_fit_score_loo_chooses_the_candidate_of_largest_loo_score():
+    """``closed_loop.fit_score=loo``: each pair's chosen ``(l, s_f, s_n)`` maximises
+    :func:`loo_grid` of its residuals (additive, no trend, no hyperprior: the residuals are
+    ``(y - m) / S``), and on residuals that are part smooth, part white, the two scores choose
+    differently for some pair."""
+    from ergosense.belief.selection import evidence_grid, loo_grid
+    from ergosense.mission.measurement import Observations, map_values
+
+    prior = torch.as_tensor(PRIOR[:2], dtype=torch.float64)  # (2, 3, 16, 16)
+    E, N = prior.shape[:2]
+    scale = prior.amax(dim=(-2, -1))
+    g = np.random.default_rng(5)
+    n = 30
+    x = torch.as_tensor(g.uniform(0, 1, (E * N, n, 2)))
+    m = map_values(prior.reshape(E * N, 16, 16), x, (1.0, 1.0))
+    smooth = np.sin(6 * x[..., 0].numpy()) * np.cos(4 * x[..., 1].numpy())
+    white = g.standard_normal((E * N, n))
+    r = torch.as_tensor(0.3 * smooth + 0.15 * white)
+    y = m + scale.reshape(-1, 1) * r
+    obs = Observations(x, y, torch.ones(E * N, n, dtype=torch.bool))
+    chosen = {}
+    for score, fn in (("evidence", evidence_grid), ("loo", loo_grid)):
+        s = MissionSettings(enabled=True, residual="additive", trend=False, fit_score=score,
+                            hyperprior_sd=0.0, fit_max_points=n)
+        belief = MapBelief(prior, scale, [0.05] * N, s, (1.0, 1.0))
+        belief.posterior(obs)
+        chosen[score] = belief.hyperparameters()
+        ell = torch.as_tensor(s.fit_length_scales, dtype=torch.float64)
+        ksd = torch.as_tensor(s.fit_kernel_sds, dtype=torch.float64)
+        noise = 0.05 * torch.as_tensor(s.fit_noise_factors, dtype=torch.float64)
+        grid = fn(x, r, obs.mask, length_scales=ell, signal_sds=ksd, noise_sds=noise)
+        best = grid.reshape(E * N, -1).argmax(-1)
+        L, S, V = grid.shape[1:]
+        np.testing.assert_allclose(chosen[score]["length_scale"].reshape(-1),
+                                   ell[best // (S * V)].numpy())
+        np.testing.assert_allclose(chosen[score]["kernel_sd"].reshape(-1),
+                                   ksd[(best // V) % S].numpy())
+        np.testing.assert_allclose(chosen[score]["noise_sd"].reshape(-1),
+                                   noise[best % V].numpy())
+    assert not all(np.array_equal(chosen["evidence"][k], chosen["loo"][k])
+                   for k in ("length_scale", "kernel_sd", "noise_sd"))
+    with pytest.raises(ValueError, match="fit_score"):
+        MissionSettings(enabled=True, fit_score="cv")
 
 
 def _scattered_observations(E, N, counts, seed=2):

@@ -8,6 +8,8 @@
   planner (the grid posterior's mean and sd).
 * :mod:`ergosense.belief.exact`: batched exact GP regression (float64), and
   :func:`posterior_variance`, a single-set posterior variance.
+* :mod:`ergosense.belief.selection`: scores of hyperparameter candidates, the evidence
+  (:func:`evidence_grid`) and the leave-one-out fit (:func:`loo_grid`).
 """
 
 from ergosense.belief.exact import (

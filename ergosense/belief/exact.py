@@ -32,7 +32,7 @@ import math
 import numpy as np
 import torch
 
-__all__ = ["evidence_grid", "exact_grid_posterior", "exact_posterior", "kernel_matrix",
+__all__ = ["exact_grid_posterior", "exact_posterior", "kernel_matrix",
            "log_marginal_likelihood", "posterior_variance", "shared_trend"]
 
 _KERNELS = ("se", "matern52")
@@ -491,81 +491,3 @@ def shared_trend(G: torch.Tensor, J: torch.Tensor, j: torch.Tensor, members: tor
     half = torch.linalg.solve_triangular(chol[index], G.reshape(B, P, -1), upper=False)
     var_shift = half.square().sum(1).reshape(mean_shift.shape) * w[:, None, None]
     return mean_shift, var_shift, m0
-
-
-def evidence_grid(train_x, resid, train_mask, *, length_scales, signal_sds, noise_sds,
-                  noise_weight=None, trend=None, with_and_without: bool = False) -> torch.Tensor:
-    """``log p(r | X)`` for every candidate of a grid of SE hyperparameters, ``(B, L, S, V)``:
-
-        K = s^2 C_l + sigma^2 D,      C_l[p, q] = exp(-|x_p - x_q|^2 / (2 l^2)),
-        log p(r) = -1/2 r^T K^-1 r - 1/2 log det K - n/2 log(2 pi),
-
-    over ``l`` in ``length_scales`` ``(L,)``, ``s`` in ``signal_sds`` ``(B, S)`` or ``(S,)`` and
-    ``sigma`` in ``noise_sds`` ``(B, V)`` or ``(V,)``; ``D = diag(noise_weight)`` ``(B, n)``
-    (default 1) per-observation noise weights. One symmetric eigendecomposition per length
-    scale, ``D^-1/2 C_l D^-1/2 = Q diag(lambda) Q^T``, gives every ``(s, sigma)`` in ``O(n)``:
-    ``r^T K^-1 r = sum_p (Q^T D^-1/2 r)_p^2 / (s^2 lambda_p + sigma^2)`` and
-    ``log det K = sum_p log(s^2 lambda_p + sigma^2) + sum_p log D_p``. Padded points (mask
-    False) have zero rows in ``C``, so they add eigenvalues 0 whose ``log sigma^2`` is taken out
-    again; they add nothing. Same numbers as :func:`log_marginal_likelihood` (test).
-
-    ``trend``: ``(H (B, n, P), b (B, P))``, a linear trend with coefficients ``~ N(0, diag(b))``
-    marginalised (:func:`exact_grid_posterior`): ``K_y = K + H diag(b) H^T``, by Woodbury and
-    the determinant lemma with ``A = diag(b)^-1 + H^T K^-1 H``, ``u = H^T K^-1 r``:
-    ``r^T K_y^-1 r = r^T K^-1 r - u^T A^-1 u``, ``log det K_y = log det K + log det A +
-    sum log b``; every ``K^-1`` again in the eigenbasis, ``O(n P^2)`` per candidate.
-    ``with_and_without``: a last axis of the evidences, ``(B, L, S, V, 2)`` without the trend
-    and with it from the same eigendecompositions (``(B, L, S, V, 1)`` without a trend).
-
-    Args:
-        train_x: ``(B, n, 2)``; resid, train_mask: ``(B, n)`` residuals ``y - m(X)`` and the
-            mask of the real points.
-    """
-    tx = _as_f64(train_x, "train_x", "(B, n, F)")
-    B, n, _ = tx.shape
-    mask = torch.as_tensor(train_mask).to(torch.bool)
-    w = mask.to(torch.float64)
-    zero = torch.zeros((), dtype=torch.float64)
-    tx = torch.where(mask[..., None], tx, zero)
-    r = torch.where(mask, _as_f64(resid, "resid", "(B, n)"), zero)
-    dw = (torch.ones(B, n, dtype=torch.float64) if noise_weight is None
-          else torch.where(mask, _as_f64(noise_weight, "noise_weight", "(B, n)"), 1.0))
-    dh = dw.sqrt()
-    s2 = torch.as_tensor(signal_sds, dtype=torch.float64).square().expand(B, -1)  # (B, S)
-    v2 = torch.as_tensor(noise_sds, dtype=torch.float64).square().expand(B, -1)   # (B, V)
-    n_real = w.sum(-1)
-    sq = scaled_sq_dist(tx, tx)
-    outer = (w / dh)[:, :, None] * (w / dh)[:, None, :]
-    rs = r / dh
-    if trend is not None:
-        H = _as_f64(trend[0], "trend", "(B, n, P)") * (w / dh)[..., None]
-        b = torch.as_tensor(trend[1], dtype=torch.float64).expand(B, H.shape[-1])
-    out = []
-    for ell in torch.as_tensor(length_scales, dtype=torch.float64).tolist():
-        lam, Q = torch.linalg.eigh(torch.exp(-sq / (2.0 * ell * ell)) * outer)
-        lam = lam.clamp_min(0.0)
-        rh = (Q.transpose(1, 2) @ rs[..., None])[..., 0]  # (B, n)
-        den = s2[:, :, None, None] * lam[:, None, None, :] + v2[:, None, :, None]  # (B,S,V,n)
-        quad = (rh.square()[:, None, None, :] / den).sum(-1)
-        logdet = (torch.log(den).sum(-1) - (n - n_real)[:, None, None] * torch.log(v2)[:, None]
-                  + (torch.log(dw) * w).sum(-1)[:, None, None])
-        if trend is not None:
-            Hh = Q.transpose(1, 2) @ H  # (B, n, P)
-            inv = 1.0 / den
-            u = torch.einsum("bnp,bn,bsvn->bsvp", Hh, rh, inv)
-            A = (torch.diag_embed(1.0 / b)[:, None, None]
-                 + torch.einsum("bnp,bnq,bsvn->bsvpq", Hh, Hh, inv))
-            A_chol = torch.linalg.cholesky(A)
-            z = torch.linalg.solve_triangular(A_chol, u[..., None], upper=False)[..., 0]
-            quad_t = quad - z.square().sum(-1)
-            logdet_t = (logdet + 2 * torch.log(A_chol.diagonal(dim1=-2, dim2=-1)).sum(-1)
-                        + torch.log(b).sum(-1)[:, None, None])
-            pairs = [(quad_t, logdet_t)]
-            if with_and_without:
-                pairs.insert(0, (quad, logdet))
-        else:
-            pairs = [(quad, logdet)]
-        const = 0.5 * n_real[:, None, None] * math.log(2 * math.pi)
-        scores = [-0.5 * q - 0.5 * ld - const for q, ld in pairs]
-        out.append(torch.stack(scores, -1) if with_and_without else scores[0])
-    return torch.stack(out, dim=1)

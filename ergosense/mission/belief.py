@@ -26,7 +26,7 @@ coefficients are Gaussian, ``alpha ~ N(mu_0, b_0)``, ``delta ~ N(mu_1, b_1)`` (`
 trend_sd^2``, ``mu = trend_mean``: the GP and the coefficients' deviations then model
 ``r - H mu``, and ``G mu`` is added back on the grid), and marginalised in closed form
 (:func:`ergosense.belief.exact.exact_grid_posterior` and
-:func:`ergosense.belief.exact.evidence_grid`). The default ``mu = (0, -0.6)``, sds ``(0.5,
+:func:`ergosense.belief.selection.evidence_grid`). The default ``mu = (0, -0.6)``, sds ``(0.5,
 0.3)``, expects the prior to over-state the truth's contrast (its slope 0.4 +- 0.3): a prior
 that is the truth plus an independent error does (regression dilution). ``1 + delta < 1``
 says the prior over-states the truth's contrast and flattens it everywhere: a zero-mean GP
@@ -55,11 +55,14 @@ to match it, which needs a margin (``benchmarks/belief.py``).
 
 Hyperparameters (``closed_loop.fit``, the default): every round, ``(l, s_f, s_n)`` maximise the
 evidence plus a weak log-normal prior over the grid ``fit_length_scales x fit_kernel_sds x
-fit_noise_factors * noise`` (:func:`ergosense.belief.exact.evidence_grid`):
+fit_noise_factors * noise`` (:func:`ergosense.belief.selection.evidence_grid`):
 
     score = log p(r | X, l, s_f, s_n) - sum_h (log h - log h_0)^2 / (2 hyperprior_sd^2),
 
-``h_0`` the configured ``length_scale``, ``kernel_sd`` and the sensor's nominal noise. The prior
+``h_0`` the configured ``length_scale``, ``kernel_sd`` and the sensor's nominal noise
+(``closed_loop.fit_score=loo``: the leave-one-out log predictive density
+:func:`ergosense.belief.selection.loo_grid` in place of the evidence, how well each sample is
+predicted from the others; README, "Belief"). The prior
 keeps a handful of samples from driving them to the grid's ends (a pair with one sample would
 otherwise pick whatever ties first); ``hyperprior_sd = 0`` is plain maximum evidence. With
 ``fit_pool`` the evidence is summed over all elements of the batch, sensor by sensor (one
@@ -85,9 +88,10 @@ import numpy as np
 import torch
 
 from ..belief import ExactGridPosterior, GridPosterior, exact_grid_posterior, reduced_rank_posterior
-from ..belief.exact import evidence_grid, shared_trend
+from ..belief.exact import shared_trend
 from ..belief.groups import compact, count_groups
 from ..belief.reduced_rank import grid_centres
+from ..belief.selection import evidence_grid, loo_grid
 from .measurement import Observations, map_values
 from .settings import MissionSettings
 
@@ -230,9 +234,10 @@ class MapBelief:
                                               r, D, H)
             _, _, noise = self._candidates(index)
             trend = (H, self._trend_var(len(index))) if self.settings.trend else None
-            evidence = evidence_grid(x, r, mask, length_scales=ell, signal_sds=ksd,
-                                     noise_sds=noise, noise_weight=D, trend=trend,
-                                     with_and_without=choose)
+            grid_score = loo_grid if self.settings.fit_score == "loo" else evidence_grid
+            evidence = grid_score(x, r, mask, length_scales=ell, signal_sds=ksd,
+                                  noise_sds=noise, noise_weight=D, trend=trend,
+                                  with_and_without=choose)
             if not choose:
                 evidence = evidence[..., None]
             score[index] = evidence  # (b, L, S, V, n_trend)

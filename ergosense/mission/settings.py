@@ -15,6 +15,7 @@ RESIDUALS = ("log", "additive")
 NOISE_WEIGHTS = ("prior", "observation")
 CONTROLS = ("replan_prior", "oracle")
 TREND_SELECTIONS = ("always", "evidence")
+FIT_SCORES = ("evidence", "loo")
 
 
 @dataclass(frozen=True)
@@ -54,6 +55,10 @@ class MissionSettings:
         fit: choose ``length_scale`` and ``kernel_sd`` every round, per (element, sensor), by
             maximising the evidence (log marginal likelihood) over the grids
             ``fit_length_scales`` x ``fit_kernel_sds`` (exact belief only).
+        fit_score: what the fit maximises: ``evidence`` (the log marginal likelihood) or
+            ``loo`` (the leave-one-out log predictive density of the samples, Rasmussen &
+            Williams eq. 5.10-5.12: each sample predicted from the others), each plus the
+            hyperprior.
         fit_length_scales, fit_kernel_sds: the candidate grids of the fit;
             fit_noise_factors: the noise std candidates, multiples of ``noise``.
         hyperprior_sd: std (log units) of the log-normal prior on each hyperparameter, centred
@@ -112,6 +117,7 @@ class MissionSettings:
     floor: float = 1e-3
     noise_floor: float = 1e-3
     fit: bool = True
+    fit_score: str = "evidence"
     fit_length_scales: tuple = (0.03, 0.05, 0.08, 0.13, 0.2)
     fit_kernel_sds: tuple = (0.125, 0.18, 0.25, 0.35, 0.5, 0.7, 1.0, 1.4, 2.0)
     fit_noise_factors: tuple = (1.0, 2.0, 4.0)
@@ -155,6 +161,7 @@ class MissionSettings:
         check_positive(self.floor, name="closed_loop.floor")
         check_positive(self.noise_floor, name="closed_loop.noise_floor")
         check_positive_int(self.fit_max_points, name="closed_loop.fit_max_points")
+        check_choice(self.fit_score, FIT_SCORES, name="closed_loop.fit_score")
         check_choice(self.residual, RESIDUALS, name="closed_loop.residual")
         check_choice(self.noise_weight, NOISE_WEIGHTS, name="closed_loop.noise_weight")
         check_positive(self.log_offset, name="closed_loop.log_offset")
