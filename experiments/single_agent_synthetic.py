@@ -19,6 +19,7 @@ import torch
 import ergosense as es
 from ergosense.combine import combine
 from ergosense.maps import synthetic_maps
+from ergosense.methods import MethodSpec, get_method
 
 METHODS = ["uniform", "heuristic", "greedy", "mosse_free", "mosse_equal", "mosse_systematic",
            "mosse_free_polish", "mosse_equal_polish", "mosse_systematic_polish"]
@@ -45,10 +46,12 @@ def main():
     rows = []
     for budget in BUDGETS:
         problem = base.with_budget(budget)
-        trajectory = es.plain_trajectory(problem, settings)    # shared by both baselines
+        trajectory = es.plain_trajectory(problem, settings)    # shared by the plain methods
         for method in METHODS:
             t = time.perf_counter()
-            plan = es.solve(problem, method, settings, trajectory=trajectory)
+            spec = get_method(method)
+            plain = isinstance(spec, MethodSpec) and spec.trajectory == "plain"
+            plan = es.solve(problem, method, settings, trajectory=trajectory if plain else None)
             ev = es.evaluate(problem, plan.positions, plan.samples)
             for s in range(args.setups):
                 for i in range(problem.n_objectives):

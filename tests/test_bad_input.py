@@ -565,3 +565,18 @@ def test_atomic_write_into_read_only_directory_names_it(tmp_path):
         assert list(ro.iterdir()) == []
     finally:
         ro.chmod(0o700)
+
+
+def test_solve_names_a_plain_trajectory_given_to_a_method_that_needs_decisions():
+    """A MO-SS-E method chooses samples from a joint solution's relaxed decisions: a plain
+    trajectory (no decisions) handed to it is refused with a clear error, not a crash deep in
+    the projection; a plain-trajectory method takes it."""
+    from ergosense import plain_trajectory
+
+    p = problem()
+    settings = SolverSettings(iterations=3)
+    trajectory = plain_trajectory(p, settings)
+    with pytest.raises(ValueError, match="relaxed decisions.*mosse_free|mosse_free.*relaxed"):
+        solve(p, "mosse_free", settings, trajectory=trajectory)
+    plan = solve(p, "uniform", settings, trajectory=trajectory)
+    assert torch.equal(plan.positions, trajectory.positions)

@@ -157,6 +157,10 @@ def solve(
     if spec.trajectory == "plain":
         traj = trajectory or optimise_plain(problem, settings, init=init, callbacks=callbacks)
     elif spec.trajectory == "mosse":
+        if trajectory is not None and trajectory.decisions is None:
+            raise ValueError(f"method {method!r} chooses its samples from a joint solution's "
+                             "relaxed decisions; the trajectory given has none (a plain "
+                             "trajectory?): pass a joint solution (optimise_mosse) or none")
         traj = trajectory or optimise_mosse(
             problem, joint_settings(spec, settings, polish_iterations), init=init,
             targets=sensor_targets(problem, spec.targets), callbacks=callbacks)
