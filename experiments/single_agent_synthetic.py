@@ -1,7 +1,8 @@
 """Single agent, 25 seeded synthetic setups, 3 objectives, budgets 10/25/50/85 %: every method.
 
 Uses the Python API only (no Hydra). Writes ``results/single_agent_synthetic.{md,csv}``: the mean
-ergodic metric per objective and budget for each method, and the mean over objectives.
+ergodic metric per objective and budget for each method, and the mean over objectives (the rows
+carry the seed, the iterations and the code version; run from a committed tree).
 
     python experiments/single_agent_synthetic.py [--iterations 300] [--out results]
 """
@@ -18,6 +19,7 @@ import torch
 
 import ergosense as es
 from ergosense.combine import combine
+from ergosense.experiment.job import code_version
 from ergosense.maps import synthetic_maps
 from ergosense.methods import MethodSpec, get_method
 
@@ -61,6 +63,8 @@ def main():
             print(f"budget {budget:.0%} {method:20s} mean metric {ev.metric.mean():.4f} "
                   f"({time.perf_counter() - t:.1f} s)")
     df = pd.DataFrame(rows)
+    # what produced the rows: the maps' and solver's seed, the iterations, the code
+    df["seed"], df["iterations"], df["code_version"] = 0, args.iterations, code_version()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     df.to_csv(out / "single_agent_synthetic.csv", index=False)
