@@ -41,8 +41,9 @@ def _eigen_candidates(train_x, resid, train_mask, length_scales, signal_sds, noi
 
     Returns ``(common, per_length_scale)``: ``common`` a dict (``w``, ``dw``, ``n``, ``n_real``,
     ``v2``, ``b``), and a generator of dicts (``Q`` ``(B, n, n)``, ``rh`` ``(B, n)``, ``den``
-    ``(B, S, V, n)``, and with a trend ``Hh`` ``(B, n, P)``) in the order of
-    ``length_scales``."""
+    ``(B, S, V, n)``, ``inv = 1 / den``, and with a trend ``Hh = Q^T H`` ``(B, n, P)``, ``u =
+    H^T K^-1 r`` ``(B, S, V, P)`` and the Cholesky factor of ``A = diag(b)^-1 + H^T K^-1 H``
+    ``(B, S, V, P, P)``) in the order of ``length_scales``."""
     tx = _as_f64(train_x, "train_x", "(B, n, F)")
     B, n, _ = tx.shape
     mask = torch.as_tensor(train_mask).to(torch.bool)
@@ -68,10 +69,16 @@ def _eigen_candidates(train_x, resid, train_mask, length_scales, signal_sds, noi
         for ell in torch.as_tensor(length_scales, dtype=torch.float64).tolist():
             lam, Q = torch.linalg.eigh(torch.exp(-sq / (2.0 * ell * ell)) * outer)
             lam = lam.clamp_min(0.0)
-            out = {"Q": Q, "rh": (Q.transpose(1, 2) @ rs[..., None])[..., 0],
-                   "den": s2[:, :, None, None] * lam[:, None, None, :] + v2[:, None, :, None]}
+            rh = (Q.transpose(1, 2) @ rs[..., None])[..., 0]
+            den = s2[:, :, None, None] * lam[:, None, None, :] + v2[:, None, :, None]
+            out = {"Q": Q, "rh": rh, "den": den, "inv": 1.0 / den}
             if H is not None:
-                out["Hh"] = Q.transpose(1, 2) @ H
+                Hh = Q.transpose(1, 2) @ H
+                inv = out["inv"]
+                A = (torch.diag_embed(1.0 / b)[:, None, None]
+                     + torch.einsum("bnp,bnq,bsvn->bsvpq", Hh, Hh, inv))
+                out.update(Hh=Hh, u=torch.einsum("bnp,bn,bsvn->bsvp", Hh, rh, inv),
+                           A_chol=torch.linalg.cholesky(A))
             yield out
 
     return common, per_length_scale()
@@ -112,13 +119,8 @@ def evidence_grid(train_x, resid, train_mask, *, length_scales, signal_sds, nois
         logdet = (torch.log(den).sum(-1) - (n - n_real)[:, None, None] * torch.log(v2)[:, None]
                   + (torch.log(dw) * w).sum(-1)[:, None, None])
         if trend is not None:
-            Hh = g["Hh"]  # (B, n, P)
-            inv = 1.0 / den
-            u = torch.einsum("bnp,bn,bsvn->bsvp", Hh, rh, inv)
-            A = (torch.diag_embed(1.0 / b)[:, None, None]
-                 + torch.einsum("bnp,bnq,bsvn->bsvpq", Hh, Hh, inv))
-            A_chol = torch.linalg.cholesky(A)
-            z = torch.linalg.solve_triangular(A_chol, u[..., None], upper=False)[..., 0]
+            A_chol = g["A_chol"]
+            z = torch.linalg.solve_triangular(A_chol, g["u"][..., None], upper=False)[..., 0]
             quad_t = quad - z.square().sum(-1)
             logdet_t = (logdet + 2 * torch.log(A_chol.diagonal(dim1=-2, dim2=-1)).sum(-1)
                         + torch.log(b).sum(-1)[:, None, None])
@@ -149,24 +151,20 @@ def loo_grid(train_x, resid, train_mask, *, length_scales, signal_sds, noise_sds
     """
     c, grid = _eigen_candidates(train_x, resid, train_mask, length_scales, signal_sds,
                                 noise_sds, noise_weight, trend)
-    w, dw, n_real, b = c["w"], c["dw"], c["n_real"], c["b"]
+    w, dw, n_real = c["w"], c["dw"], c["n_real"]
     const = 0.5 * n_real[:, None, None] * math.log(2 * math.pi)
     log_dw = (torch.log(dw) * w).sum(-1)[:, None, None]
     out = []
     for g in grid:
-        Q, rh, inv = g["Q"], g["rh"], 1.0 / g["den"]
+        Q, rh, inv = g["Q"], g["rh"], g["inv"]
         alpha = torch.einsum("bpn,bsvn->bsvp", Q, rh[:, None, None, :] * inv)  # whitened
         diag = torch.einsum("bpn,bsvn->bsvp", Q.square(), inv)
         variants = [(alpha, diag)]
         if trend is not None:
-            Hh = g["Hh"]
-            u = torch.einsum("bnp,bn,bsvn->bsvp", Hh, rh, inv)
-            A = (torch.diag_embed(1.0 / b)[:, None, None]
-                 + torch.einsum("bnp,bnq,bsvn->bsvpq", Hh, Hh, inv))
-            A_chol = torch.linalg.cholesky(A)
-            M = torch.einsum("bpn,bnq,bsvn->bsvpq", Q, Hh, inv)  # K^-1 H, whitened (b,s,v,n,P)
+            A_chol = g["A_chol"]
+            M = torch.einsum("bpn,bnq,bsvn->bsvpq", Q, g["Hh"], inv)  # K^-1 H, whitened (b,s,v,n,P)
             half = torch.linalg.solve_triangular(A_chol, M.transpose(-1, -2), upper=False)
-            coef = torch.cholesky_solve(u[..., None], A_chol)[..., 0]  # A^-1 u
+            coef = torch.cholesky_solve(g["u"][..., None], A_chol)[..., 0]  # A^-1 u
             with_trend = (alpha - (M @ coef[..., None])[..., 0], diag - half.square().sum(-2))
             variants = [with_trend] if not with_and_without else [(alpha, diag), with_trend]
         scores = []
