@@ -25,6 +25,7 @@ from ergosense.combine import CombineSettings, candidate_weights, combine
 from ergosense.core.dynamics import make_dynamics
 from ergosense.experiment import io, runner, schema, setups
 from ergosense.maps import load_elevation, load_maps, perturb_maps
+from ergosense.mission import MissionSettings, run_mission
 from ergosense.sampling.projection import project
 from ergosense.sampling.quotas import quotas
 
@@ -60,6 +61,15 @@ def lam_for(p):
 
 
 SMALL = problem()  # S = 1, M = 2, T = 8, N = 2
+
+
+def _mission(*, mission=None, seed=0, element_setup=(0,), prior=None):
+    """``run_mission`` on SMALL with one argument made bad (the checks run before any solve)."""
+    truth = MAPS[None]
+    return run_mission(SMALL, truth, truth if prior is None else prior, "uniform",
+                       SolverSettings(iterations=1),
+                       MissionSettings(enabled=True, rounds=2) if mission is None else mission,
+                       seed=seed, setup_ids=[0], element_setup=list(element_setup))
 
 NON_INT = ("validation.check_positive_int calls int(value) before its own check, so None, inf, "
            "nan and non-numeric strings escape as Python's TypeError/OverflowError/ValueError "
@@ -167,8 +177,8 @@ API_CASES = [
                  r"maps give 2 setups but teams give 3", id="setup-count-mismatch"),
     # ---- K, T, dt, u_max, domain
     pytest.param(lambda: problem(K=0), ValueError,
-                 r"K \(wave numbers per axis\) must be an integer >= 1, got 0$", id="K-0"),
-    pytest.param(lambda: problem(K=-1), ValueError, r"integer >= 1, got -1", id="K-negative"),
+                 r"K \(wave numbers per axis\) must be an integer >= 2, got 0$", id="K-0"),
+    pytest.param(lambda: problem(K=-1), ValueError, r"integer >= 2, got -1", id="K-negative"),
     pytest.param(lambda: problem(K=3.5), TypeError, r"K \(wave numbers per axis\).*got 3\.5",
                  id="K-fraction"),
     pytest.param(lambda: problem(K="4"), TypeError, r"K \(wave numbers per axis\).*got '4'",
@@ -355,6 +365,39 @@ API_CASES = [
                  id="runner-budget-empty"),
     pytest.param(lambda: runner.budgets_of({"budget": [0.5, 1.25]}), ValueError,
                  r"got 1\.25", id="runner-budget-above-one"),
+    # ---- problem sizes and seeds
+    pytest.param(lambda: problem(K=1), ValueError,
+                 r"K \(wave numbers per axis\) must be an integer >= 2, got 1", id="K-1"),
+    pytest.param(lambda: problem(seeds=[-1]), ValueError,
+                 r"seeds must be non-negative integers, got min -1", id="seeds-negative"),
+    pytest.param(lambda: problem(seeds=[0.5]), ValueError, r"seeds must be integers",
+                 id="seeds-float"),
+    # ---- combine settings, checked when made (not at the search)
+    pytest.param(lambda: CombineSettings(step=0), ValueError,
+                 r"combine step must be a number in \(0, 1\], got 0", id="combine-step-0"),
+    pytest.param(lambda: CombineSettings(step=0.3), ValueError,
+                 r"combine step must divide 1 exactly", id="combine-step-0.3"),
+    pytest.param(lambda: CombineSettings(candidates="dirichlet", count=0), ValueError,
+                 r"combine count must be an integer >= 1, got 0", id="combine-count-0"),
+    pytest.param(lambda: CombineSettings(strategy="given"), ValueError,
+                 r"combine strategy 'given' needs weights \(combine.weights", id="combine-given"),
+    # ---- mission settings and the mission's arguments
+    pytest.param(lambda: MissionSettings(enabled="yes"), TypeError,
+                 r"closed_loop.enabled must be true or false, got 'yes'", id="mission-enabled"),
+    pytest.param(lambda: MissionSettings(fit="no"), TypeError,
+                 r"closed_loop.fit must be true or false, got 'no'", id="mission-fit-str"),
+    pytest.param(lambda: MissionSettings(floor=2.0), ValueError,
+                 r"closed_loop.floor must be in \(0, 1\), got 2\.0", id="mission-floor"),
+    pytest.param(lambda: _mission(mission={"rounds": 2}), TypeError,
+                 r"mission must be a MissionSettings .*, got dict", id="mission-dict"),
+    pytest.param(lambda: _mission(seed=-1), ValueError, r"seed must be an integer >= 0, got -1",
+                 id="mission-seed"),
+    pytest.param(lambda: _mission(element_setup=[5]), ValueError,
+                 r"element_setup must index the 1 setup_ids \(0 to 0\), got values 5 to 5",
+                 id="mission-element-setup"),
+    pytest.param(lambda: _mission(prior=np.ones((1, 2, 4, 3))), ValueError,
+                 r"true_maps \(1, 2, 8, 6\) and prior_maps \(1, 2, 4, 3\) must have the same "
+                 r"shape", id="mission-grids"),
 ]
 
 
@@ -526,9 +569,15 @@ def test_unknown_group_option_is_hydras_missing_config_error(override, match):
     pytest.param("problem.dynamics=rover", r"unknown dynamics 'rover'", id="dynamics"),
     pytest.param("dtype=float16", r"unknown dtype 'float16'; expected one of \['float32', "
                  r"'float64'\]", id="dtype"),
+    pytest.param("prior.model=shift prior.noise=0.3",
+                 r"prior.noise=0.3 is not used by prior.model=shift .*set prior.noise=0",
+                 id="prior-noise-with-shift"),
+    pytest.param("prior.shift=2 prior.noise=0.5",
+                 r"prior.shift=2(\.0)? is used only by prior.model=shift, not by "
+                 r"prior.model=multiplicative", id="prior-shift-without-shift"),
 ])
 def test_values_the_schema_cannot_type_check_fail_in_run_cell(override, match):
-    cfg = OmegaConf.to_container(_compose([*TINY, override]), resolve=True)
+    cfg = OmegaConf.to_container(_compose([*TINY, *override.split()]), resolve=True)
     with pytest.raises(ValueError, match=match):
         runner.run_cell(cfg)
 
@@ -552,6 +601,16 @@ def test_write_table_under_a_regular_file_names_the_file(tmp_path):
     with pytest.raises(OSError, match=r"results_file"):
         io.write_table(pd.DataFrame({"a": [1]}), blocker / "results")
     assert list(tmp_path.iterdir()) == [blocker]
+
+
+def test_a_cache_dir_that_cannot_be_made_is_named(tmp_path):
+    from ergosense.experiment.cache import cached
+
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    with pytest.raises(OSError, match=r"cache_dir '.*a_file/cache' cannot be created or "
+                                      r"written .*expected a writable folder"):
+        cached(blocker / "cache", "moes", {"k": 1}, lambda: {"x": np.zeros(1)})
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root ignores directory permissions")

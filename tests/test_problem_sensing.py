@@ -597,7 +597,7 @@ def test_make_problem_rejects_bad_teams(teams, match):
         (dict(T=1), ValueError, r"T \(time steps\) must be an integer >= 2"),
         (dict(T=0), ValueError, r"T \(time steps\)"),
         (dict(T=2.5), TypeError, r"T \(time steps\)"),
-        (dict(K=0), ValueError, r"K \(wave numbers per axis\) must be an integer >= 1"),
+        (dict(K=0), ValueError, r"K \(wave numbers per axis\) must be an integer >= 2"),
         (dict(K=-3), ValueError, r"K \(wave numbers"),
         (dict(dt=0.0), ValueError, "dt must be a positive"),
         (dict(u_max=-1.0), ValueError, "u_max must be a positive"),

@@ -69,6 +69,16 @@ class CombineSettings:
         check_choice(self.candidates, CANDIDATES, name="combine candidates")
         check_positive_int(self.pop_size, name="combine pop_size", minimum=2)
         check_positive_int(self.generations, name="combine generations", minimum=0)
+        if self.candidates == "lattice":  # the spacing, checked now rather than at the search
+            try:
+                simplex_lattice(2, self.step)
+            except ValueError as err:
+                raise ValueError(f"combine {err}") from None
+        if self.candidates == "dirichlet":
+            check_positive_int(self.count, name="combine count")
+        if self.strategy == "given" and self.weights is None:
+            raise ValueError("combine strategy 'given' needs weights (combine.weights: one per "
+                             "objective)")
 
 
 def candidate_weights(n_objectives: int, *, kind: str = "lattice", step: float = 0.25,

@@ -19,6 +19,7 @@ from .validation import (
     check_maps,
     check_positive,
     check_positive_int,
+    check_seeds,
     check_sensor_suite,
 )
 
@@ -313,7 +314,9 @@ def make_problem(
     device = check_device(device)
     if not isinstance(domain, Domain):
         domain = Domain(*domain)
-    K = check_positive_int(K, name="K (wave numbers per axis)")
+    # K = 1 keeps only the constant basis function, whose coefficient every trajectory matches:
+    # the metric would be 0 for any plan
+    K = check_positive_int(K, name="K (wave numbers per axis)", minimum=2)
     T = check_positive_int(T, name="T (time steps)", minimum=2)
     dt = check_positive(dt, name="dt")
     u_max = check_positive(u_max, name="u_max")
@@ -339,9 +342,10 @@ def make_problem(
     sizes = [t.shape[0] for t in team_list]
     M = max(sizes)
 
-    seeds_arr = np.arange(S) if seeds is None else np.asarray(seeds, dtype=np.int64).reshape(-1)
+    seeds_arr = np.arange(S) if seeds is None else np.asarray(seeds).reshape(-1)
     if seeds_arr.shape != (S,):
         raise ValueError(f"seeds must have shape ({S},), got {seeds_arr.shape}")
+    seeds_arr = np.asarray(check_seeds(seeds_arr, S), dtype=np.int64)
 
     budgets = budget_array(budget, S)
 

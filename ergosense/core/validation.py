@@ -127,6 +127,14 @@ def check_instance(value, cls: type, *, name: str, what: str):
     return value
 
 
+def check_bool(value, *, name: str) -> bool:
+    """``True`` or ``False`` (a numpy bool too); anything else, e.g. the string ``"no"`` (which
+    Python would take as true), raises a ``TypeError`` naming ``name``."""
+    if not isinstance(value, bool | np.bool_):
+        raise TypeError(f"{name} must be true or false, got {value!r}")
+    return bool(value)
+
+
 def check_integer(value, *, name: str, minimum: int = 0,
                   wrong_type: type[Exception] = TypeError) -> int:
     """An integer (a Python or numpy integer; not a bool, nor a float even if whole) ``>=

@@ -31,7 +31,12 @@ def cached(cache_dir: Path | None, name: str, key: dict, compute) -> dict:
     # the code too: an entry computed by other code is never served (the config alone would
     # let a changed engine read its predecessor's results under its own code version)
     path = Path(cache_dir) / f"{name}-{config_hash({**key, '_code': artifacts.source_hash()})}.npz"
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OSError(f"cache_dir {str(cache_dir)!r} cannot be created or written "
+                      f"({err.strerror or err}); expected a writable folder (or leave "
+                      "cache_dir unset: the sweep folder's cache/)") from None
     with _locked(path.with_suffix(".lock")):
         if path.exists():
             try:

@@ -16,7 +16,13 @@ The estimate adds, in bytes:
 - MO-ES's candidates (``setups x candidates`` trajectories, real team sizes);
 - a mission's beliefs (``rounds`` posterior means and sds per element and sensor, float32) and
   the belief update's float64 working set (``BELIEF_GRIDS`` grids per element and sensor: the
-  prior, the posterior's mean and variance, the trend's two features and their shared shifts).
+  prior, the posterior's mean and variance, the trend's two features and their shared shifts);
+- the belief's matrices, float64, ``BELIEF_MATRICES`` per element and sensor, all pairs at once:
+  the exact GP's ``n x n`` kernel and its factor (``n`` = the prior samples plus the most
+  samples a pair can take, ``ceil(budget T)`` per agent), or the reduced-rank GP's ``F x F``
+  precision (``F = n_basis^2``).
+
+The refusal names the largest of these parts and the settings that size it.
 
 The constants were calibrated on this machine's measured peaks (``ru_maxrss``): 25 and 200
 heterogeneous setups x 4 budgets, MO-ES included, measured 543 MB and 735 MB against 615 MB and
@@ -25,6 +31,7 @@ heterogeneous setups x 4 budgets, MO-ES included, measured 543 MB and 735 MB aga
 
 from __future__ import annotations
 
+import math
 import os
 
 import numpy as np
@@ -41,22 +48,47 @@ PER_SENSOR_STEP = 20.0
 PER_CHUNK_POINT = 3400.0
 PER_CANDIDATE_STEP = 64.0
 BELIEF_GRIDS = 8
+BELIEF_MATRICES = 3
+
+#: What sizes each part of the estimate (named by a refusal).
+PART_SETTINGS = {
+    "process": "the interpreter and libraries",
+    "plans": "setups, budgets, team sizes, problem.T",
+    "maps": "setups, dataset.grid",
+    "batch": "solver.chunk_points",
+    "MO-ES": "combine.candidates / step / count / pop_size",
+    "beliefs": "closed_loop.rounds, dataset.grid",
+    "belief matrices": "closed_loop.prior_samples, budget, team sizes, problem.T, "
+                       "closed_loop.belief / n_basis",
+}
 
 
-def estimate_bytes(*, setups: int, budgets: int, max_team: int, mean_team: float, T: int,
+def estimate_parts(*, setups: int, budgets: int, max_team: int, mean_team: float, T: int,
                    N: int, grid_cells: int, chunk_points: int, candidates: int = 0,
-                   rounds: int = 0) -> float:
-    """The estimated peak memory of one job (module docstring), in bytes."""
+                   rounds: int = 0, belief_size: int = 0) -> dict[str, float]:
+    """The parts of one job's estimated peak memory (module docstring), in bytes, by name
+    (:data:`PART_SETTINGS`); ``belief_size``: ``n`` (exact GP) or ``F`` (reduced rank)."""
     E = setups * budgets
     padded = E * max_team * T
-    arrays = padded * (PER_AGENT_STEP + PER_SENSOR_STEP * N)
-    maps = setups * N * grid_cells * 8 * 3 + E * N * grid_cells * 4 * 2
-    chunk = min(chunk_points or padded, padded) * PER_CHUNK_POINT
-    moes = setups * candidates * mean_team * T * PER_CANDIDATE_STEP
     beliefs = rounds * E * N * grid_cells * 4 * 2 * 2
     if rounds:
         beliefs += E * N * grid_cells * 8 * BELIEF_GRIDS
-    return BASE + arrays + maps + chunk + moes + beliefs
+    return {
+        "process": BASE,
+        "plans": padded * (PER_AGENT_STEP + PER_SENSOR_STEP * N),
+        "maps": setups * N * grid_cells * 8 * 3 + E * N * grid_cells * 4 * 2,
+        "batch": min(chunk_points or padded, padded) * PER_CHUNK_POINT,
+        "MO-ES": setups * candidates * mean_team * T * PER_CANDIDATE_STEP,
+        "beliefs": beliefs,
+        "belief matrices": (E * N * float(belief_size) ** 2 * 8 * BELIEF_MATRICES
+                            if rounds else 0.0),
+    }
+
+
+def estimate_bytes(**sizes) -> float:
+    """The estimated peak memory of one job (module docstring), in bytes: the sum of
+    :func:`estimate_parts` (same keywords)."""
+    return sum(estimate_parts(**sizes).values())
 
 
 def available_bytes() -> float | None:
@@ -74,8 +106,11 @@ def available_bytes() -> float | None:
         return None
 
 
-def check_memory(estimate: float, limit_gb: float | None) -> None:
-    """``ValueError`` if ``estimate`` exceeds ``limit_gb`` (default: the available memory)."""
+def check_memory(estimate: float | dict, limit_gb: float | None) -> None:
+    """``ValueError`` if ``estimate`` (bytes, or :func:`estimate_parts`: then the refusal names
+    the largest part) exceeds ``limit_gb`` (default: the available memory)."""
+    parts = estimate if isinstance(estimate, dict) else None
+    estimate = sum(parts.values()) if parts is not None else estimate
     if limit_gb is not None:
         check_positive(limit_gb, name="memory_limit_gb",
                        what="a positive number of GB (or null: the available memory)")
@@ -83,14 +118,23 @@ def check_memory(estimate: float, limit_gb: float | None) -> None:
     if limit is None or estimate <= limit:
         return
     source = "memory_limit_gb" if limit_gb is not None else "available on this machine"
+    advice = "reduce setups, budgets, team sizes or problem.T, or split the sweep"
+    if parts is not None:
+        name = max(parts, key=parts.get)
+        advice = (f"the largest part is {name} ({parts[name] / 1e9:.1f} GB: "
+                  f"{PART_SETTINGS[name]}); reduce those, or split the sweep")
     raise ValueError(
         f"this job needs about {estimate / 1e9:.1f} GB (estimate), more than the "
-        f"{limit / 1e9:.1f} GB {source}; reduce setups, budgets, team sizes or problem.T, or "
-        "split the sweep (set memory_limit_gb to override)")
+        f"{limit / 1e9:.1f} GB {source}; {advice} (set memory_limit_gb to override)")
 
 
 def memory_estimate(cfg: dict) -> float:
     """The job's estimated peak memory in bytes (:func:`estimate_bytes`), from its config alone."""
+    return sum(memory_parts(cfg).values())
+
+
+def memory_parts(cfg: dict) -> dict[str, float]:
+    """The parts of :func:`memory_estimate` (:func:`estimate_parts`), from the config alone."""
     data, p = cfg["dataset"], cfg["problem"]
     ids, sizes = setup_plan(cfg["setups"], cfg["scenario"]["team_sizes"],
                             bool(cfg["scenario"].get("per_size", False)))
@@ -106,8 +150,15 @@ def memory_estimate(cfg: dict) -> float:
                       else c["count"] if c["candidates"] == "dirichlet"
                       else len(candidate_weights(max(N, 1), step=c["step"])))
     mission = cfg["closed_loop"]
-    return estimate_bytes(
-        setups=len(ids), budgets=len(budgets_of(cfg)), max_team=int(max(sizes)),
+    budgets = budgets_of(cfg)
+    if mission.get("belief", "exact") == "reduced_rank":
+        belief_size = int(mission["n_basis"]) ** 2
+    else:  # the most observations one (element, sensor) pair can hold
+        belief_size = (int(mission.get("prior_samples") or 0)
+                       + math.ceil(float(max(budgets)) * int(p["T"])) * int(max(sizes)))
+    return estimate_parts(
+        setups=len(ids), budgets=len(budgets), max_team=int(max(sizes)),
         mean_team=float(np.mean(sizes)), T=int(p["T"]), N=max(N, 1),
         grid_cells=int(data["grid"]) ** 2, chunk_points=int(cfg["solver"]["chunk_points"]),
-        candidates=candidates, rounds=int(mission["rounds"]) if mission["enabled"] else 0)
+        candidates=candidates, rounds=int(mission["rounds"]) if mission["enabled"] else 0,
+        belief_size=belief_size)

@@ -15,7 +15,7 @@ A cell is one batched computation:
 
 With ``closed_loop.enabled`` the cell's missions run instead (:mod:`.missions`). Cached results
 go through :mod:`.serialise`; the memory estimate before anything is allocated is
-:func:`.memory.memory_estimate`.
+:func:`.memory.memory_parts`.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ from .config import (
     solver_settings,
     without,
 )
-from .memory import check_memory, memory_estimate
+from .memory import check_memory, memory_parts
 from .missions import mission_cell
 from .outputs import Cell, plan_arrays, result_rows
 from .serialise import trajectory_from_arrays, trajectory_to_arrays
@@ -133,7 +133,7 @@ def run_cell(cfg: dict, *, cache_dir: Path | None = None, callbacks=(),
     if not mission.enabled and mission.rounds != 1:  # else an offline plan, silently
         raise ValueError(f"closed_loop.rounds={mission.rounds} needs closed_loop.enabled=true "
                          "(or experiment=closed_loop); without it the job plans offline")
-    check_memory(memory_estimate(cfg), cfg.get("memory_limit_gb"))
+    check_memory(memory_parts(cfg), cfg.get("memory_limit_gb"))
     setups = make_setups(cfg["dataset"], cfg["scenario"], setups=cfg["setups"], seed=cfg["seed"],
                          domain=cfg["problem"]["domain"])
     prior = cfg["prior"]

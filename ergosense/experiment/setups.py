@@ -283,8 +283,17 @@ def planning_prior(setups: Setups, prior, seed: int) -> np.ndarray:
     and its id) when the model's strength (:func:`prior_strength`) is above 0. The strengths
     default to 0, so a user's prior is used exactly as read unless ``prior.noise`` (or
     ``prior.shift`` for ``prior.model=shift``) is set above 0; a value set by a preset counts
-    (``experiment=closed_loop`` sweeps ``prior.noise``).
+    (``experiment=closed_loop`` sweeps ``prior.noise``). A strength the model does not use
+    (``prior.noise`` with ``shift``, ``prior.shift`` with the others) is an error rather than
+    a value recorded in the rows but ignored.
     """
+    model, noise, shift = prior["model"], prior["noise"], prior["shift"]
+    if model == "shift" and noise:
+        raise ValueError(f"prior.noise={noise!r} is not used by prior.model=shift (its error is "
+                         "a warp of prior.shift cells); set prior.noise=0")
+    if model != "shift" and shift:
+        raise ValueError(f"prior.shift={shift!r} is used only by prior.model=shift, not by "
+                         f"prior.model={model}; set prior.shift=0")
     base = setups.maps if setups.prior is None else setups.prior
     return perturb_maps(base, float(prior["noise"]), float(prior["length"]), seed,
                         setups.ids, model=prior["model"], shift=float(prior["shift"]))

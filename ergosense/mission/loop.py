@@ -32,7 +32,13 @@ from ..core.basis import pooled_outer_sum
 from ..core.evaluate import evaluate
 from ..core.problem import PastStatistics, Problem
 from ..core.solver import SolverSettings
-from ..core.validation import check_choice, check_maps
+from ..core.validation import (
+    check_choice,
+    check_instance,
+    check_integer,
+    check_maps,
+    check_seeds,
+)
 from ..methods import Plan, solve
 from ..sampling.projection import project_one, project_one_shared
 from .belief import MapBelief, relative_rmse
@@ -232,12 +238,29 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
             belief settings: the missions of one cell share it); ``None``: computed here.
     """
     check_choice(plan_on, PLAN_ON, name="plan_on")
+    check_instance(problem, Problem, name="problem", what="an ergosense Problem (make_problem)")
+    check_instance(mission, MissionSettings, name="mission",
+                   what="a MissionSettings (ergosense.mission.MissionSettings(...))")
+    seed = check_integer(seed, name="seed", minimum=0)
     E, M, T, N = problem.n_setups, problem.max_agents, problem.T, problem.n_objectives
+    shapes = {}
     for name, maps in (("true_maps", true_maps), ("prior_maps", prior_maps)):
-        shape = check_maps(maps, name=name).shape
+        shape = shapes[name] = check_maps(maps, name=name).shape
         if len(shape) != 4 or shape[:2] != (E, N):
             raise ValueError(f"{name} must have shape ({E}, {N}, G1, G2) (the problem's elements "
                              f"and sensors), got {shape}")
+    if shapes["true_maps"] != shapes["prior_maps"]:
+        raise ValueError(f"true_maps {shapes['true_maps']} and prior_maps {shapes['prior_maps']} "
+                         "must have the same shape (the same grid, co-registered)")
+    setup_ids = check_seeds(setup_ids, len(np.asarray(setup_ids).reshape(-1)))
+    element_setup = np.asarray(element_setup)
+    if element_setup.shape != (E,) or not np.issubdtype(element_setup.dtype, np.integer):
+        raise ValueError(f"element_setup must be {E} integers (one setup index per element), "
+                         f"got shape {element_setup.shape} and dtype {element_setup.dtype}")
+    if E and (element_setup.min() < 0 or element_setup.max() >= len(setup_ids)):
+        raise ValueError(f"element_setup must index the {len(setup_ids)} setup_ids (0 to "
+                         f"{len(setup_ids) - 1}), got values {element_setup.min()} to "
+                         f"{element_setup.max()}")
     lengths = problem.domain.lengths
     bounds = mission.boundaries(T)
     true_t = torch.as_tensor(np.asarray(true_maps), dtype=torch.float64)

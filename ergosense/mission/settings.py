@@ -7,7 +7,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.validation import check_choice, check_non_negative, check_positive, check_positive_int
+from ..core.validation import (
+    check_bool,
+    check_choice,
+    check_interval,
+    check_non_negative,
+    check_positive,
+    check_positive_int,
+)
 
 PLANNING_MAPS = ("mean", "ucb", "explore")
 BELIEFS = ("exact", "reduced_rank")
@@ -50,7 +57,8 @@ class MissionSettings:
             later rounds start from the previous round's plan.
         belief: ``exact`` GP regression (float64) or the ``reduced_rank`` GP in the cosine basis.
         n_basis, margin: the reduced-rank GP's basis size per axis and domain margin.
-        floor: planning maps are clipped below at ``floor`` times their maximum (positive mass).
+        floor: planning maps are clipped below at ``floor`` times their maximum (positive mass),
+            in ``(0, 1)``.
         noise_floor: the belief assumes at least this relative noise std (numerical safety).
         fit: choose ``length_scale`` and ``kernel_sd`` every round, per (element, sensor), by
             maximising the evidence (log marginal likelihood) over the grids
@@ -137,6 +145,8 @@ class MissionSettings:
     trend_select: str = "always"
 
     def __post_init__(self):
+        for name in ("enabled", "fit", "fit_pool", "keep_incumbent", "trend"):
+            check_bool(getattr(self, name), name=f"closed_loop.{name}")
         check_positive_int(self.rounds, name="closed_loop.rounds")
         if isinstance(self.noise, str | bytes):
             raise TypeError(f"closed_loop.noise must be a number >= 0 or one per sensor, got "
@@ -158,7 +168,8 @@ class MissionSettings:
         check_choice(self.belief, BELIEFS, name="closed_loop.belief")
         check_positive_int(self.n_basis, name="closed_loop.n_basis")
         check_non_negative(self.margin, name="closed_loop.margin")
-        check_positive(self.floor, name="closed_loop.floor")
+        # a floor of 1 or more clips every planning map to a constant
+        check_interval(self.floor, name="closed_loop.floor", low=0.0, high=1.0, closed="neither")
         check_positive(self.noise_floor, name="closed_loop.noise_floor")
         check_positive_int(self.fit_max_points, name="closed_loop.fit_max_points")
         check_choice(self.fit_score, FIT_SCORES, name="closed_loop.fit_score")
