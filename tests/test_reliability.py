@@ -11,6 +11,7 @@ import warnings
 from dataclasses import replace
 
 import numpy as np
+import pandas as pd
 import pytest
 import torch
 from hypothesis import HealthCheck, event, given, settings
@@ -362,6 +363,27 @@ def test_run_cell_reports_a_setup_the_solver_flagged_as_diverged(monkeypatch):
     first_setup = rows["setup"] == rows["setup"].iloc[0]
     assert rows.loc[first_setup, "diverged"].all()
     assert not rows.loc[~first_setup, "diverged"].any()
+
+
+def test_a_job_with_diverged_solves_says_so_in_its_log(tmp_path, caplog):
+    """A step far too large diverges every solve: the rows flag it, and the job's log warns
+    (with the count) instead of finishing as if nothing happened."""
+    from ergosense.experiment.job import run_job
+
+    cfg = compose_cell(["setups=1", "iterations=2", "problem.T=8", "problem.K=3",
+                        "dataset.grid=8", "budget=[0.5]", "progress=false",
+                        "combine.strategy=equal", "problem.dt=1e30"])
+    with caplog.at_level("WARNING", logger="ergosense"):
+        run_job(cfg, tmp_path / "job")
+    rows = pd.read_parquet(tmp_path / "job" / "results.parquet")
+    assert rows["diverged"].all()
+    assert f"{len(rows)} of {len(rows)} rows come from a diverged solve" in caplog.text
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="ergosense"):
+        run_job(compose_cell(["setups=1", "iterations=2", "problem.T=8", "problem.K=3",
+                              "dataset.grid=8", "budget=[0.5]", "progress=false",
+                              "combine.strategy=equal"]), tmp_path / "fine")
+    assert "diverged" not in caplog.text
 
 
 # =========================================================================== determinism

@@ -114,4 +114,10 @@ def run_job(cfg: dict, output_dir: Path, *, cache_dir: Path | None = None, callb
     write_table(result.rows, output_dir / "results")
     wall = float(result.rows["wall_time_s"].iloc[0])
     log.info("cell %s: %d rows in %.1f s -> %s", cell, len(result.rows), wall, output_dir)
+    if "diverged" in result.rows and result.rows["diverged"].any():
+        # a solve that diverged is held at its last finite iterate and flagged in the rows;
+        # say so where the run is watched, too (e.g. a step size or weight far too large)
+        log.warning("cell %s: %d of %d rows come from a diverged solve (column 'diverged'; "
+                    "check problem.dt, solver.lr and the objective's weights)", cell,
+                    int(result.rows["diverged"].sum()), len(result.rows))
     return "done"
