@@ -252,6 +252,36 @@ def test_run_job_with_windows(files, tmp_path):
     np.testing.assert_array_equal(plan["info_window_cells"], [w[1] for w in expected])
 
 
+def test_a_map_file_edited_in_place_is_new_input(files, tmp_path):
+    """The job hash and the cell cache cover the contents of the files a config names, not only
+    their paths: after a map file is overwritten, re-running into the same job folder with the
+    same cache recomputes (a fresh run's numbers), where it used to skip, or read the old
+    file's trajectory from the cache. A config without files hashes as before."""
+    from ergosense.experiment.config import input_fingerprint, job_hash, without
+
+    path = str(tmp_path / "edited.npy")
+    np.save(path, np.load(files["ramp"]))
+    overrides = ["dataset=files", f"dataset.paths=[{path},{files['entropy']}]",
+                 "dataset.grid=8", "setups=2", "iterations=5", "problem.T=8", "problem.K=3",
+                 "budget=[0.5]", "combine.strategy=equal", "method=uniform", "progress=false"]
+    cfg = resolved(overrides)
+    job, cache = tmp_path / "job", tmp_path / "cache"
+    assert run_job(cfg, job, cache_dir=cache) == "done"
+    before = io.read_npz(job / "plan.npz")["positions"]
+    assert run_job(cfg, job, cache_dir=cache) == "skipped"  # the same files: skipped
+    np.save(path, np.load(files["ramp"])[::-1] ** 2 + 0.1)  # a different map, same path
+    assert run_job(cfg, job, cache_dir=cache) == "done"
+    after = io.read_npz(job / "plan.npz")["positions"]
+    assert run_job(cfg, tmp_path / "fresh", cache_dir=tmp_path / "fresh_cache") == "done"
+    np.testing.assert_array_equal(after, io.read_npz(tmp_path / "fresh" / "plan.npz")["positions"])
+    assert not np.array_equal(before, after)
+    synthetic = resolved(["setups=2"])
+    assert input_fingerprint(synthetic) == {}
+    from ergosense.experiment.config import NEUTRAL_KEYS, config_hash
+
+    assert job_hash(synthetic) == config_hash(without(synthetic, NEUTRAL_KEYS))
+
+
 def test_layer_names_from_files(tmp_path):
     m = np.ones((4, 3))
     np.save(tmp_path / "heat.npy", m)

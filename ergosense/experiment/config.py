@@ -10,14 +10,19 @@ The hash of a job covers *every* key of its config except the short, explicit li
 batch is cut into chunks, where outputs go); a new key is covered without anyone adding it
 anywhere. Cache entries shared by the methods of a cell (the combined map, the baselines'
 trajectory, a joint MO-SS-E solve) are keyed the same way, minus the keys that entry does not
-depend on (:data:`CELL_KEYS`).
+depend on (:data:`CELL_KEYS`). The user's files a config names (``dataset.paths``,
+``dataset.prior_paths``, ``dataset.elevation_path``) count by their contents too
+(:func:`input_fingerprint`): a map file edited in place is new input, so a re-run recomputes
+the jobs and cache entries that read it instead of serving results of the old file.
 """
 
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import json
+import os
 
 import torch
 
@@ -64,15 +69,57 @@ def config_hash(obj) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+#: The dataset keys that name user files, whose contents :func:`input_fingerprint` covers.
+FILE_KEYS = ("paths", "prior_paths", "elevation_path")
+
+
+@functools.lru_cache(maxsize=256)
+def _file_digest(path: str, size: int, mtime_ns: int) -> str:
+    """sha256 of a file's bytes (memoised per size and modification time)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()[:16]
+
+
+def input_fingerprint(cfg: dict) -> dict:
+    """``{"_input_files": {path: sha256 of its contents}}`` for the user files the config's
+    dataset names (:data:`FILE_KEYS`), or ``{}`` when it names none: configs without files
+    hash as before. A path that cannot be read is left out (reading the maps then fails with
+    the loader's error naming it)."""
+    data = cfg.get("dataset") or {}
+    paths = []
+    for key in FILE_KEYS:
+        value = data.get(key)
+        if value:
+            paths.extend([value] if isinstance(value, str | os.PathLike) else value)
+    digests = {}
+    for path in map(str, paths):
+        try:
+            st = os.stat(path)
+            digests[path] = _file_digest(os.path.abspath(path), st.st_size, st.st_mtime_ns)
+        except OSError:
+            continue
+    return {"_input_files": digests} if digests else {}
+
+
 def job_hash(cfg: dict) -> str:
-    """The hash a finished job is recognised by (every key but :data:`NEUTRAL_KEYS`)."""
-    return config_hash(without(cfg, NEUTRAL_KEYS))
+    """The hash a finished job is recognised by (every key but :data:`NEUTRAL_KEYS`, and the
+    contents of the user files it reads: :func:`input_fingerprint`)."""
+    return config_hash({**without(cfg, NEUTRAL_KEYS), **input_fingerprint(cfg)})
+
+
+def cache_key(cfg: dict, keys) -> dict:
+    """A cache entry's key: ``cfg`` without the dotted ``keys``, plus the contents of the
+    user files it reads (:func:`input_fingerprint`)."""
+    return {**without(cfg, keys), **input_fingerprint(cfg)}
 
 
 def cell_key(cfg: dict, *also) -> dict:
     """The config fragment a cell-wide cache entry depends on: every key but the neutral ones,
-    :data:`CELL_KEYS` and ``also`` (dotted)."""
-    return without(cfg, (*NEUTRAL_KEYS, *CELL_KEYS, *also))
+    :data:`CELL_KEYS` and ``also`` (dotted), plus the user files' contents."""
+    return cache_key(cfg, (*NEUTRAL_KEYS, *CELL_KEYS, *also))
 
 
 def solver_settings(cfg: dict) -> SolverSettings:

@@ -12,7 +12,7 @@ from ..core.solver import SolverSettings
 from ..methods import Plan, solve
 from ..mission import MissionSettings, run_mission
 from .cache import cached
-from .config import NEUTRAL_KEYS, without
+from .config import NEUTRAL_KEYS, cache_key
 from .outputs import Cell, mission_rows
 from .serialise import plan_from_arrays, plan_to_arrays
 
@@ -34,7 +34,7 @@ class FirstRound:
         ignored = (("closed_loop",) if planning in ("prior", "truth") else
                    ("closed_loop.rounds", "closed_loop.replan_iterations",
                     "closed_loop.controls"))
-        self.key = {**without(cfg, (*NEUTRAL_KEYS, "save_plans", *ignored)),
+        self.key = {**cache_key(cfg, (*NEUTRAL_KEYS, "save_plans", *ignored)),
                     "round0": planning}
         self.method, self.polish_iterations = method, polish_iterations
         self.cache_dir, self.callbacks = cache_dir, callbacks

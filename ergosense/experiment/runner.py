@@ -40,11 +40,11 @@ from .cache import cached
 from .config import (
     NEUTRAL_KEYS,
     budgets_of,
+    cache_key,
     cell_key,
     combine_settings,
     problem_options,
     solver_settings,
-    without,
 )
 from .memory import check_memory, memory_parts
 from .missions import mission_cell
@@ -101,7 +101,7 @@ def shared_joint_solve(problem: Problem, spec: MethodSpec, cfg: dict, settings, 
         return trajectory_to_arrays(optimise_mosse(
             problem, joint, targets=sensor_targets(problem, spec.targets), callbacks=callbacks))
 
-    key = {**without(cfg, (*NEUTRAL_KEYS, "method", "save_plans")),
+    key = {**cache_key(cfg, (*NEUTRAL_KEYS, "method", "save_plans")),
            "joint": {"targets": spec.targets, "iterations": joint.iterations}}
     arr = cached(cache_dir, "joint", key, compute)
     return trajectory_from_arrays(arr, problem)
