@@ -343,13 +343,20 @@ def belief_table(groups: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
+def _at_half(g: pd.DataFrame) -> pd.DataFrame:
+    """The belief groups at 50 % budget (none when the sweep has no 50 % budget)."""
+    if 0.5 not in g.index.get_level_values("budget"):
+        return g.iloc[:0].droplevel("budget")
+    return g.xs(0.5, level="budget")
+
+
 def belief_summary(df: pd.DataFrame) -> str:
     lines = ["| method | groups | every round <= the previous | and round 1 <= the prior | "
              "groups at 50 % | final <= 0.6 x prior at 50 % | worst final / prior at 50 % |",
              "|---|---|---|---|---|---|---|"]
     for m in sorted(df["method"].unique()):
         g = belief_groups(df, m)
-        half = g.xs(0.5, level="budget")
+        half = _at_half(g)
         lines.append(f"| {m} | {len(g)} | {int(g.monotone.sum())} | {int(g.from_prior.sum())} "
                      f"| {len(half)} | "
                      f"{int((half.final_over_prior <= 0.6).sum())} | "
@@ -494,10 +501,14 @@ def targets(s: dict, df: pd.DataFrame, wall: str | None) -> str:
         add("a mission's Adam steps <= 2x the offline plan's", f"{ratio:.2f}x", ratio <= 2)
     for m in sorted(df["method"].unique()):
         g = belief_groups(df, m)
-        half = g.xs(0.5, level="budget")
+        half = _at_half(g)
         add(f"belief ({m}): every round's RMSE <= the previous round's in every group",
             f"{int(g.monotone.sum())} of {len(g)} groups ({int(g.from_prior.sum())} with round "
             "1 against the prior map's RMSE too)", bool(g.monotone.all()))
+        if half.empty:
+            add(f"belief ({m}): final RMSE <= 0.6 x prior_rmse at 50 % in every group",
+                "no 50 % budget in this sweep", False)
+            continue
         missed = ", ".join(" ".join(str(k) for k in key)
                            for key in half.index[half.final_over_prior > 0.6])
         add(f"belief ({m}): final RMSE <= 0.6 x prior_rmse at 50 % in every group",

@@ -471,7 +471,9 @@ FILE_CASES = [
     pytest.param(_text("cells.csv", "1,2,3\n4,five,6\n"), ValueError,
                  r"cells\.csv is not a comma-separated numeric grid", id="csv-words"),
     pytest.param(_text("ragged.dat", "1 2 3\n4 5\n"), ValueError,
-                 r"ragged\.dat is not a whitespace-separated numeric grid", id="text-ragged"),
+                 r"ragged\.dat is not a whitespace-separated numeric grid: the number of columns "
+                 r"changed from 3 to 2 at row 2 \(expected the same number of values on every "
+                 r"row\)$", id="text-ragged"),
     pytest.param(_text("row.tsv", "1 2 3 4\n"), ValueError,
                  r"row\.tsv grid must be at least 2 x 2 cells, got shape \(1, 1, 4\)",
                  id="text-one-row"),

@@ -186,8 +186,12 @@ def test_mixed_layers_order_and_names(files):
     _, names, _ = setups.dataset_maps({**ds, "objective_names": ["a", "b", "c"]}, np.arange(1), 0,
                                       (1.0, 1.0))
     assert names == ("a", "b", "c")
-    with pytest.raises(ValueError, match=r"have 2 entries; expected 1 \(one per user map\) or 3"):
+    with pytest.raises(ValueError, match=r"have 2 entries; expected 1 \(one per user map\) or 3 "
+                                         r"\(one per objective: the 1 user maps, then the "
+                                         r"derived layers \['slope', 'shade'\]\)"):
         setups.dataset_maps({**ds, "objective_names": ["a", "b"]}, np.arange(1), 0, (1.0, 1.0))
+    with pytest.raises(ValueError, match=r"have 3 entries; expected 1 \(one per user map\)$"):
+        file_maps(1, [files["ramp"]], names=["x", "y", "z"], grid=4)
     # default with an elevation model: all three derived layers after the user maps
     _, names, _ = setups.dataset_maps({**ds, "derived": None}, np.arange(1), 0, (1.0, 1.0))
     assert names == ("my_entropy", *TERRAIN_OBJECTIVES)

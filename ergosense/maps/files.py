@@ -138,11 +138,12 @@ def _objective_names(names, user: tuple, derived: tuple) -> tuple[str, ...]:
     if len(names) == len(user):
         names = (*names, *derived)
     elif len(names) != len(user) + len(derived):
-        raise ValueError(
-            f"objective names {list(names)} have {len(names)} entries; expected "
-            f"{len(user)} (one per user map) or {len(user) + len(derived)} (one per objective: "
-            f"{len(user)} user maps then {list(derived)})"
-        )
+        expected = (f"{len(user)} (one per user map)" if not derived else
+                    f"{len(user)} (one per user map) or {len(user) + len(derived)} (one per "
+                    f"objective: the {len(user)} user maps, then the derived layers "
+                    f"{list(derived)})")
+        raise ValueError(f"objective names {list(names)} have {len(names)} entries; expected "
+                         f"{expected}")
     _check_distinct(names, f"objective names {list(names)}", "distinct names")
     return names
 

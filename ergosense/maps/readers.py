@@ -68,7 +68,11 @@ def _read_text(path: Path) -> np.ndarray:
         arr = np.loadtxt(path, delimiter=delimiter, ndmin=2, dtype=np.float64)
     except ValueError as exc:
         kind = "comma-separated" if delimiter else "whitespace-separated"
-        raise ValueError(f"{path} is not a {kind} numeric grid: {exc}") from exc
+        # numpy's own hint ("use `usecols` ...") names an option a map file cannot pass
+        reason = str(exc).split("; use `usecols`")[0]
+        raise ValueError(f"{path} is not a {kind} numeric grid: {reason} (expected the same "
+                         "number of values on every row)" if "columns changed" in reason else
+                         f"{path} is not a {kind} numeric grid: {reason}") from exc
     if arr.size == 0:
         raise ValueError(f"{path} contains no numbers; expected a 2-D grid")
     return arr
