@@ -63,7 +63,12 @@ def describe(err: BaseException, overrides=()) -> str:
             return f"unknown config key {key!r}{hint}"
         if isinstance(cause, ValidationError):
             key = getattr(cause, "full_key", "")
-            return f"{key}: {_first_line(cause)}"
+            text = f"{key}: {_first_line(cause)}"
+            if "is not a ListConfig, list or tuple" in text:  # a list key given one value
+                given = next((o.split("=", 1)[1] for o in overrides
+                              if o.split("=", 1)[0].lstrip("+~") == key and "=" in o), "...")
+                text = f"{text.rstrip('.')}; expected a list in brackets: {key}=[{given}]"
+            return text
         return _first_line(err)
     if isinstance(err, ValidationError | ConfigKeyError | ConfigAttributeError):
         key = getattr(err, "full_key", "")
