@@ -314,8 +314,7 @@ def make_problem(
     device = check_device(device)
     if not isinstance(domain, Domain):
         domain = Domain(*domain)
-    # K = 1 keeps only the constant basis function, whose coefficient every trajectory matches:
-    # the metric would be 0 for any plan
+    # K = 1: only the constant basis function, which every plan matches (a metric of 0)
     K = check_positive_int(K, name="K (wave numbers per axis)", minimum=2)
     T = check_positive_int(T, name="T (time steps)", minimum=2)
     dt = check_positive(dt, name="dt")
