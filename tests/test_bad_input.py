@@ -571,12 +571,6 @@ def test_unknown_group_option_is_hydras_missing_config_error(override, match):
     pytest.param("problem.dynamics=rover", r"unknown dynamics 'rover'", id="dynamics"),
     pytest.param("dtype=float16", r"unknown dtype 'float16'; expected one of \['float32', "
                  r"'float64'\]", id="dtype"),
-    pytest.param("prior.model=shift prior.noise=0.3",
-                 r"prior.noise=0.3 is not used by prior.model=shift .*set prior.noise=0",
-                 id="prior-noise-with-shift"),
-    pytest.param("prior.shift=2 prior.noise=0.5",
-                 r"prior.shift=2(\.0)? is used only by prior.model=shift, not by "
-                 r"prior.model=multiplicative", id="prior-shift-without-shift"),
 ])
 def test_values_the_schema_cannot_type_check_fail_in_run_cell(override, match):
     cfg = OmegaConf.to_container(_compose([*TINY, *override.split()]), resolve=True)
@@ -610,8 +604,8 @@ def test_a_cache_dir_that_cannot_be_made_is_named(tmp_path):
 
     blocker = tmp_path / "a_file"
     blocker.write_text("")
-    with pytest.raises(OSError, match=r"cache_dir '.*a_file/cache' cannot be created or "
-                                      r"written .*expected a writable folder"):
+    with pytest.raises(OSError, match=r"cache folder '.*a_file/cache' cannot be created or "
+                                      r"written .*expected a writable folder \(set cache_dir"):
         cached(blocker / "cache", "moes", {"k": 1}, lambda: {"x": np.zeros(1)})
 
 

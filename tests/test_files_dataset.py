@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from _config import resolved
@@ -261,7 +263,7 @@ def test_a_map_file_edited_in_place_is_new_input(files, tmp_path):
     their paths: after a map file is overwritten, re-running into the same job folder with the
     same cache recomputes (a fresh run's numbers), where it used to skip, or read the old
     file's trajectory from the cache. A config without files hashes as before."""
-    from ergosense.experiment.config import input_fingerprint, job_hash, without
+    from ergosense.experiment.config import input_fingerprint, job_hash
 
     path = str(tmp_path / "edited.npy")
     np.save(path, np.load(files["ramp"]))
@@ -279,11 +281,11 @@ def test_a_map_file_edited_in_place_is_new_input(files, tmp_path):
     assert run_job(cfg, tmp_path / "fresh", cache_dir=tmp_path / "fresh_cache") == "done"
     np.testing.assert_array_equal(after, io.read_npz(tmp_path / "fresh" / "plan.npz")["positions"])
     assert not np.array_equal(before, after)
-    synthetic = resolved(["setups=2"])
-    assert input_fingerprint(synthetic) == {}
-    from ergosense.experiment.config import NEUTRAL_KEYS, config_hash
-
-    assert job_hash(synthetic) == config_hash(without(synthetic, NEUTRAL_KEYS))
+    recorded = json.loads((job / "job.json").read_text())["_input_files"]
+    assert set(recorded) == {path, files["entropy"]}
+    assert input_fingerprint(resolved(["setups=2"])) == {}  # no files: the hash as before
+    assert job_hash(cfg) != job_hash(resolved([*overrides[:1], f"dataset.paths=[{path}]",
+                                               *overrides[2:]]))
 
 
 def test_layer_names_from_files(tmp_path):

@@ -45,24 +45,38 @@ def test_the_estimate_grows_with_the_job_and_is_plausible():
 
 
 @pytest.mark.parametrize("override, part", [
-    ("closed_loop.prior_samples=100000", "closed_loop.prior_samples"),
-    ("closed_loop.belief=reduced_rank closed_loop.n_basis=3000", "n_basis"),
+    ("closed_loop.prior_samples=100000",
+     r"exact belief matrices \(.* GB: closed_loop.prior_samples"),
+    ("closed_loop.belief=reduced_rank closed_loop.n_basis=3000",
+     r"reduced-rank belief matrices \(.* GB: closed_loop.n_basis"),
 ])
 def test_a_mission_belief_too_big_is_refused_at_once_naming_what_sizes_it(override, part):
-    """The belief's per-pair matrices (the exact GP's kernel over every sample of a pair, the
-    reduced-rank GP's precision) are part of the estimate: a job whose belief could not be
-    allocated fails before any solve, naming the settings that size it."""
+    """The belief's matrices (the exact GP's kernel over a pair's samples, the reduced-rank
+    GP's precision) are part of the estimate: a job whose belief could not be allocated fails
+    before any solve, naming the settings that size that belief's matrices."""
     cfg = resolved(["experiment=closed_loop", "setups=2", "progress=false", *override.split()])
     t0 = time.perf_counter()
-    with pytest.raises(ValueError, match=rf"the largest part is belief matrices .*{part}"):
+    with pytest.raises(ValueError, match=rf"the largest part is {part}"):
         run_cell(cfg)
     assert time.perf_counter() - t0 < 5
 
 
-def test_the_belief_part_is_zero_offline_and_grows_with_the_samples():
+def test_the_exact_belief_part_counts_each_element_padded_to_the_ladder():
+    from ergosense.belief.groups import padded_count
+
     offline = memory_parts(resolved(["setups=25"]))
-    assert offline["belief matrices"] == 0
+    assert offline["exact belief matrices"] == 0
     small = memory_parts(resolved(["experiment=closed_loop", "budget=[0.1]"]))
     big = memory_parts(resolved(["experiment=closed_loop", "budget=[0.5]"]))
-    # n = ceil(b T) x team (single agent, T = 100): 10 and 50 samples per pair
-    assert big["belief matrices"] == pytest.approx(25 * small["belief matrices"])
+    # single agent, T = 100: 10 and 50 samples per element, all on one sensor (the worst case)
+    per_pair = 8 * 3  # float64, BELIEF_MATRICES
+    assert small["exact belief matrices"] == 25 * padded_count(10) ** 2 * per_pair
+    assert big["exact belief matrices"] == 25 * padded_count(50) ** 2 * per_pair
+    both = memory_parts(resolved(["experiment=closed_loop", "budget=[0.5]",
+                                  "problem.one_sensor_at_a_time=false"]))
+    assert both["exact belief matrices"] == 3 * big["exact belief matrices"]  # every sensor
+    # the preset at 200 heterogeneous setups stays far from a laptop's memory (measured peak of
+    # the belief update there ~0.7 GB)
+    cell = memory_parts(resolved(["experiment=closed_loop", "scenario=heterogeneous",
+                                  "setups=200"]))
+    assert 0.7e9 < cell["exact belief matrices"] < 2e9

@@ -204,3 +204,23 @@ def test_job_scores_a_perturbed_prior_against_the_truth(tmp_path, overrides):
     rows = pd.read_parquet(d / "results.parquet")
     assert len(rows) == ROWS and set(rows["prior_model"]) == {cfg["prior"]["model"]}
     assert_rows_recompute(rows, plan)
+
+
+@pytest.mark.parametrize("model, used, unused", [("shift", "prior.shift=2", "prior.noise=0.7"),
+                                                 ("additive", "prior.noise=0.4",
+                                                  "prior.shift=3")])
+def test_the_strength_a_model_does_not_use_changes_nothing_and_rows_record_it_as_0(
+        tmp_path, model, used, unused):
+    """A sweep may cross prior models with each model's strength (``prior.noise`` for the
+    multiplicative and additive models, ``prior.shift`` for ``shift``): the other strength
+    changes no number, and the rows record the strength the model applied, the other as 0."""
+    rows = {}
+    for name, extra in (("plain", []), ("unused", [unused])):
+        cfg = job_cfg(f"prior.model={model}", used, *extra)
+        assert run_job(cfg, tmp_path / name, cache_dir=tmp_path / f"cache_{name}") == "done"
+        rows[name] = pd.read_parquet(tmp_path / name / "results.parquet")
+    np.testing.assert_array_equal(rows["plain"]["metric"], rows["unused"]["metric"])
+    key = "prior_noise" if model == "shift" else "prior_shift"
+    applied = "prior_shift" if model == "shift" else "prior_noise"
+    assert (rows["unused"][key] == 0.0).all()
+    assert (rows["unused"][applied] == float(used.split("=")[1])).all()

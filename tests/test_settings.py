@@ -165,8 +165,6 @@ BAD = [
     (["dataset.n_peaks=[2]", "setups=1"], "n_peaks must be a number or a range [lo, hi], got"),
     (["team_sizes=3"], "team_sizes: Invalid value assigned: int is not a ListConfig, list or "
                        "tuple; expected a list in brackets: team_sizes=[3]"),
-    (["prior.model=shift", "prior.noise=0.3", "setups=1"],
-     "prior.noise=0.3 is not used by prior.model=shift"),
 ]
 
 

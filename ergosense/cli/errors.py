@@ -67,7 +67,11 @@ def describe(err: BaseException, overrides=()) -> str:
             if "is not a ListConfig, list or tuple" in text:  # a list key given one value
                 given = next((o.split("=", 1)[1] for o in overrides
                               if o.split("=", 1)[0].lstrip("+~") == key and "=" in o), "...")
-                text = f"{text.rstrip('.')}; expected a list in brackets: {key}=[{given}]"
+                hint = f"{key}=[{given}]"
+                if "," in given:  # a sweep over lists, or one list of these values
+                    hint = (f"{key}=" + ",".join(f"[{v}]" for v in given.split(","))
+                            + f" (a sweep over one-value lists) or {key}=[{given}] (one list)")
+                text = f"{text.rstrip('.')}; expected a list in brackets: {hint}"
             return text
         return _first_line(err)
     if isinstance(err, ValidationError | ConfigKeyError | ConfigAttributeError):

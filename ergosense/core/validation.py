@@ -200,9 +200,9 @@ def check_counts(values, S: int, name: str) -> np.ndarray:
     return arr.astype(np.int64)
 
 
-def check_seeds(seeds, S: int) -> list[int]:
-    """One non-negative integer seed per setup, ``(S,)``."""
-    return [int(s) for s in check_counts(seeds, S, "seeds").tolist()]
+def check_seeds(seeds, S: int, name: str = "seeds") -> list[int]:
+    """One non-negative integer seed (or id) per setup, ``(S,)``."""
+    return [int(s) for s in check_counts(seeds, S, name).tolist()]
 
 
 FLOAT_DTYPES = {"float32": torch.float32, "float64": torch.float64}

@@ -11,6 +11,7 @@ content).
 from __future__ import annotations
 
 import contextlib
+import os
 from pathlib import Path
 
 from ..core import artifacts
@@ -33,10 +34,14 @@ def cached(cache_dir: Path | None, name: str, key: dict, compute) -> dict:
     path = Path(cache_dir) / f"{name}-{config_hash({**key, '_code': artifacts.source_hash()})}.npz"
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
+        writable = os.access(path.parent, os.W_OK)
     except OSError as err:
-        raise OSError(f"cache_dir {str(cache_dir)!r} cannot be created or written "
-                      f"({err.strerror or err}); expected a writable folder (or leave "
-                      "cache_dir unset: the sweep folder's cache/)") from None
+        writable, reason = False, err.strerror or str(err)
+    else:
+        reason = "not writable"
+    if not writable:
+        raise OSError(f"cache folder {str(cache_dir)!r} cannot be created or written "
+                      f"({reason}); expected a writable folder (set cache_dir to one)")
     with _locked(path.with_suffix(".lock")):
         if path.exists():
             try:

@@ -92,8 +92,8 @@ def input_fingerprint(cfg: dict) -> dict:
     paths = []
     for key in FILE_KEYS:
         value = data.get(key)
-        if value:
-            paths.extend([value] if isinstance(value, str | os.PathLike) else value)
+        if value:  # a list of paths, or one (of any type: the loader names a bad one)
+            paths.extend(value if isinstance(value, list | tuple) else [value])
     digests = {}
     for path in map(str, paths):
         try:

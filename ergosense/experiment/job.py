@@ -25,7 +25,7 @@ import pandas as pd
 import torch
 
 from .. import __version__
-from .config import job_hash
+from .config import input_fingerprint, job_hash
 from .io import write_json, write_npz, write_table
 from .runner import run_cell
 
@@ -110,7 +110,8 @@ def run_job(cfg: dict, output_dir: Path, *, cache_dir: Path | None = None, callb
         if result.moes:
             write_npz(output_dir / "moes.npz", result.moes)
     write_json(output_dir / "job.json",
-               {"config": cfg, "overrides": list(overrides or []), **provenance})
+               {"config": cfg, "overrides": list(overrides or []), **provenance,
+                **input_fingerprint(cfg)})  # the user files read, by content (sha256)
     write_table(result.rows, output_dir / "results")
     wall = float(result.rows["wall_time_s"].iloc[0])
     log.info("cell %s: %d rows in %.1f s -> %s", cell, len(result.rows), wall, output_dir)

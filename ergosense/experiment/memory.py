@@ -17,10 +17,14 @@ The estimate adds, in bytes:
 - a mission's beliefs (``rounds`` posterior means and sds per element and sensor, float32) and
   the belief update's float64 working set (``BELIEF_GRIDS`` grids per element and sensor: the
   prior, the posterior's mean and variance, the trend's two features and their shared shifts);
-- the belief's matrices, float64, ``BELIEF_MATRICES`` per element and sensor, all pairs at once:
-  the exact GP's ``n x n`` kernel and its factor (``n`` = the prior samples plus the most
-  samples a pair can take, ``ceil(budget T)`` per agent), or the reduced-rank GP's ``F x F``
-  precision (``F = n_basis^2``).
+- the belief's matrices, float64: the exact GP's ``n x n`` kernel and its factor,
+  ``BELIEF_MATRICES`` per (element, sensor) pair, ``n`` its observations padded to the count
+  ladder (:func:`ergosense.belief.groups.padded_count`): per element the prior samples of each
+  sensor plus the element's ``ceil(budget T)`` samples per agent, all on one sensor (the worst
+  case) or, with ``problem.one_sensor_at_a_time=false``, on every sensor; summed over the
+  elements (the groups are factorised one at a time, so this errs high). The reduced-rank GP
+  holds ``REDUCED_RANK_MATRICES`` ``F x F`` matrices per pair, all pairs at once
+  (``F = n_basis^2``).
 
 The refusal names the largest of these parts and the settings that size it.
 
@@ -49,6 +53,7 @@ PER_CHUNK_POINT = 3400.0
 PER_CANDIDATE_STEP = 64.0
 BELIEF_GRIDS = 8
 BELIEF_MATRICES = 3
+REDUCED_RANK_MATRICES = 5  # measured: ~4.3 at 25 setups (the identity, factors, precision)
 
 #: What sizes each part of the estimate (named by a refusal).
 PART_SETTINGS = {
@@ -58,16 +63,18 @@ PART_SETTINGS = {
     "batch": "solver.chunk_points",
     "MO-ES": "combine.candidates / step / count / pop_size",
     "beliefs": "closed_loop.rounds, dataset.grid",
-    "belief matrices": "closed_loop.prior_samples, budget, team sizes, problem.T, "
-                       "closed_loop.belief / n_basis",
+    "exact belief matrices": "closed_loop.prior_samples, budget, team sizes, problem.T",
+    "reduced-rank belief matrices": "closed_loop.n_basis, setups, budgets",
 }
 
 
 def estimate_parts(*, setups: int, budgets: int, max_team: int, mean_team: float, T: int,
                    N: int, grid_cells: int, chunk_points: int, candidates: int = 0,
-                   rounds: int = 0, belief_size: int = 0) -> dict[str, float]:
+                   rounds: int = 0, exact_belief: float = 0.0,
+                   reduced_rank_belief: float = 0.0) -> dict[str, float]:
     """The parts of one job's estimated peak memory (module docstring), in bytes, by name
-    (:data:`PART_SETTINGS`); ``belief_size``: ``n`` (exact GP) or ``F`` (reduced rank)."""
+    (:data:`PART_SETTINGS`); the belief matrices' bytes come computed
+    (:func:`belief_matrix_bytes`), counted only with ``rounds``."""
     E = setups * budgets
     padded = E * max_team * T
     beliefs = rounds * E * N * grid_cells * 4 * 2 * 2
@@ -80,9 +87,31 @@ def estimate_parts(*, setups: int, budgets: int, max_team: int, mean_team: float
         "batch": min(chunk_points or padded, padded) * PER_CHUNK_POINT,
         "MO-ES": setups * candidates * mean_team * T * PER_CANDIDATE_STEP,
         "beliefs": beliefs,
-        "belief matrices": (E * N * float(belief_size) ** 2 * 8 * BELIEF_MATRICES
-                            if rounds else 0.0),
+        "exact belief matrices": float(exact_belief) if rounds else 0.0,
+        "reduced-rank belief matrices": float(reduced_rank_belief) if rounds else 0.0,
     }
+
+
+def belief_matrix_bytes(mission: dict, *, team_sizes, budgets, T: int, N: int,
+                        one_sensor_at_a_time: bool) -> dict[str, float]:
+    """``{"exact_belief": .., "reduced_rank_belief": ..}`` bytes of a mission's belief matrices
+    (module docstring) for setups with ``team_sizes`` and the cell's ``budgets``."""
+    from ..belief.groups import padded_count
+
+    if mission.get("belief", "exact") == "reduced_rank":
+        F = int(mission["n_basis"]) ** 2
+        pairs = len(team_sizes) * len(budgets) * N
+        return {"reduced_rank_belief": pairs * F * F * 8.0 * REDUCED_RANK_MATRICES}
+    prior = int(mission.get("prior_samples") or 0)
+    total = 0.0
+    for m in team_sizes:
+        for b in budgets:
+            n = prior + math.ceil(float(b) * T) * int(m)
+            if one_sensor_at_a_time:  # one sensor may hold them all, the others their priors
+                total += padded_count(n) ** 2 + (N - 1) * padded_count(prior) ** 2
+            else:
+                total += N * padded_count(n) ** 2
+    return {"exact_belief": total * 8.0 * BELIEF_MATRICES}
 
 
 def estimate_bytes(**sizes) -> float:
@@ -151,14 +180,13 @@ def memory_parts(cfg: dict) -> dict[str, float]:
                       else len(candidate_weights(max(N, 1), step=c["step"])))
     mission = cfg["closed_loop"]
     budgets = budgets_of(cfg)
-    if mission.get("belief", "exact") == "reduced_rank":
-        belief_size = int(mission["n_basis"]) ** 2
-    else:  # the most observations one (element, sensor) pair can hold
-        belief_size = (int(mission.get("prior_samples") or 0)
-                       + math.ceil(float(max(budgets)) * int(p["T"])) * int(max(sizes)))
+    rounds = int(mission["rounds"]) if mission["enabled"] else 0
+    beliefs = belief_matrix_bytes(
+        mission, team_sizes=[int(m) for m in sizes], budgets=budgets, T=int(p["T"]),
+        N=max(N, 1), one_sensor_at_a_time=bool(p.get("one_sensor_at_a_time", True))
+    ) if rounds else {}
     return estimate_parts(
         setups=len(ids), budgets=len(budgets), max_team=int(max(sizes)),
         mean_team=float(np.mean(sizes)), T=int(p["T"]), N=max(N, 1),
         grid_cells=int(data["grid"]) ** 2, chunk_points=int(cfg["solver"]["chunk_points"]),
-        candidates=candidates, rounds=int(mission["rounds"]) if mission["enabled"] else 0,
-        belief_size=belief_size)
+        candidates=candidates, rounds=rounds, **beliefs)

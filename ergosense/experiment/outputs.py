@@ -17,7 +17,7 @@ import pandas as pd
 from ..core.evaluate import Evaluation
 from ..core.problem import Problem
 from ..mission import MissionSettings
-from .setups import Setups, exact_prior
+from .setups import Setups, applied_strengths, exact_prior
 
 #: Result columns copied from the job config: ``column -> (config path, type)``.
 CONFIG_COLUMNS = {
@@ -99,6 +99,8 @@ def result_rows(cell: Cell, ev, record_terms, *, mode: str = "offline", round_: 
     for column, (path, kind) in CONFIG_COLUMNS.items():
         value = config_value(cfg, path)
         rows[column] = value if kind is None else kind(value)
+    applied = applied_strengths(cfg["prior"])  # a strength the prior model does not use: 0
+    rows["prior_noise"], rows["prior_shift"] = applied["noise"], applied["shift"]
     rows["budget"] = rows["budget"].round(6)
     return rows
 

@@ -274,6 +274,14 @@ def exact_prior(setups: Setups, prior) -> bool:
     return setups.prior is None and prior_strength(prior) == 0
 
 
+def applied_strengths(prior) -> dict:
+    """``{"noise": .., "shift": ..}``: the strengths ``prior.model`` applies, the one it does
+    not use (``noise`` for ``shift``, ``shift`` for the others) 0 (what the rows record)."""
+    shift_model = prior["model"] == "shift"
+    return {"noise": 0.0 if shift_model else float(prior["noise"]),
+            "shift": float(prior["shift"]) if shift_model else 0.0}
+
+
 def planning_prior(setups: Setups, prior, seed: int) -> np.ndarray:
     """The prior maps ``(S, N, G1, G2)`` a planner plans on (SPEC 10).
 
@@ -284,16 +292,10 @@ def planning_prior(setups: Setups, prior, seed: int) -> np.ndarray:
     default to 0, so a user's prior is used exactly as read unless ``prior.noise`` (or
     ``prior.shift`` for ``prior.model=shift``) is set above 0; a value set by a preset counts
     (``experiment=closed_loop`` sweeps ``prior.noise``). A strength the model does not use
-    (``prior.noise`` with ``shift``, ``prior.shift`` with the others) is an error rather than
-    a value recorded in the rows but ignored.
+    (``prior.noise`` with ``shift``, ``prior.shift`` with the others) changes nothing, so a
+    sweep may cross models with each model's strength; the rows record it as 0
+    (:func:`applied_strengths`).
     """
-    model, noise, shift = prior["model"], prior["noise"], prior["shift"]
-    if model == "shift" and noise:
-        raise ValueError(f"prior.noise={noise!r} is not used by prior.model=shift (its error is "
-                         "a warp of prior.shift cells); set prior.noise=0")
-    if model != "shift" and shift:
-        raise ValueError(f"prior.shift={shift!r} is used only by prior.model=shift, not by "
-                         f"prior.model={model}; set prior.shift=0")
     base = setups.maps if setups.prior is None else setups.prior
     return perturb_maps(base, float(prior["noise"]), float(prior["length"]), seed,
                         setups.ids, model=prior["model"], shift=float(prior["shift"]))

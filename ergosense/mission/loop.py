@@ -252,7 +252,7 @@ def run_mission(problem: Problem, true_maps, prior_maps, method: str,
     if shapes["true_maps"] != shapes["prior_maps"]:
         raise ValueError(f"true_maps {shapes['true_maps']} and prior_maps {shapes['prior_maps']} "
                          "must have the same shape (the same grid, co-registered)")
-    setup_ids = check_seeds(setup_ids, len(np.asarray(setup_ids).reshape(-1)))
+    setup_ids = check_seeds(setup_ids, len(np.asarray(setup_ids).reshape(-1)), "setup_ids")
     element_setup = np.asarray(element_setup)
     if element_setup.shape != (E,) or not np.issubdtype(element_setup.dtype, np.integer):
         raise ValueError(f"element_setup must be {E} integers (one setup index per element), "
