@@ -34,12 +34,10 @@ def cached(cache_dir: Path | None, name: str, key: dict, compute) -> dict:
     path = Path(cache_dir) / f"{name}-{config_hash({**key, '_code': artifacts.source_hash()})}.npz"
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        writable = os.access(path.parent, os.W_OK)
+        reason = None if os.access(path.parent, os.W_OK) else "not writable"
     except OSError as err:
-        writable, reason = False, err.strerror or str(err)
-    else:
-        reason = "not writable"
-    if not writable:
+        reason = err.strerror or str(err)
+    if reason:
         raise OSError(f"cache folder {str(cache_dir)!r} cannot be created or written "
                       f"({reason}); expected a writable folder (set cache_dir to one)")
     with _locked(path.with_suffix(".lock")):

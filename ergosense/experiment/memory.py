@@ -40,6 +40,7 @@ import os
 
 import numpy as np
 
+from ..belief.groups import padded_count
 from ..combine import candidate_weights
 from ..core.validation import check_positive
 from ..maps.files import derived_layers
@@ -74,7 +75,7 @@ def estimate_parts(*, setups: int, budgets: int, max_team: int, mean_team: float
                    reduced_rank_belief: float = 0.0) -> dict[str, float]:
     """The parts of one job's estimated peak memory (module docstring), in bytes, by name
     (:data:`PART_SETTINGS`); the belief matrices' bytes come computed
-    (:func:`belief_matrix_bytes`), counted only with ``rounds``."""
+    (:func:`belief_matrix_bytes`; 0 without a mission)."""
     E = setups * budgets
     padded = E * max_team * T
     beliefs = rounds * E * N * grid_cells * 4 * 2 * 2
@@ -87,8 +88,8 @@ def estimate_parts(*, setups: int, budgets: int, max_team: int, mean_team: float
         "batch": min(chunk_points or padded, padded) * PER_CHUNK_POINT,
         "MO-ES": setups * candidates * mean_team * T * PER_CANDIDATE_STEP,
         "beliefs": beliefs,
-        "exact belief matrices": float(exact_belief) if rounds else 0.0,
-        "reduced-rank belief matrices": float(reduced_rank_belief) if rounds else 0.0,
+        "exact belief matrices": float(exact_belief),
+        "reduced-rank belief matrices": float(reduced_rank_belief),
     }
 
 
@@ -96,8 +97,6 @@ def belief_matrix_bytes(mission: dict, *, team_sizes, budgets, T: int, N: int,
                         one_sensor_at_a_time: bool) -> dict[str, float]:
     """``{"exact_belief": .., "reduced_rank_belief": ..}`` bytes of a mission's belief matrices
     (module docstring) for setups with ``team_sizes`` and the cell's ``budgets``."""
-    from ..belief.groups import padded_count
-
     if mission.get("belief", "exact") == "reduced_rank":
         F = int(mission["n_basis"]) ** 2
         pairs = len(team_sizes) * len(budgets) * N
@@ -135,11 +134,10 @@ def available_bytes() -> float | None:
         return None
 
 
-def check_memory(estimate: float | dict, limit_gb: float | None) -> None:
-    """``ValueError`` if ``estimate`` (bytes, or :func:`estimate_parts`: then the refusal names
-    the largest part) exceeds ``limit_gb`` (default: the available memory)."""
-    parts = estimate if isinstance(estimate, dict) else None
-    estimate = sum(parts.values()) if parts is not None else estimate
+def check_memory(parts: dict[str, float], limit_gb: float | None) -> None:
+    """``ValueError`` naming the largest part if the estimate's ``parts`` (bytes by name,
+    :func:`memory_parts`) sum to more than ``limit_gb`` (default: the available memory)."""
+    estimate = sum(parts.values())
     if limit_gb is not None:
         check_positive(limit_gb, name="memory_limit_gb",
                        what="a positive number of GB (or null: the available memory)")
@@ -147,14 +145,12 @@ def check_memory(estimate: float | dict, limit_gb: float | None) -> None:
     if limit is None or estimate <= limit:
         return
     source = "memory_limit_gb" if limit_gb is not None else "available on this machine"
-    advice = "reduce setups, budgets, team sizes or problem.T, or split the sweep"
-    if parts is not None:
-        name = max(parts, key=parts.get)
-        advice = (f"the largest part is {name} ({parts[name] / 1e9:.1f} GB: "
-                  f"{PART_SETTINGS[name]}); reduce those, or split the sweep")
+    name = max(parts, key=parts.get)
     raise ValueError(
         f"this job needs about {estimate / 1e9:.1f} GB (estimate), more than the "
-        f"{limit / 1e9:.1f} GB {source}; {advice} (set memory_limit_gb to override)")
+        f"{limit / 1e9:.1f} GB {source}; the largest part is {name} ({parts[name] / 1e9:.1f} "
+        f"GB: {PART_SETTINGS[name]}); reduce those, or split the sweep (set memory_limit_gb to "
+        "override)")
 
 
 def memory_estimate(cfg: dict) -> float:

@@ -266,7 +266,7 @@ def make_setups(dataset, scenario, *, setups: int, seed: int, domain) -> Setups:
 def prior_strength(prior) -> float:
     """The size of the ``prior`` config's perturbation: ``shift`` for the ``shift`` model, else
     ``noise`` (0: the prior is not perturbed)."""
-    return float(prior["shift"] if prior["model"] == "shift" else prior["noise"])
+    return sum(applied_strengths(prior).values())  # the one strength the model applies
 
 
 def exact_prior(setups: Setups, prior) -> bool:
@@ -277,9 +277,8 @@ def exact_prior(setups: Setups, prior) -> bool:
 def applied_strengths(prior) -> dict:
     """``{"noise": .., "shift": ..}``: the strengths ``prior.model`` applies, the one it does
     not use (``noise`` for ``shift``, ``shift`` for the others) 0 (what the rows record)."""
-    shift_model = prior["model"] == "shift"
-    return {"noise": 0.0 if shift_model else float(prior["noise"]),
-            "shift": float(prior["shift"]) if shift_model else 0.0}
+    used = "shift" if prior["model"] == "shift" else "noise"
+    return {k: float(prior[k]) if k == used else 0.0 for k in ("noise", "shift")}
 
 
 def planning_prior(setups: Setups, prior, seed: int) -> np.ndarray:
